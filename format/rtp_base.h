@@ -1,0 +1,74 @@
+/* rtp_base.h - error vocabulary and checked arithmetic shared by every rtpack module.
+ *
+ * Library code never prints or exits: it fills an rtp_error and returns its code.
+ * Only cli/ turns an rtp_error into a line on stderr and an exit code.
+ */
+#ifndef RTP_BASE_H
+#define RTP_BASE_H
+
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* X-macro: name, value, exit code of the CLI. Values are stable. */
+#define RTP_STATUS_LIST(X)            \
+    X(RTP_OK, 0, 0)                   \
+    X(RTP_ERR_USAGE, 1, 1)            \
+    X(RTP_ERR_IO, 2, 2)               \
+    X(RTP_ERR_INVALID, 3, 3)          \
+    X(RTP_ERR_RUNTIME, 4, 4)          \
+    X(RTP_ERR_UNSUPPORTED, 5, 5)      \
+    X(RTP_ERR_NOMEM, 6, 4)
+
+typedef enum rtp_status {
+#define RTP_X_ENUM(name, value, exitcode) name = value,
+    RTP_STATUS_LIST(RTP_X_ENUM)
+#undef RTP_X_ENUM
+} rtp_status;
+
+/* One error record: code plus a single human-readable line that already names
+ * the file and the place ("cloth_0003.obj:17: face index 9 out of range"). */
+typedef struct rtp_error {
+    rtp_status code;
+    char message[1024];
+} rtp_error;
+
+const char *rtp_status_name(rtp_status s);
+int rtp_status_exit_code(rtp_status s);
+
+/* Sets err (when err is non-NULL and still RTP_OK: the first error wins) and
+ * returns code, so callers can write `return rtp_fail(err, ...)`. */
+rtp_status rtp_fail(rtp_error *err, rtp_status code, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+rtp_status rtp_failv(rtp_error *err, rtp_status code, const char *fmt, va_list ap);
+
+/* Checked arithmetic on counts that come from files. Return 0 on overflow. */
+static inline int rtp_mul_ok(uint64_t a, uint64_t b, uint64_t *out)
+{
+    if (a != 0 && b > UINT64_MAX / a) return 0;
+    *out = a * b;
+    return 1;
+}
+static inline int rtp_add_ok(uint64_t a, uint64_t b, uint64_t *out)
+{
+    if (b > UINT64_MAX - a) return 0;
+    *out = a + b;
+    return 1;
+}
+/* Is [offset, offset+len) inside [0, size)? Written in subtraction form. */
+static inline int rtp_range_ok(uint64_t offset, uint64_t len, uint64_t size)
+{
+    return offset <= size && len <= size - offset;
+}
+
+#ifdef __cplusplus
+}
+#endif
+#endif

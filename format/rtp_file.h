@@ -1,0 +1,36 @@
+/* rtp_file.h - small file helpers shared by the writers and readers. */
+#ifndef RTP_FILE_H
+#define RTP_FILE_H
+
+#include "rtp_base.h"
+#include <stdio.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* Reads a whole file into a malloc'd buffer (+1 NUL byte, not counted). */
+rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_error *err);
+
+/* Atomic output: rtp_atomic_open creates "<path>.tmp.<pid>" next to path;
+ * rtp_atomic_commit flushes, fsyncs, closes and renames it into place;
+ * rtp_atomic_abort closes and removes it. Never leaves a partial `path`. */
+typedef struct rtp_atomic_file {
+    FILE *fp;
+    char tmp_path[4096];
+    char final_path[4096];
+} rtp_atomic_file;
+
+rtp_status rtp_atomic_open(rtp_atomic_file *f, const char *path, rtp_error *err);
+rtp_status rtp_atomic_commit(rtp_atomic_file *f, rtp_error *err);
+void rtp_atomic_abort(rtp_atomic_file *f);
+
+/* Temp path for writers that use another library's file API (OIIO): same
+ * naming rule; rename with rtp_rename_into_place. */
+void rtp_temp_path_for(const char *path, char *out, size_t out_size);
+rtp_status rtp_rename_into_place(const char *tmp, const char *path, rtp_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

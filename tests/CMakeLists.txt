@@ -1,0 +1,23 @@
+find_package(cmocka REQUIRED)
+# Every tests/test_*.c is one cmocka executable and one ctest test.
+file(GLOB TEST_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.c)
+add_library(rtpack_testutil STATIC testutil.c)
+target_include_directories(rtpack_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(rtpack_testutil PUBLIC rtpack_render rtpack_accel rtpack_samples rtpack_import rtpack_format ${CMOCKA_LIBRARIES})
+target_compile_definitions(rtpack_testutil PUBLIC
+  RTPACK_SHARED_DATA_DEFAULT="${RTPACK_SHARED_DATA}"
+  RTPACK_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  RTPACK_BINARY_DIR="${PROJECT_BINARY_DIR}")
+foreach(src ${TEST_SRC})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_link_libraries(${name} PRIVATE rtpack_testutil)
+  add_test(NAME ${name} COMMAND ${name} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "RTPACK_BIN_DIR=${PROJECT_BINARY_DIR}")
+endforeach()
+file(GLOB TEST_SH CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli_*.sh)
+foreach(sh ${TEST_SH})
+  get_filename_component(name ${sh} NAME_WE)
+  add_test(NAME ${name} COMMAND bash ${sh} $<TARGET_FILE:rtpack> $<TARGET_FILE:rtplay> ${RTPACK_SHARED_DATA})
+  set_tests_properties(${name} PROPERTIES TIMEOUT 600)
+endforeach()
