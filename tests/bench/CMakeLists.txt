@@ -1,0 +1,1 @@
+# Benchmarks (measured, never asserted). Owned by the hierarchies/traversal work.
