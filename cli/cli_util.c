@@ -1,0 +1,168 @@
+#include "cli_util.h"
+#include "rtp_file.h"
+
+#include <errno.h>
+#include <math.h>
+#include <omp.h>
+#include <stdarg.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/resource.h>
+#include <sys/stat.h>
+#include <time.h>
+
+int cli_report(const char *tool, const rtp_error *err)
+{
+    fprintf(stderr, "%s: error: %s\n", tool, err->message[0] ? err->message : rtp_status_name(err->code));
+    return rtp_status_exit_code(err->code);
+}
+
+int cli_usage_error(const char *tool, const char *fmt, ...)
+{
+    va_list ap;
+    va_start(ap, fmt);
+    fprintf(stderr, "%s: error: ", tool);
+    vfprintf(stderr, fmt, ap);
+    fprintf(stderr, "\nTry '%s --help'.\n", tool);
+    va_end(ap);
+    return 1;
+}
+
+double cli_now_ms(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
+}
+
+double cli_since_start_ms(void)
+{
+    /* Process start from /proc/self/stat (field 22, in clock ticks since
+     * boot) against CLOCK_BOOTTIME, so the figure includes exec and loading. */
+    static double start = -1;
+    if (start < 0) {
+        FILE *fp = fopen("/proc/self/stat", "r");
+        unsigned long long ticks = 0;
+        if (fp) {
+            char buf[1024];
+            size_t n = fread(buf, 1, sizeof buf - 1, fp);
+            buf[n] = 0;
+            fclose(fp);
+            char *p = strrchr(buf, ')');
+            for (int field = 2; p && field < 22; field++) p = strchr(p + 1, ' ');
+            if (p) ticks = strtoull(p + 1, NULL, 10);
+        }
+        struct timespec bt, mono;
+        clock_gettime(CLOCK_BOOTTIME, &bt);
+        clock_gettime(CLOCK_MONOTONIC, &mono);
+        double boot_ms = bt.tv_sec * 1e3 + bt.tv_nsec * 1e-6;
+        double mono_ms = mono.tv_sec * 1e3 + mono.tv_nsec * 1e-6;
+        double started_boot = ticks ? ticks * 1e3 / 100.0 : boot_ms; /* USER_HZ = 100 on Linux */
+        start = mono_ms - (boot_ms - started_boot);
+    }
+    return cli_now_ms() - start;
+}
+
+uint64_t cli_peak_rss_bytes(void)
+{
+    struct rusage ru;
+    getrusage(RUSAGE_SELF, &ru);
+    return (uint64_t)ru.ru_maxrss * 1024;
+}
+
+int cli_parse_u32(const char *s, uint32_t *out)
+{
+    char *end;
+    errno = 0;
+    unsigned long long v = strtoull(s, &end, 10);
+    if (end == s || *end || errno || v > UINT32_MAX || *s == '-') return 0;
+    *out = (uint32_t)v;
+    return 1;
+}
+
+int cli_parse_double(const char *s, double *out)
+{
+    char *end;
+    double v = strtod(s, &end);
+    if (end == s || *end || !isfinite(v)) return 0;
+    *out = v;
+    return 1;
+}
+
+void cli_set_threads(int threads)
+{
+    if (threads > 0) omp_set_num_threads(threads);
+}
+
+int cli_make_parent_dirs(const char *path)
+{
+    char buf[4096];
+    snprintf(buf, sizeof buf, "%s", path);
+    char *slash = strrchr(buf, '/');
+    if (!slash || slash == buf) return 0;
+    *slash = 0;
+    rtp_error err = {0};
+    return rtp_make_dirs(buf, &err) == RTP_OK ? 0 : -1;
+}
+
+static void cj_sep(cli_json *j, const char *key)
+{
+    if (j->need_comma[j->depth]) fputc(',', j->fp);
+    j->need_comma[j->depth] = 1;
+    if (key) {
+        fputc('"', j->fp);
+        for (const char *p = key; *p; p++) fputc(*p, j->fp);
+        fputs("\":", j->fp);
+    }
+}
+
+void cj_begin(cli_json *j, FILE *fp)
+{
+    memset(j, 0, sizeof *j);
+    j->fp = fp;
+}
+void cj_obj(cli_json *j, const char *key)
+{
+    cj_sep(j, key);
+    fputc('{', j->fp);
+    j->need_comma[++j->depth] = 0;
+}
+void cj_arr(cli_json *j, const char *key)
+{
+    cj_sep(j, key);
+    fputc('[', j->fp);
+    j->need_comma[++j->depth] = 0;
+}
+void cj_end_obj(cli_json *j)
+{
+    fputc('}', j->fp);
+    j->depth--;
+}
+void cj_end_arr(cli_json *j)
+{
+    fputc(']', j->fp);
+    j->depth--;
+}
+void cj_str(cli_json *j, const char *key, const char *v)
+{
+    cj_sep(j, key);
+    fputc('"', j->fp);
+    for (const unsigned char *p = (const unsigned char *)(v ? v : ""); *p; p++) {
+        if (*p == '"' || *p == '\\') fprintf(j->fp, "\\%c", *p);
+        else if (*p < 0x20) fprintf(j->fp, "\\u%04x", *p);
+        else fputc(*p, j->fp);
+    }
+    fputc('"', j->fp);
+}
+void cj_num(cli_json *j, const char *key, double v)
+{
+    cj_sep(j, key);
+    if (isfinite(v)) fprintf(j->fp, "%.6g", v);
+    else fputs("null", j->fp);
+}
+void cj_int(cli_json *j, const char *key, long long v)
+{
+    cj_sep(j, key);
+    fprintf(j->fp, "%lld", v);
+}
+void cj_finish(cli_json *j) { fputc('\n', j->fp); }

@@ -1,1 +1,503 @@
-int main(void) { return 0; }
+/* rtpack - compile mesh sequences into .rtpack files; inspect, verify and
+ * extract them.
+ *
+ * Exit codes: 0 success, 1 usage, 2 I/O, 3 invalid input, 4 runtime error,
+ * 5 unsupported feature. */
+#include "cli_util.h"
+#include "rtp_compile.h"
+#include "rtp_import.h"
+#include "rtp_samples.h"
+#include "rtpack.h"
+
+#include <getopt.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+static const char *TOOL = "rtpack";
+
+static void print_help(void)
+{
+    printf("rtpack %s - compile animated meshes for fast ray tracing\n\n"
+           "Usage:\n"
+           "  rtpack compile INPUT... -o OUT.rtpack [options]\n"
+           "  rtpack info FILE.rtpack [--json]\n"
+           "  rtpack verify FILE.rtpack [--source INPUT...]\n"
+           "  rtpack extract FILE.rtpack|SOURCE... --frame N -o MESH.obj\n"
+           "  rtpack sample NAME -o DIR [--frames N]      (NAME: cloth, twist, rigid, hard)\n\n"
+           "Inputs: an OBJ frame sequence (a printf pattern such as frames/f_%%04d.obj, a glob,\n"
+           "or a list of files), PLY, BASE.obj|ply + CACHE.pc2|mdd, glTF (.gltf/.glb), Draco .drc,\n"
+           "BART .aff, Quake II .md2.\n\n"
+           "compile options:\n"
+           "  -o, --output FILE       output .rtpack (written to a temporary file, then renamed)\n"
+           "  --tolerance T           max vertex error: absolute, 'N%%' or 'Nrel' of the bounding\n"
+           "                          diagonal; 0 = lossless (default 1e-4rel)\n"
+           "  --builder sah|lbvh      hierarchy builder (default sah)\n"
+           "  --accel bvh[,skd]       hierarchies to store (default bvh)\n"
+           "  --fps F                 sampling rate for animated sources (default 30)\n"
+           "  --frames N              number of frames to sample\n"
+           "  --animation NAME|INDEX  glTF animation / MD2 frame group\n"
+           "  --scene N               glTF scene (default: the file's default scene)\n"
+           "  --threads T             worker threads (default: all cores)\n"
+           "  --json                  machine-readable statistics on stdout\n"
+           "  -q, --quiet             no warnings on stderr\n\n"
+           "Exit codes: 0 ok, 1 usage, 2 I/O, 3 invalid input, 4 runtime error, 5 unsupported.\n",
+           RTPACK_VERSION_STRING);
+}
+
+enum { OPT_TOL = 256, OPT_BUILDER, OPT_ACCEL, OPT_FPS, OPT_FRAMES, OPT_ANIM, OPT_SCENE, OPT_THREADS, OPT_JSON,
+       OPT_FRAME, OPT_SOURCE };
+
+static const struct option long_opts[] = {
+    {"output", required_argument, 0, 'o'},   {"tolerance", required_argument, 0, OPT_TOL},
+    {"builder", required_argument, 0, OPT_BUILDER}, {"accel", required_argument, 0, OPT_ACCEL},
+    {"fps", required_argument, 0, OPT_FPS},  {"frames", required_argument, 0, OPT_FRAMES},
+    {"animation", required_argument, 0, OPT_ANIM}, {"scene", required_argument, 0, OPT_SCENE},
+    {"threads", required_argument, 0, OPT_THREADS}, {"json", no_argument, 0, OPT_JSON},
+    {"frame", required_argument, 0, OPT_FRAME}, {"source", no_argument, 0, OPT_SOURCE},
+    {"quiet", no_argument, 0, 'q'},          {"help", no_argument, 0, 'h'},
+    {"version", no_argument, 0, 'V'},        {0, 0, 0, 0}};
+
+typedef struct args {
+    const char *output;
+    const char *tolerance;
+    rtp_builder builder;
+    uint32_t accel;
+    rtp_import_options imp;
+    int threads;
+    int json, quiet, source;
+    int have_frame;
+    uint32_t frame;
+    char **inputs;
+    int input_count;
+    char options[2048];
+} args;
+
+static int parse_args(int argc, char **argv, args *a)
+{
+    memset(a, 0, sizeof *a);
+    a->imp.scene_index = -1;
+    /* Provenance: the options exactly as given, minus the output path (which
+     * would make identical compiles to different paths differ) and the inputs. */
+    for (int i = 2; i < argc; i++) {
+        const char *o = argv[i];
+        if (o[0] != '-') continue;
+        int takes_value = 0;
+        for (const struct option *lo = long_opts; lo->name; lo++)
+            if (o[1] == '-' && strcmp(o + 2, lo->name) == 0) takes_value = lo->has_arg == required_argument;
+        if (strcmp(o, "-o") == 0 || strcmp(o, "--output") == 0) {
+            i++;
+            continue;
+        }
+        if (strncmp(o, "--output=", 9) == 0) continue;
+        size_t len = strlen(a->options);
+        snprintf(a->options + len, sizeof a->options - len, "%s%s", len ? " " : "", o);
+        if (takes_value && i + 1 < argc) {
+            len = strlen(a->options);
+            snprintf(a->options + len, sizeof a->options - len, " %s", argv[++i]);
+        }
+    }
+    optind = 2;
+    int c;
+    while ((c = getopt_long(argc, argv, "o:qhV", long_opts, NULL)) != -1) {
+        switch (c) {
+        case 'o': a->output = optarg; break;
+        case OPT_TOL: a->tolerance = optarg; break;
+        case OPT_BUILDER:
+            if (strcmp(optarg, "sah") == 0) a->builder = RTP_BUILDER_SAH;
+            else if (strcmp(optarg, "lbvh") == 0) a->builder = RTP_BUILDER_LBVH;
+            else return cli_usage_error(TOOL, "--builder: '%s' is not sah or lbvh", optarg);
+            break;
+        case OPT_ACCEL: {
+            char buf[256];
+            snprintf(buf, sizeof buf, "%s", optarg);
+            a->accel = 0;
+            for (char *tok = strtok(buf, ","); tok; tok = strtok(NULL, ",")) {
+                if (strcmp(tok, "bvh") == 0) a->accel |= RTP_ACCEL_BVH;
+                else if (strcmp(tok, "skd") == 0) a->accel |= RTP_ACCEL_SKD;
+                else return cli_usage_error(TOOL, "--accel: '%s' is not bvh or skd", tok);
+            }
+            break;
+        }
+        case OPT_FPS:
+            if (!cli_parse_double(optarg, &a->imp.fps) || !(a->imp.fps > 0))
+                return cli_usage_error(TOOL, "--fps: '%s' is not a positive number", optarg);
+            break;
+        case OPT_FRAMES:
+            if (!cli_parse_u32(optarg, &a->imp.frames) || a->imp.frames == 0)
+                return cli_usage_error(TOOL, "--frames: '%s' is not a positive integer", optarg);
+            break;
+        case OPT_ANIM: a->imp.animation = optarg; break;
+        case OPT_SCENE: {
+            uint32_t v;
+            if (!cli_parse_u32(optarg, &v)) return cli_usage_error(TOOL, "--scene: '%s' is not an index", optarg);
+            a->imp.scene_index = (int)v;
+            break;
+        }
+        case OPT_THREADS: {
+            uint32_t v;
+            if (!cli_parse_u32(optarg, &v) || v > 4096)
+                return cli_usage_error(TOOL, "--threads: '%s' is not a thread count", optarg);
+            a->threads = (int)v;
+            break;
+        }
+        case OPT_JSON: a->json = 1; break;
+        case OPT_FRAME:
+            if (!cli_parse_u32(optarg, &a->frame)) return cli_usage_error(TOOL, "--frame: '%s' is not a frame number", optarg);
+            a->have_frame = 1;
+            break;
+        case OPT_SOURCE: a->source = 1; break;
+        case 'q': a->quiet = 1; break;
+        default: return cli_usage_error(TOOL, "unknown option");
+        }
+    }
+    a->inputs = argv + optind;
+    a->input_count = argc - optind;
+    return -1;
+}
+
+static void print_warnings(const rtp_scene *s, int quiet)
+{
+    if (quiet) return;
+    for (uint32_t i = 0; i < s->warning_count; i++) fprintf(stderr, "%s: warning: %s\n", TOOL, s->warnings[i]);
+}
+
+static int cmd_compile(args *a)
+{
+    if (a->input_count < 1) return cli_usage_error(TOOL, "compile: no input files");
+    if (!a->output) return cli_usage_error(TOOL, "compile: -o OUT.rtpack is required");
+    rtp_error err = {0};
+    rtp_compile_options co;
+    memset(&co, 0, sizeof co);
+    co.tolerance = -1;
+    if (a->tolerance && rtp_parse_tolerance(a->tolerance, &co.tolerance, &co.tolerance_relative, &err))
+        return cli_report(TOOL, &err);
+    co.builder = a->builder;
+    co.accel = a->accel;
+    co.threads = a->threads;
+    co.options_string = a->options;
+    double t0 = cli_now_ms();
+    rtp_scene scene;
+    rtp_scene_init(&scene);
+    rtp_status st = rtp_import_files((const char *const *)a->inputs, (uint32_t)a->input_count, &a->imp, &scene, &err);
+    double t_import = cli_now_ms() - t0;
+    print_warnings(&scene, a->quiet);
+    rtp_compile_stats cs;
+    memset(&cs, 0, sizeof cs);
+    if (!st) st = rtp_compile(&scene, &co, a->output, &cs, &err);
+    double t_total = cli_now_ms() - t0;
+    rtp_scene_free(&scene);
+    if (st) return cli_report(TOOL, &err);
+    if (a->json) {
+        cli_json j;
+        cj_begin(&j, stdout);
+        cj_obj(&j, NULL);
+        cj_str(&j, "output", a->output);
+        cj_int(&j, "objects", cs.objects);
+        cj_int(&j, "frames", cs.frames);
+        cj_int(&j, "vertices", cs.vertices);
+        cj_int(&j, "triangles", cs.triangles);
+        cj_obj(&j, "classes");
+        for (int c = RTP_CLASS_STATIC; c <= RTP_CLASS_TOPOLOGY; c++) cj_int(&j, rtp_class_name((rtp_class)c), cs.class_count[c]);
+        cj_end_obj(&j);
+        cj_num(&j, "tolerance", cs.tolerance);
+        cj_num(&j, "max_error", cs.max_error);
+        cj_int(&j, "file_bytes", (long long)cs.file_bytes);
+        cj_num(&j, "bytes_per_vertex_frame", cs.bytes_per_vertex_frame);
+        cj_num(&j, "import_ms", t_import);
+        cj_num(&j, "total_ms", t_total);
+        cj_arr(&j, "hierarchies");
+        for (int k = RTP_HIER_BVH2; k <= RTP_HIER_SKD; k++) {
+            if (!cs.node_count[k]) continue;
+            cj_obj(&j, NULL);
+            cj_str(&j, "kind", k == RTP_HIER_BVH2 ? "bvh" : "skd");
+            cj_int(&j, "nodes", cs.node_count[k]);
+            cj_num(&j, "build_ms", cs.build_ms[k]);
+            cj_num(&j, "sah_cost", cs.sah_cost[k]);
+            cj_end_obj(&j);
+        }
+        cj_end_arr(&j);
+        cj_num(&j, "build_ms", cs.build_ms[RTP_HIER_BVH2] + cs.build_ms[RTP_HIER_SKD]);
+        cj_num(&j, "sah_cost", cs.sah_cost[RTP_HIER_BVH2]);
+        cj_end_obj(&j);
+        cj_finish(&j);
+    } else if (!a->quiet) {
+        fprintf(stderr, "%s: %s: %u objects (%u static, %u rigid, %u deforming, %u topology-changing), %u frames, "
+                        "%u triangles, %llu bytes, max error %.3g (tolerance %.3g), %.0f ms\n",
+                TOOL, a->output, cs.objects, cs.class_count[1], cs.class_count[2], cs.class_count[3], cs.class_count[4],
+                cs.frames, cs.triangles, (unsigned long long)cs.file_bytes, cs.max_error, cs.tolerance, t_total);
+    }
+    return 0;
+}
+
+static int cmd_info(args *a)
+{
+    if (a->input_count != 1) return cli_usage_error(TOOL, "info: expected one .rtpack file");
+    rtp_error err = {0};
+    rtp_pack *p;
+    if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+    const rtp_meta *m = rtp_pack_meta(p);
+    const rtp_object_rec *objs = rtp_pack_objects(p);
+    uint64_t fsize = rtp_pack_file_size(p);
+    double bpt = m->triangle_count ? (double)fsize / m->triangle_count : 0;
+    double bpvf = m->vertex_count ? (double)fsize / ((double)m->vertex_count * m->frame_count) : 0;
+    if (a->json) {
+        cli_json j;
+        cj_begin(&j, stdout);
+        cj_obj(&j, NULL);
+        cj_str(&j, "file", a->inputs[0]);
+        cj_int(&j, "file_bytes", (long long)fsize);
+        cj_int(&j, "frames", m->frame_count);
+        cj_num(&j, "seconds_per_frame", m->seconds_per_frame);
+        cj_int(&j, "objects", m->object_count);
+        cj_int(&j, "vertices", m->vertex_count);
+        cj_int(&j, "triangles", m->triangle_count);
+        cj_num(&j, "tolerance", m->tolerance);
+        cj_num(&j, "max_error", m->max_error);
+        cj_num(&j, "bytes_per_triangle", bpt);
+        cj_num(&j, "bytes_per_vertex_frame", bpvf);
+        cj_str(&j, "source", rtp_pack_string(p, m->source_string));
+        cj_str(&j, "options", rtp_pack_string(p, m->options_string));
+        cj_str(&j, "tool", rtp_pack_string(p, m->tool_string));
+        cj_arr(&j, "sections");
+        for (uint32_t i = 0; i < rtp_pack_section_count(p); i++) {
+            const rtp_section *s = rtp_pack_section(p, i);
+            cj_obj(&j, NULL);
+            cj_str(&j, "type", rtp_section_name(s->type));
+            cj_int(&j, "offset", (long long)s->offset);
+            cj_int(&j, "bytes", (long long)s->size);
+            cj_end_obj(&j);
+        }
+        cj_end_arr(&j);
+        cj_arr(&j, "objects");
+        for (uint32_t i = 0; i < m->object_count; i++) {
+            cj_obj(&j, NULL);
+            cj_str(&j, "name", rtp_pack_string(p, objs[i].name_string));
+            cj_str(&j, "class", rtp_class_name((rtp_class)objs[i].cls));
+            cj_int(&j, "vertices", objs[i].vertex_count);
+            cj_int(&j, "triangles", objs[i].triangle_count);
+            cj_end_obj(&j);
+        }
+        cj_end_arr(&j);
+        cj_arr(&j, "hierarchies");
+        for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
+            rtp_hierarchy_view h = rtp_pack_hierarchy(p, i);
+            cj_obj(&j, NULL);
+            cj_str(&j, "kind", h.rec->kind == RTP_HIER_BVH2 ? "bvh" : "skd");
+            cj_int(&j, "start_frame", h.rec->start_frame);
+            cj_int(&j, "nodes", h.rec->node_count);
+            cj_num(&j, "sah_cost", h.rec->sah_cost);
+            cj_end_obj(&j);
+        }
+        cj_end_arr(&j);
+        cj_end_obj(&j);
+        cj_finish(&j);
+    } else {
+        printf("%s: rtpack format %d.%d, %llu bytes\n", a->inputs[0], RTP_VERSION_MAJOR, RTP_VERSION_MINOR,
+               (unsigned long long)fsize);
+        printf("  source:    %s\n  options:   %s\n  tool:      %s\n", rtp_pack_string(p, m->source_string),
+               rtp_pack_string(p, m->options_string), rtp_pack_string(p, m->tool_string));
+        printf("  frames:    %u at %.6g s\n  geometry:  %u objects, %u vertices, %u triangles\n", m->frame_count,
+               m->seconds_per_frame, m->object_count, m->vertex_count, m->triangle_count);
+        printf("  error:     max %.3g, tolerance %.3g\n", m->max_error, m->tolerance);
+        printf("  density:   %.2f bytes/triangle, %.2f bytes/vertex/frame\n", bpt, bpvf);
+        printf("  sections:\n");
+        for (uint32_t i = 0; i < rtp_pack_section_count(p); i++) {
+            const rtp_section *s = rtp_pack_section(p, i);
+            printf("    %-16s %12llu bytes at %llu\n", rtp_section_name(s->type), (unsigned long long)s->size,
+                   (unsigned long long)s->offset);
+        }
+        printf("  objects:\n");
+        for (uint32_t i = 0; i < m->object_count; i++)
+            printf("    %-32s %-18s %8u vertices %8u triangles\n", rtp_pack_string(p, objs[i].name_string),
+                   rtp_class_name((rtp_class)objs[i].cls), objs[i].vertex_count, objs[i].triangle_count);
+        printf("  hierarchies:\n");
+        for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
+            rtp_hierarchy_view h = rtp_pack_hierarchy(p, i);
+            printf("    %-4s from frame %-6u %9u nodes  SAH cost %.3f\n", h.rec->kind == RTP_HIER_BVH2 ? "bvh" : "skd",
+                   h.rec->start_frame, h.rec->node_count, h.rec->sah_cost);
+        }
+    }
+    rtp_pack_close(p);
+    return 0;
+}
+
+static int cmd_verify(args *a)
+{
+    if (a->input_count < 1) return cli_usage_error(TOOL, "verify: expected FILE.rtpack");
+    rtp_error err = {0};
+    rtp_pack *p;
+    if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+    const rtp_meta *m = rtp_pack_meta(p);
+    int rc = 0;
+    if (a->source || a->input_count > 1) {
+        if (a->input_count < 2) {
+            rtp_pack_close(p);
+            return cli_usage_error(TOOL, "verify: --source needs the source inputs after the file");
+        }
+        rtp_scene s;
+        rtp_scene_init(&s);
+        rtp_status st = rtp_import_files((const char *const *)a->inputs + 1, (uint32_t)a->input_count - 1, &a->imp, &s, &err);
+        uint32_t nv = 0;
+        if (!st) {
+            rtp_scene_flat_counts(&s, &nv, NULL);
+            if (nv != m->vertex_count || s.frame_count != m->frame_count)
+                st = rtp_fail(&err, RTP_ERR_INVALID, "%s: source has %u vertices x %u frames, file has %u x %u",
+                              a->inputs[0], nv, s.frame_count, m->vertex_count, m->frame_count);
+        }
+        if (st) {
+            rtp_scene_free(&s);
+            rtp_pack_close(p);
+            return cli_report(TOOL, &err);
+        }
+        float *ref = malloc((size_t)nv * 12 + 16), *dec = malloc((size_t)nv * 12 + 16);
+        double worst = 0;
+        uint32_t worst_frame = 0;
+        for (uint32_t f = 0; f < m->frame_count && ref && dec; f++) {
+            rtp_scene_flatten(&s, f, ref, NULL);
+            rtp_pack_decode_frame(p, f, dec, &err);
+            for (size_t k = 0; k < (size_t)nv * 3; k++) {
+                double d = fabs((double)ref[k] - dec[k]);
+                if (d > worst || d != d) {
+                    worst = d != d ? INFINITY : d;
+                    worst_frame = f;
+                }
+            }
+        }
+        free(ref);
+        free(dec);
+        rtp_scene_free(&s);
+        printf("%s: ok: structure and checksums; worst vertex error %.3g at frame %u (bound %.3g)\n", a->inputs[0],
+               worst, worst_frame, m->tolerance);
+        if (!(worst <= m->tolerance)) {
+            fprintf(stderr, "%s: error: %s: frame %u: vertex error %.3g exceeds the file's bound %.3g\n", TOOL,
+                    a->inputs[0], worst_frame, worst, m->tolerance);
+            rc = 3;
+        }
+    } else {
+        printf("%s: ok: structure and checksums (%u sections, %u hierarchies)\n", a->inputs[0],
+               rtp_pack_section_count(p), rtp_pack_hierarchy_count(p));
+    }
+    rtp_pack_close(p);
+    return rc;
+}
+
+static int ends_with(const char *s, const char *suf)
+{
+    size_t a = strlen(s), b = strlen(suf);
+    return a >= b && strcmp(s + a - b, suf) == 0;
+}
+
+static int cmd_extract(args *a)
+{
+    if (a->input_count < 1) return cli_usage_error(TOOL, "extract: expected FILE.rtpack or source inputs");
+    if (!a->output) return cli_usage_error(TOOL, "extract: -o MESH.obj is required");
+    if (!a->have_frame) return cli_usage_error(TOOL, "extract: --frame N is required");
+    rtp_error err = {0};
+    rtp_scene s;
+    rtp_scene_init(&s);
+    rtp_status st;
+    if (a->input_count == 1 && ends_with(a->inputs[0], ".rtpack")) {
+        /* Rebuild a one-frame scene from the decoded file: one object per
+         * stored object, world-space positions of frame N. */
+        rtp_pack *p;
+        if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+        const rtp_meta *m = rtp_pack_meta(p);
+        if (a->frame >= m->frame_count) {
+            rtp_pack_close(p);
+            return cli_usage_error(TOOL, "extract: --frame %u out of range (file has %u frames)", a->frame, m->frame_count);
+        }
+        float *pos = malloc((size_t)m->vertex_count * 12 + 16);
+        st = pos ? rtp_pack_decode_frame(p, a->frame, pos, &err) : rtp_fail(&err, RTP_ERR_NOMEM, "out of memory");
+        rtp_hierarchy_view h = rtp_pack_hierarchy_count(p) ? rtp_pack_hierarchy(p, 0) : (rtp_hierarchy_view){0};
+        const rtp_object_rec *objs = rtp_pack_objects(p);
+        for (uint32_t i = 0; i < m->object_count && !st; i++) {
+            const rtp_object_rec *o = &objs[i];
+            if (o->cls == RTP_CLASS_TOPOLOGY) {
+                uint32_t nv, nt;
+                const float *tp;
+                const uint32_t *tt;
+                rtp_pack_topology_frame(p, o->slot, a->frame, &nv, &tp, &nt, &tt);
+                rtp_object *d = rtp_scene_add_object(&s, rtp_pack_string(p, o->name_string));
+                if (!d) { st = rtp_fail(&err, RTP_ERR_NOMEM, "out of memory"); break; }
+                d->vertex_count = nv;
+                d->triangle_count = nt;
+                d->positions = malloc((size_t)nv * 12 + 1);
+                d->indices = malloc((size_t)nt * 12 + 1);
+                if (!d->positions || !d->indices) { st = rtp_fail(&err, RTP_ERR_NOMEM, "out of memory"); break; }
+                memcpy(d->positions, tp, (size_t)nv * 12);
+                memcpy(d->indices, tt, (size_t)nt * 12);
+                continue;
+            }
+            rtp_object *d = rtp_scene_add_object(&s, rtp_pack_string(p, o->name_string));
+            if (!d) { st = rtp_fail(&err, RTP_ERR_NOMEM, "out of memory"); break; }
+            d->vertex_count = o->vertex_count;
+            d->positions = malloc((size_t)o->vertex_count * 12 + 1);
+            d->indices = malloc((size_t)o->triangle_count * 12 + 1);
+            if (!d->positions || !d->indices) { st = rtp_fail(&err, RTP_ERR_NOMEM, "out of memory"); break; }
+            memcpy(d->positions, pos + (size_t)o->first_vertex * 3, (size_t)o->vertex_count * 12);
+            /* Triangles of this object from the leaf-ordered array. */
+            uint32_t nt = 0;
+            for (uint32_t t = 0; t < (h.rec ? h.rec->triangle_count : 0); t++) {
+                const uint32_t *tv = h.triangles + (size_t)t * 3;
+                if (tv[0] >= o->first_vertex && tv[0] - o->first_vertex < o->vertex_count && nt < o->triangle_count) {
+                    for (int k = 0; k < 3; k++) d->indices[nt * 3 + k] = tv[k] - o->first_vertex;
+                    nt++;
+                }
+            }
+            d->triangle_count = nt;
+        }
+        free(pos);
+        rtp_pack_close(p);
+        if (!st) st = rtp_write_obj_frame(a->output, &s, 0, &err);
+    } else {
+        st = rtp_import_files((const char *const *)a->inputs, (uint32_t)a->input_count, &a->imp, &s, &err);
+        print_warnings(&s, a->quiet);
+        if (!st && a->frame >= s.frame_count)
+            st = rtp_fail(&err, RTP_ERR_USAGE, "extract: --frame %u out of range (source has %u frames)", a->frame, s.frame_count);
+        if (!st) st = rtp_write_obj_frame(a->output, &s, a->frame, &err);
+    }
+    rtp_scene_free(&s);
+    if (st) return cli_report(TOOL, &err);
+    return 0;
+}
+
+static int cmd_sample(args *a)
+{
+    if (a->input_count != 1) return cli_usage_error(TOOL, "sample: expected one NAME (cloth, twist, rigid, hard)");
+    if (!a->output) return cli_usage_error(TOOL, "sample: -o DIR is required");
+    rtp_error err = {0};
+    char input[8192];
+    if (rtp_sample_write(a->inputs[0], a->imp.frames, a->output, input, sizeof input, &err)) return cli_report(TOOL, &err);
+    printf("%s\n", input);
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    if (argc < 2) return cli_usage_error(TOOL, "missing command (compile, info, verify, extract, sample)");
+    const char *cmd = argv[1];
+    if (strcmp(cmd, "--help") == 0 || strcmp(cmd, "-h") == 0 || strcmp(cmd, "help") == 0) {
+        print_help();
+        return 0;
+    }
+    if (strcmp(cmd, "--version") == 0 || strcmp(cmd, "-V") == 0) {
+        printf("rtpack %s (format %d.%d)\n", RTPACK_VERSION_STRING, RTP_VERSION_MAJOR, RTP_VERSION_MINOR);
+        return 0;
+    }
+    args a;
+    int rc = parse_args(argc, argv, &a);
+    if (rc >= 0) return rc;
+    for (int i = 2; i < argc; i++)
+        if (strcmp(argv[i], "--help") == 0) {
+            print_help();
+            return 0;
+        }
+    cli_set_threads(a.threads);
+    if (strcmp(cmd, "compile") == 0) return cmd_compile(&a);
+    if (strcmp(cmd, "info") == 0) return cmd_info(&a);
+    if (strcmp(cmd, "verify") == 0) return cmd_verify(&a);
+    if (strcmp(cmd, "extract") == 0) return cmd_extract(&a);
+    if (strcmp(cmd, "sample") == 0) return cmd_sample(&a);
+    return cli_usage_error(TOOL, "unknown command '%s' (compile, info, verify, extract, sample)", cmd);
+}

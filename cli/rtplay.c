@@ -1,1 +1,290 @@
-int main(void) { return 0; }
+/* rtplay - map a .rtpack, decode each frame, refit, trace and write images.
+ *
+ * Exit codes: 0 success, 1 usage, 2 I/O, 3 invalid input, 4 runtime error,
+ * 5 unsupported feature. */
+#include "cli_util.h"
+#include "rtp_accel.h"
+#include "rtp_render.h"
+#include "rtpack.h"
+
+#include <getopt.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+static const char *TOOL = "rtplay";
+
+static void print_help(void)
+{
+    printf("rtplay %s - ray trace the frames of an .rtpack file\n\n"
+           "Usage: rtplay FILE.rtpack -o out/frame_%%04d.png [options]\n\n"
+           "  -o, --output PATTERN   image path with a printf frame number (PNG, EXR, TIFF, JPEG by extension);\n"
+           "                         EXR frames also carry Z, N.X/N.Y/N.Z and primitive id channels\n"
+           "  --frames A-B|N|all     frames to render, numbered as in the file (default all)\n"
+           "  --size WxH             image size (default 640x480)\n"
+           "  --camera auto|NAME|ex,ey,ez,tx,ty,tz,ux,uy,uz,fov\n"
+           "                         auto frames the whole animation once (default: the file's first\n"
+           "                         camera if it has one, else auto)\n"
+           "  --shade eyelight|normal|depth   (default eyelight)\n"
+           "  --threads T            worker threads (default: all cores)\n"
+           "  --stats                per-frame timings on stderr\n"
+           "  --json                 per-frame timings and a summary as JSON on stdout\n\n"
+           "Exit codes: 0 ok, 1 usage, 2 I/O, 3 invalid input, 4 runtime error, 5 unsupported.\n",
+           RTPACK_VERSION_STRING);
+}
+
+enum { OPT_FRAMES = 256, OPT_SIZE, OPT_CAMERA, OPT_SHADE, OPT_THREADS, OPT_STATS, OPT_JSON };
+static const struct option long_opts[] = {
+    {"output", required_argument, 0, 'o'},      {"frames", required_argument, 0, OPT_FRAMES},
+    {"size", required_argument, 0, OPT_SIZE},   {"camera", required_argument, 0, OPT_CAMERA},
+    {"shade", required_argument, 0, OPT_SHADE}, {"threads", required_argument, 0, OPT_THREADS},
+    {"stats", no_argument, 0, OPT_STATS},       {"json", no_argument, 0, OPT_JSON},
+    {"help", no_argument, 0, 'h'},              {"version", no_argument, 0, 'V'},
+    {0, 0, 0, 0}};
+
+/* Checks that pattern has exactly one integer conversion (%d, %04d, %u...)
+ * and no other conversions, so it is safe to hand to snprintf. */
+static int pattern_ok(const char *p)
+{
+    int convs = 0;
+    for (const char *s = p; *s; s++) {
+        if (*s != '%') continue;
+        if (s[1] == '%') {
+            s++;
+            continue;
+        }
+        s++;
+        while (*s == '0' || *s == '-' || *s == '+' || *s == ' ') s++;
+        while (*s >= '0' && *s <= '9') s++;
+        if (*s != 'd' && *s != 'u' && *s != 'i') return 0;
+        convs++;
+    }
+    return convs == 1;
+}
+
+int main(int argc, char **argv)
+{
+    cli_since_start_ms();
+    const char *output = NULL, *frames_arg = "all", *camera = NULL;
+    uint32_t width = 640, height = 480;
+    rtp_shade shade = RTP_SHADE_EYELIGHT;
+    int threads = 0, stats = 0, json = 0, c;
+    while ((c = getopt_long(argc, argv, "o:hV", long_opts, NULL)) != -1) {
+        switch (c) {
+        case 'o': output = optarg; break;
+        case OPT_FRAMES: frames_arg = optarg; break;
+        case OPT_SIZE: {
+            unsigned w, h;
+            char tail;
+            if (sscanf(optarg, "%ux%u%c", &w, &h, &tail) != 2 || w == 0 || h == 0 || w > 16384 || h > 16384)
+                return cli_usage_error(TOOL, "--size: '%s' is not WxH (1..16384)", optarg);
+            width = w;
+            height = h;
+            break;
+        }
+        case OPT_CAMERA: camera = optarg; break;
+        case OPT_SHADE:
+            if (strcmp(optarg, "eyelight") == 0) shade = RTP_SHADE_EYELIGHT;
+            else if (strcmp(optarg, "normal") == 0) shade = RTP_SHADE_NORMAL;
+            else if (strcmp(optarg, "depth") == 0) shade = RTP_SHADE_DEPTH;
+            else return cli_usage_error(TOOL, "--shade: '%s' is not eyelight, normal or depth", optarg);
+            break;
+        case OPT_THREADS: {
+            uint32_t v;
+            if (!cli_parse_u32(optarg, &v) || v > 4096) return cli_usage_error(TOOL, "--threads: '%s' is not a thread count", optarg);
+            threads = (int)v;
+            break;
+        }
+        case OPT_STATS: stats = 1; break;
+        case OPT_JSON: json = 1; break;
+        case 'h': print_help(); return 0;
+        case 'V': printf("rtplay %s (format %d.%d)\n", RTPACK_VERSION_STRING, RTP_VERSION_MAJOR, RTP_VERSION_MINOR); return 0;
+        default: return cli_usage_error(TOOL, "unknown option");
+        }
+    }
+    if (optind != argc - 1) return cli_usage_error(TOOL, "expected one FILE.rtpack");
+    if (!output) return cli_usage_error(TOOL, "-o out/frame_%%04d.png is required");
+    if (!pattern_ok(output)) return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
+    cli_set_threads(threads);
+    const char *path = argv[optind];
+
+    rtp_error err = {0};
+    rtp_pack *p;
+    if (rtp_pack_open(path, &p, &err)) return cli_report(TOOL, &err);
+    const rtp_meta *m = rtp_pack_meta(p);
+
+    uint32_t first = 0, last = m->frame_count - 1;
+    if (strcmp(frames_arg, "all") != 0) {
+        unsigned a, b;
+        char tail;
+        int n = sscanf(frames_arg, "%u-%u%c", &a, &b, &tail);
+        if (n == 1 && strchr(frames_arg, '-') == NULL) b = a;
+        else if (n != 2) {
+            rtp_pack_close(p);
+            return cli_usage_error(TOOL, "--frames: '%s' is not A-B, N or all", frames_arg);
+        }
+        if (a > b || b >= m->frame_count) {
+            rtp_pack_close(p);
+            return cli_usage_error(TOOL, "--frames: %u-%u outside the file's frames 0-%u", a, b, m->frame_count - 1);
+        }
+        first = a;
+        last = b;
+    }
+
+    /* Camera: explicit vector, a stored camera by name, or auto. */
+    rtp_view view;
+    int cam_index = -1;
+    if (camera && strcmp(camera, "auto") != 0) {
+        if (strchr(camera, ',')) {
+            if (rtp_view_parse(camera, &view, &err)) {
+                rtp_pack_close(p);
+                return cli_report(TOOL, &err);
+            }
+        } else {
+            for (uint32_t i = 0; i < rtp_pack_camera_count(p); i++) {
+                float tmp[10];
+                if (strcmp(rtp_pack_camera(p, i, 0, tmp), camera) == 0) cam_index = (int)i;
+            }
+            if (cam_index < 0) {
+                fprintf(stderr, "%s: error: %s: no camera named '%s' (the file has %u cameras)\n", TOOL, path, camera,
+                        rtp_pack_camera_count(p));
+                rtp_pack_close(p);
+                return 1;
+            }
+        }
+    } else {
+        if (!camera && rtp_pack_camera_count(p) > 0) cam_index = 0;
+        rtp_view_auto(m->bounds, (float)width / height, &view);
+    }
+    const float *b = m->bounds;
+    float diag = sqrtf((b[3] - b[0]) * (b[3] - b[0]) + (b[4] - b[1]) * (b[4] - b[1]) + (b[5] - b[2]) * (b[5] - b[2]));
+
+    int hi = rtp_pack_find_hierarchy(p, RTP_HIER_BVH2, first);
+    if (hi < 0 && m->triangle_count) {
+        fprintf(stderr, "%s: error: %s: no BVH stored (compile with --accel bvh)\n", TOOL, path);
+        rtp_pack_close(p);
+        return 5;
+    }
+    if (rtp_pack_topology_object_count(p) && !json)
+        fprintf(stderr, "%s: warning: %s: %u topology-changing objects are not rendered by this version\n", TOOL, path,
+                rtp_pack_topology_object_count(p));
+    rtp_hierarchy_view h = hi >= 0 ? rtp_pack_hierarchy(p, (uint32_t)hi) : (rtp_hierarchy_view){0};
+    /* Static scenes trace the mapped nodes and positions in place; animated
+     * ones refit a working copy of the nodes over decoded positions. */
+    int animated = 0;
+    for (uint32_t i = 0; i < m->object_count; i++)
+        animated |= rtp_pack_objects(p)[i].cls == RTP_CLASS_RIGID || rtp_pack_objects(p)[i].cls == RTP_CLASS_DEFORMING;
+    rtp_bvh_node *nodes = NULL;
+    float *pos = NULL;
+    uint32_t node_count = h.rec ? h.rec->node_count : 0;
+    if (animated) {
+        nodes = malloc((size_t)node_count * sizeof *nodes + 1);
+        pos = malloc((size_t)m->vertex_count * 12 + 16);
+        if (!nodes || !pos) {
+            rtp_pack_close(p);
+            fprintf(stderr, "%s: error: out of memory\n", TOOL);
+            return 4;
+        }
+        memcpy(nodes, h.nodes, (size_t)node_count * sizeof *nodes);
+    }
+    rtp_image img;
+    if (rtp_image_alloc(&img, width, height, &err)) {
+        rtp_pack_close(p);
+        return cli_report(TOOL, &err);
+    }
+
+    cli_json j;
+    if (json) {
+        cj_begin(&j, stdout);
+        cj_obj(&j, NULL);
+        cj_str(&j, "file", path);
+        cj_arr(&j, "per_frame");
+    }
+    double sum_decode = 0, sum_refit = 0, sum_trace = 0, sum_write = 0, ready_ms = -1, first_frame_ms = -1;
+    uint64_t rays = 0;
+    int rc = 0, tty = isatty(2);
+    for (uint32_t f = first; f <= last; f++) {
+        double t0 = cli_now_ms(), t_dec = 0, t_ref = 0;
+        rtp_geometry g = {h.nodes, node_count, rtp_pack_base_positions(p), h.triangles, h.rec ? h.rec->triangle_count : 0};
+        if (animated) {
+            rtp_pack_decode_frame(p, f, pos, &err);
+            double t1 = cli_now_ms();
+            rtp_bvh_refit(nodes, node_count, pos, h.triangles);
+            double t2 = cli_now_ms();
+            t_dec = t1 - t0;
+            t_ref = t2 - t1;
+            g.nodes = nodes;
+            g.positions = pos;
+        }
+        if (ready_ms < 0) ready_ms = cli_since_start_ms();
+        if (cam_index >= 0) {
+            float cv[10];
+            rtp_pack_camera(p, (uint32_t)cam_index, f, cv);
+            memcpy(view.eye, cv, 12);
+            memcpy(view.target, cv + 3, 12);
+            memcpy(view.up, cv + 6, 12);
+            view.fov_y_deg = cv[9];
+        }
+        rtp_render_stats rs;
+        rtp_render(&g, &view, shade, diag, &img, &rs);
+        char out[4096];
+        snprintf(out, sizeof out, output, f);
+        double t3 = cli_now_ms();
+        rtp_status st = cli_make_parent_dirs(out) == 0 ? RTP_OK
+                                                        : rtp_fail(&err, RTP_ERR_IO, "%s: cannot create its directory", out);
+        if (!st) st = rtp_image_write(out, &img, &err);
+        double t_write = cli_now_ms() - t3;
+        if (st) {
+            rc = cli_report(TOOL, &err);
+            break;
+        }
+        if (first_frame_ms < 0) first_frame_ms = cli_since_start_ms();
+        sum_decode += t_dec;
+        sum_refit += t_ref;
+        sum_trace += rs.trace_ms;
+        sum_write += t_write;
+        rays += rs.rays;
+        double mrays = rs.trace_ms > 0 ? rs.rays / (rs.trace_ms * 1e3) : 0;
+        if (stats)
+            fprintf(stderr, "frame %u: decode %.2f ms, refit %.2f ms, trace %.2f ms (%.2f Mrays/s, %llu hits), write %.2f ms\n",
+                    f, t_dec, t_ref, rs.trace_ms, mrays, (unsigned long long)rs.hits, t_write);
+        else if (tty && !json)
+            fprintf(stderr, "\r%s: frame %u/%u", TOOL, f - first + 1, last - first + 1);
+        if (json) {
+            cj_obj(&j, NULL);
+            cj_int(&j, "frame", f);
+            cj_num(&j, "decode_ms", t_dec);
+            cj_num(&j, "refit_ms", t_ref);
+            cj_num(&j, "trace_ms", rs.trace_ms);
+            cj_num(&j, "write_ms", t_write);
+            cj_num(&j, "mrays_per_s", mrays);
+            cj_int(&j, "hits", (long long)rs.hits);
+            cj_end_obj(&j);
+        }
+    }
+    if (tty && !json && !stats) fprintf(stderr, "\n");
+    uint32_t done = last - first + 1;
+    if (json) {
+        cj_end_arr(&j);
+        cj_obj(&j, "summary");
+        cj_int(&j, "frames", rc ? 0 : done);
+        cj_num(&j, "ready_ms", ready_ms);
+        cj_num(&j, "first_frame_ms", first_frame_ms);
+        cj_num(&j, "decode_ms", sum_decode / done);
+        cj_num(&j, "refit_ms", sum_refit / done);
+        cj_num(&j, "trace_ms", sum_trace / done);
+        cj_num(&j, "write_ms", sum_write / done);
+        cj_num(&j, "mrays_per_s", sum_trace > 0 ? rays / (sum_trace * 1e3) : 0);
+        cj_int(&j, "peak_rss_bytes", (long long)cli_peak_rss_bytes());
+        cj_int(&j, "file_bytes", (long long)rtp_pack_file_size(p));
+        cj_end_obj(&j);
+        cj_end_obj(&j);
+        cj_finish(&j);
+    }
+    rtp_image_free(&img);
+    free(nodes);
+    free(pos);
+    rtp_pack_close(p);
+    return rc;
+}

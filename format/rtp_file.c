@@ -3,6 +3,7 @@
 #include <errno.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_error *err)
@@ -85,4 +86,21 @@ void rtp_atomic_abort(rtp_atomic_file *f)
     if (f->fp) fclose(f->fp);
     f->fp = NULL;
     if (f->tmp_path[0]) remove(f->tmp_path);
+}
+
+rtp_status rtp_make_dirs(const char *dir, rtp_error *err)
+{
+    char buf[4096];
+    if (strlen(dir) >= sizeof buf) return rtp_fail(err, RTP_ERR_USAGE, "%s: path too long", dir);
+    snprintf(buf, sizeof buf, "%s", dir);
+    for (char *p = buf + 1;; p++) {
+        if (*p != '/' && *p != 0) continue;
+        char c = *p;
+        *p = 0;
+        if (mkdir(buf, 0777) != 0 && errno != EEXIST)
+            return rtp_fail(err, RTP_ERR_IO, "%s: cannot create directory: %s", buf, strerror(errno));
+        *p = c;
+        if (!c) break;
+    }
+    return RTP_OK;
 }

@@ -30,6 +30,9 @@ void rtp_atomic_abort(rtp_atomic_file *f);
 void rtp_temp_path_for(const char *path, char *out, size_t out_size);
 rtp_status rtp_rename_into_place(const char *tmp, const char *path, rtp_error *err);
 
+/* mkdir -p: creates dir and its missing parents. */
+rtp_status rtp_make_dirs(const char *dir, rtp_error *err);
+
 #ifdef __cplusplus
 }
 #endif

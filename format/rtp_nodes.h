@@ -12,6 +12,9 @@
 
 #ifdef __cplusplus
 extern "C" {
+#define RTP_STATIC_ASSERT(c, m) static_assert(c, m)
+#else
+#define RTP_STATIC_ASSERT(c, m) _Static_assert(c, m)
 #endif
 
 /* BVH2 node, 32 bytes. Nodes are stored depth-first: an inner node's left
@@ -30,10 +33,10 @@ typedef struct rtp_bvh_node {
     uint8_t flags;  /* reserved, must be zero */
 } rtp_bvh_node;
 
-_Static_assert(sizeof(rtp_bvh_node) == 32, "BVH node is 32 bytes on disk");
-_Static_assert(offsetof(rtp_bvh_node, offset) == 12, "layout");
-_Static_assert(offsetof(rtp_bvh_node, bmax) == 16, "layout");
-_Static_assert(offsetof(rtp_bvh_node, count) == 28, "layout");
+RTP_STATIC_ASSERT(sizeof(rtp_bvh_node) == 32, "BVH node is 32 bytes on disk");
+RTP_STATIC_ASSERT(offsetof(rtp_bvh_node, offset) == 12, "layout");
+RTP_STATIC_ASSERT(offsetof(rtp_bvh_node, bmax) == 16, "layout");
+RTP_STATIC_ASSERT(offsetof(rtp_bvh_node, count) == 28, "layout");
 
 /* Spatial kd-tree (skd) node, 16 bytes: two planes on one axis, the left
  * child's upper bound and the right child's lower bound (they may overlap).
@@ -49,7 +52,11 @@ typedef struct rtp_skd_node {
     uint32_t meta;
 } rtp_skd_node;
 
-_Static_assert(sizeof(rtp_skd_node) == 16, "skd node is 16 bytes on disk");
+RTP_STATIC_ASSERT(sizeof(rtp_skd_node) == 16, "skd node is 16 bytes on disk");
+
+/* Depth bound of every stored tree (root depth 0): readers refuse deeper
+ * trees, so traversal stacks of RTP_MAX_TREE_DEPTH + 1 entries never overflow. */
+#define RTP_MAX_TREE_DEPTH 64
 
 #define RTP_SKD_LEAF 3u
 #define RTP_SKD_HAS_LEFT 4u

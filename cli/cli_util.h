@@ -1,0 +1,46 @@
+/* cli_util.h - what both command-line tools share: error reporting, timing,
+ * number parsing, a minimal JSON writer. Only cli/ prints or exits. */
+#ifndef RTP_CLI_UTIL_H
+#define RTP_CLI_UTIL_H
+
+#include "rtp_base.h"
+
+#include <stdio.h>
+
+/* Prints "tool: message" on stderr and returns the documented exit code. */
+int cli_report(const char *tool, const rtp_error *err);
+/* Usage error: one line plus a hint, exit code 1. */
+int cli_usage_error(const char *tool, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 2, 3)))
+#endif
+    ;
+
+double cli_now_ms(void);        /* monotonic */
+double cli_since_start_ms(void);/* since process start */
+uint64_t cli_peak_rss_bytes(void);
+
+int cli_parse_u32(const char *s, uint32_t *out);
+int cli_parse_double(const char *s, double *out);
+/* Sets the OpenMP thread count (0 = all cores). */
+void cli_set_threads(int threads);
+/* mkdir -p of the directory part of path. */
+int cli_make_parent_dirs(const char *path);
+
+/* Tiny JSON emitter: objects and arrays nest; commas handled. */
+typedef struct cli_json {
+    FILE *fp;
+    int depth;
+    int need_comma[32];
+} cli_json;
+void cj_begin(cli_json *j, FILE *fp);
+void cj_obj(cli_json *j, const char *key);   /* key NULL inside arrays / at top */
+void cj_arr(cli_json *j, const char *key);
+void cj_end_obj(cli_json *j);
+void cj_end_arr(cli_json *j);
+void cj_str(cli_json *j, const char *key, const char *v);
+void cj_num(cli_json *j, const char *key, double v);
+void cj_int(cli_json *j, const char *key, long long v);
+void cj_finish(cli_json *j);
+
+#endif

@@ -1,0 +1,237 @@
+/* rtpack.h - the .rtpack container: writer and memory-mapped reader.
+ *
+ * The byte layout is specified in format/FORMAT.md; the structs below are that
+ * layout (little-endian, no padding, no pointers) and are read in place from
+ * the mapping. Every struct carries size/offset static asserts.
+ *
+ * Reader contract: rtp_pack_open maps the file and validates everything a
+ * later access depends on (header, directory, checksums, section sizes,
+ * every node child and triangle range, every vertex index, frame table
+ * entries). After it returns RTP_OK, accessors do no checks and never read
+ * outside the mapping. A handle is immutable and may be shared by threads.
+ */
+#ifndef RTPACK_H
+#define RTPACK_H
+
+#include "rtp_base.h"
+#include "rtp_nodes.h"
+#include "rtp_scene.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define RTP_VERSION_MAJOR 1
+#define RTP_VERSION_MINOR 0
+#define RTP_ALIGN 64
+
+/* 0x89 'R' 'T' 'P' CR LF ^Z LF, as PNG: catches text-mode and 7-bit damage. */
+#define RTP_MAGIC "\x89RTP\r\n\x1a\n"
+
+#define RTP_FLAG_COMPLETE 1u
+
+typedef struct rtp_header {
+    uint8_t magic[8];
+    uint16_t version_major;
+    uint16_t version_minor;
+    uint32_t flags;               /* RTP_FLAG_COMPLETE; other bits zero */
+    uint64_t required_features;   /* RTP_FEATURE_*; unknown bits: refuse */
+    uint64_t file_size;
+    uint64_t directory_offset;
+    uint32_t section_count;
+    uint32_t reserved0;           /* zero */
+    uint64_t directory_checksum;  /* XXH3-64 of the directory bytes */
+    uint64_t header_checksum;     /* XXH3-64 of bytes 0..55 */
+} rtp_header;
+RTP_STATIC_ASSERT(sizeof(rtp_header) == 64, "header is 64 bytes");
+RTP_STATIC_ASSERT(offsetof(rtp_header, directory_offset) == 32, "layout");
+RTP_STATIC_ASSERT(offsetof(rtp_header, header_checksum) == 56, "layout");
+
+/* Feature bits a reader must understand to use the file. */
+#define RTP_FEATURE_KNOWN 0ull
+
+typedef enum rtp_section_type {
+    RTP_SEC_META = 1,         /* rtp_meta */
+    RTP_SEC_STRINGS = 2,      /* NUL-terminated UTF-8 strings */
+    RTP_SEC_OBJECTS = 3,      /* rtp_object_rec[object_count] */
+    RTP_SEC_BASE_POSITIONS = 4, /* float[vertex_count][3], frame 0 */
+    RTP_SEC_HIERARCHY = 5,    /* rtp_hierarchy_rec + nodes + triangles */
+    RTP_SEC_TRANSFORMS = 6,   /* float[frame_count][rigid_count][12] */
+    RTP_SEC_FRAME_TABLE = 7,  /* rtp_frame_rec[frame_count] */
+    RTP_SEC_FRAME_DATA = 8,   /* per-frame vertex data of deforming objects */
+    RTP_SEC_FRAME_BOUNDS = 9, /* float[frame_count][6]: min xyz, max xyz */
+    RTP_SEC_CAMERAS = 10,     /* rtp_camera_rec[camera_count] + float data */
+    RTP_SEC_TOPOLOGY_FRAMES = 11, /* per-frame meshes of topology-changing objects */
+} rtp_section_type;
+
+#define RTP_SECTION_REQUIRED 1u  /* a reader that does not know the type must refuse */
+
+typedef struct rtp_section {
+    uint32_t type;
+    uint32_t flags;
+    uint64_t offset;      /* multiple of 64 */
+    uint64_t size;        /* stored bytes */
+    uint64_t usize;       /* bytes after decoding (== size when stored raw) */
+    uint64_t checksum;    /* XXH3-64 of the stored bytes */
+    uint64_t reserved;    /* zero */
+} rtp_section;
+RTP_STATIC_ASSERT(sizeof(rtp_section) == 48, "directory entry is 48 bytes");
+
+typedef struct rtp_meta {
+    uint32_t frame_count;
+    uint32_t object_count;
+    uint32_t vertex_count;        /* all fixed-topology objects */
+    uint32_t triangle_count;      /* all fixed-topology objects */
+    double seconds_per_frame;
+    double tolerance;             /* requested bound, scene units */
+    double max_error;             /* achieved: largest vertex error of any frame */
+    uint32_t rigid_count;
+    uint32_t deforming_vertex_count; /* vertices stored per frame in FRAME_DATA */
+    uint32_t camera_count;
+    uint32_t hierarchy_count;
+    float bounds[6];              /* over all frames */
+    uint32_t source_string;       /* offset in STRINGS */
+    uint32_t options_string;
+    uint32_t tool_string;
+    uint32_t reserved[5];         /* zero */
+} rtp_meta;
+RTP_STATIC_ASSERT(sizeof(rtp_meta) == 112, "meta is 112 bytes");
+
+typedef struct rtp_object_rec {
+    uint32_t cls;             /* rtp_class */
+    uint32_t name_string;     /* offset in STRINGS */
+    uint32_t first_vertex;    /* in the global vertex array */
+    uint32_t vertex_count;
+    uint32_t triangle_count;
+    uint32_t slot;            /* RIGID: transform index; DEFORMING: first vertex in a
+                                 frame's FRAME_DATA; TOPOLOGY: index among those */
+    float fit_error;
+    uint32_t reserved;        /* zero */
+} rtp_object_rec;
+RTP_STATIC_ASSERT(sizeof(rtp_object_rec) == 32, "object record is 32 bytes");
+
+typedef enum rtp_hier_kind { RTP_HIER_BVH2 = 1, RTP_HIER_SKD = 2 } rtp_hier_kind;
+
+/* Head of a HIERARCHY section; nodes follow at node_offset, the leaf-ordered
+ * triangles (uint32[3] of global vertex indices) at triangle_offset, both
+ * relative to the section start and 64-byte aligned. */
+typedef struct rtp_hierarchy_rec {
+    uint32_t kind;            /* rtp_hier_kind */
+    uint32_t start_frame;     /* first frame this hierarchy is used for */
+    uint32_t node_count;
+    uint32_t triangle_count;
+    uint64_t node_offset;
+    uint64_t triangle_offset;
+    float bounds[6];          /* root box at start_frame */
+    float sah_cost;           /* at start_frame, as built */
+    uint32_t builder;         /* rtp_builder used */
+} rtp_hierarchy_rec;
+RTP_STATIC_ASSERT(sizeof(rtp_hierarchy_rec) == 64, "hierarchy head is 64 bytes");
+
+typedef enum rtp_frame_encoding {
+    RTP_FRAME_RAW = 0,        /* float32 xyz of every deforming vertex */
+} rtp_frame_encoding;
+
+typedef struct rtp_frame_rec {
+    uint64_t offset;          /* in FRAME_DATA */
+    uint32_t size;
+    uint32_t encoding;        /* rtp_frame_encoding */
+} rtp_frame_rec;
+RTP_STATIC_ASSERT(sizeof(rtp_frame_rec) == 16, "frame record is 16 bytes");
+
+typedef struct rtp_camera_rec {
+    uint32_t name_string;
+    uint32_t reserved;        /* zero */
+    uint64_t data_offset;     /* in CAMERAS section: float[frame_count][10]
+                                 eye xyz, target xyz, up xyz, vertical fov deg */
+} rtp_camera_rec;
+RTP_STATIC_ASSERT(sizeof(rtp_camera_rec) == 16, "camera record is 16 bytes");
+
+/* ---- writer ----------------------------------------------------------- */
+
+/* One hierarchy to store. nodes/triangles are borrowed. */
+typedef struct rtp_pack_hierarchy {
+    rtp_hier_kind kind;
+    uint32_t start_frame;
+    const void *nodes;        /* rtp_bvh_node or rtp_skd_node */
+    uint32_t node_count;
+    const uint32_t *triangles; /* leaf order, global vertex indices */
+    uint32_t triangle_count;
+    float bounds[6];
+    float sah_cost;
+    uint32_t builder;
+} rtp_pack_hier_in;
+
+typedef struct rtp_pack_input {
+    const rtp_scene *scene;   /* classified (rtp_scene_classify) */
+    double tolerance;
+    const char *options;      /* provenance: the options as given */
+    uint32_t hierarchy_count;
+    const rtp_pack_hier_in *hierarchies;
+} rtp_pack_input;
+
+/* Writes the file atomically (temporary file, then rename). The global vertex
+ * array is the fixed-topology objects' vertices in object order (see
+ * rtp_scene_flatten); hierarchies index into it. Byte-identical output for
+ * identical input: no timestamps, zeroed padding. */
+rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *max_error, uint64_t *file_bytes,
+                          rtp_error *err);
+
+/* The global vertex and triangle layout shared by compiler and reader:
+ * fixed-topology objects (classes other than TOPOLOGY) in order. Counts. */
+void rtp_scene_flat_counts(const rtp_scene *s, uint32_t *vertex_count, uint32_t *triangle_count);
+/* Positions of frame f into out (vertex_count * 3); triangles (global indices)
+ * into tris when non-NULL. */
+void rtp_scene_flatten(const rtp_scene *s, uint32_t frame, float *out, uint32_t *tris);
+
+/* ---- reader ----------------------------------------------------------- */
+
+typedef struct rtp_pack rtp_pack;
+
+typedef struct rtp_hierarchy_view {
+    const rtp_hierarchy_rec *rec;
+    const void *nodes;        /* in the mapping */
+    const uint32_t *triangles;
+} rtp_hierarchy_view;
+
+rtp_status rtp_pack_open(const char *path, rtp_pack **out, rtp_error *err);
+/* Same validation on a caller-owned buffer (fuzzing, embedding); the buffer
+ * must outlive the handle and be 64-byte aligned. */
+rtp_status rtp_pack_open_memory(const void *data, size_t size, const char *name, rtp_pack **out, rtp_error *err);
+void rtp_pack_close(rtp_pack *p);
+
+const rtp_meta *rtp_pack_meta(const rtp_pack *p);
+const rtp_object_rec *rtp_pack_objects(const rtp_pack *p);
+const char *rtp_pack_string(const rtp_pack *p, uint32_t offset);
+const float *rtp_pack_base_positions(const rtp_pack *p);
+const float *rtp_pack_frame_bounds(const rtp_pack *p, uint32_t frame);
+uint32_t rtp_pack_hierarchy_count(const rtp_pack *p);
+rtp_hierarchy_view rtp_pack_hierarchy(const rtp_pack *p, uint32_t i);
+/* The hierarchy of `kind` in force at `frame` (largest start_frame <= frame);
+ * returns its index or -1. */
+int rtp_pack_find_hierarchy(const rtp_pack *p, rtp_hier_kind kind, uint32_t frame);
+uint32_t rtp_pack_section_count(const rtp_pack *p);
+const rtp_section *rtp_pack_section(const rtp_pack *p, uint32_t i);
+uint64_t rtp_pack_file_size(const rtp_pack *p);
+/* Camera i at frame: eye, target, up (3 each), fov; name. */
+const char *rtp_pack_camera(const rtp_pack *p, uint32_t i, uint32_t frame, float out[10]);
+uint32_t rtp_pack_camera_count(const rtp_pack *p);
+
+/* Decodes frame f: world-space positions of every global vertex into out
+ * (meta->vertex_count * 3 floats). Reentrant: threads may decode different
+ * frames into different buffers. */
+rtp_status rtp_pack_decode_frame(const rtp_pack *p, uint32_t frame, float *out, rtp_error *err);
+
+/* Topology-changing objects at frame f: vertex/triangle counts and pointers
+ * into the mapping (positions world space, triangles local). */
+uint32_t rtp_pack_topology_object_count(const rtp_pack *p);
+void rtp_pack_topology_frame(const rtp_pack *p, uint32_t object, uint32_t frame, uint32_t *vertex_count,
+                             const float **positions, uint32_t *triangle_count, const uint32_t **triangles);
+
+/* Name of a section type for messages and `rtpack info`. */
+const char *rtp_section_name(uint32_t type);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,535 @@
+/* rtpack_read.c - maps a .rtpack file and validates it once, completely.
+ *
+ * Every number read from the file is checked before it is used as a size, an
+ * offset or an index; checks on ranges use subtraction form (rtp_range_ok).
+ * After rtp_pack_open succeeds, the accessors below trust the file. */
+#include "rtpack.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
+#include <unistd.h>
+#include <xxhash.h>
+
+struct rtp_pack {
+    const uint8_t *data;
+    size_t size;
+    int mapped;
+    const rtp_header *hdr;
+    const rtp_section *dir;
+    const rtp_meta *meta;
+    const char *strings;
+    uint64_t strings_size;
+    const rtp_object_rec *objects;
+    const float *base;
+    const float *frame_bounds;
+    const float *transforms;
+    const rtp_frame_rec *frames;
+    const uint8_t *frame_data;
+    const uint8_t *cameras;
+    uint32_t camera_count;
+    const uint8_t *topo;
+    uint32_t topo_count;
+    uint32_t hier_count;
+    rtp_hierarchy_view *hier;
+};
+
+const char *rtp_section_name(uint32_t type)
+{
+    switch (type) {
+    case RTP_SEC_META: return "META";
+    case RTP_SEC_STRINGS: return "STRINGS";
+    case RTP_SEC_OBJECTS: return "OBJECTS";
+    case RTP_SEC_BASE_POSITIONS: return "BASE_POSITIONS";
+    case RTP_SEC_HIERARCHY: return "HIERARCHY";
+    case RTP_SEC_TRANSFORMS: return "TRANSFORMS";
+    case RTP_SEC_FRAME_TABLE: return "FRAME_TABLE";
+    case RTP_SEC_FRAME_DATA: return "FRAME_DATA";
+    case RTP_SEC_FRAME_BOUNDS: return "FRAME_BOUNDS";
+    case RTP_SEC_CAMERAS: return "CAMERAS";
+    case RTP_SEC_TOPOLOGY_FRAMES: return "TOPOLOGY_FRAMES";
+    default: return "unknown";
+    }
+}
+
+#define BAD(...) rtp_fail(err, RTP_ERR_INVALID, __VA_ARGS__)
+
+static int cmp_sec_offset(const void *a, const void *b)
+{
+    const rtp_section *x = *(const rtp_section *const *)a, *y = *(const rtp_section *const *)b;
+    return x->offset < y->offset ? -1 : x->offset > y->offset;
+}
+
+static rtp_status check_string(const rtp_pack *p, uint32_t off, const char *name, const char *what, rtp_error *err)
+{
+    if (off >= p->strings_size) return BAD("%s: %s: string offset %u outside STRINGS (%llu bytes)", name, what, off,
+                                           (unsigned long long)p->strings_size);
+    return RTP_OK;
+}
+
+static rtp_status validate_bvh(const char *name, uint32_t h, const rtp_bvh_node *nodes, uint32_t count,
+                               uint32_t tris, rtp_error *err)
+{
+    if (count == 0) return tris == 0 ? RTP_OK : BAD("%s: hierarchy %u: no nodes for %u triangles", name, h, tris);
+    /* Depth-first walk: with child > parent there are no cycles; requiring
+     * leaves to appear in increasing contiguous order covering every
+     * triangle, and every node reached once, makes it exactly a tree. */
+    uint32_t stack[RTP_MAX_TREE_DEPTH + 2], depth[RTP_MAX_TREE_DEPTH + 2];
+    int sp = 0;
+    uint32_t next_tri = 0, visited = 0;
+    stack[sp] = 0;
+    depth[sp++] = 0;
+    while (sp) {
+        sp--;
+        uint32_t i = stack[sp], d = depth[sp];
+        const rtp_bvh_node *n = &nodes[i];
+        visited++;
+        if (n->flags) return BAD("%s: hierarchy %u: node %u: reserved flags not zero", name, h, i);
+        if (n->count) {
+            if (n->offset != next_tri || n->count > tris - next_tri)
+                return BAD("%s: hierarchy %u: node %u: leaf triangles [%u, +%u) out of order or range (%u triangles)",
+                           name, h, i, n->offset, n->count, tris);
+            next_tri += n->count;
+            continue;
+        }
+        if (n->axis > 2) return BAD("%s: hierarchy %u: node %u: axis %u", name, h, i, n->axis);
+        if (i + 1 >= count || n->offset <= i + 1 || n->offset >= count)
+            return BAD("%s: hierarchy %u: node %u: child index %u out of range (%u nodes)", name, h, i, n->offset,
+                       count);
+        if (d + 1 > RTP_MAX_TREE_DEPTH)
+            return BAD("%s: hierarchy %u: node %u: deeper than %d", name, h, i, RTP_MAX_TREE_DEPTH);
+        /* Right pushed first so the left subtree is walked first. */
+        stack[sp] = n->offset;
+        depth[sp++] = d + 1;
+        stack[sp] = i + 1;
+        depth[sp++] = d + 1;
+    }
+    if (visited != count) return BAD("%s: hierarchy %u: %u of %u nodes reachable", name, h, visited, count);
+    if (next_tri != tris) return BAD("%s: hierarchy %u: leaves cover %u of %u triangles", name, h, next_tri, tris);
+    return RTP_OK;
+}
+
+static rtp_status validate_skd(const char *name, uint32_t h, const rtp_skd_node *nodes, uint32_t count,
+                               uint32_t tris, rtp_error *err)
+{
+    if (count == 0) return tris == 0 ? RTP_OK : BAD("%s: hierarchy %u: no nodes for %u triangles", name, h, tris);
+    uint32_t stack[2 * (RTP_MAX_TREE_DEPTH + 1)], depth[2 * (RTP_MAX_TREE_DEPTH + 1)];
+    int sp = 0;
+    uint32_t next_tri = 0, visited = 0;
+    stack[sp] = 0;
+    depth[sp++] = 0;
+    while (sp) {
+        sp--;
+        uint32_t i = stack[sp], d = depth[sp];
+        const rtp_skd_node *n = &nodes[i];
+        visited++;
+        uint32_t axis = n->meta & 3u;
+        if (axis == RTP_SKD_LEAF) {
+            uint32_t c = n->meta >> 4;
+            if (n->meta & 12u) return BAD("%s: hierarchy %u: node %u: leaf with child bits", name, h, i);
+            if (n->child != next_tri || c > tris - next_tri)
+                return BAD("%s: hierarchy %u: node %u: leaf triangles [%u, +%u) out of order or range", name, h, i,
+                           n->child, c);
+            next_tri += c;
+            continue;
+        }
+        if (n->meta >> 4) return BAD("%s: hierarchy %u: node %u: reserved bits not zero", name, h, i);
+        int has_l = (n->meta & RTP_SKD_HAS_LEFT) != 0, has_r = (n->meta & RTP_SKD_HAS_RIGHT) != 0;
+        if (!has_l && !has_r) return BAD("%s: hierarchy %u: node %u: inner node without children", name, h, i);
+        if (d + 1 > RTP_MAX_TREE_DEPTH)
+            return BAD("%s: hierarchy %u: node %u: deeper than %d", name, h, i, RTP_MAX_TREE_DEPTH);
+        if (i + 1 >= count) return BAD("%s: hierarchy %u: node %u: child out of range", name, h, i);
+        if (has_l && has_r) {
+            if (n->child <= i + 1 || n->child >= count)
+                return BAD("%s: hierarchy %u: node %u: child index %u out of range (%u nodes)", name, h, i, n->child,
+                           count);
+            stack[sp] = n->child;
+            depth[sp++] = d + 1;
+        }
+        stack[sp] = i + 1;
+        depth[sp++] = d + 1;
+    }
+    if (visited != count) return BAD("%s: hierarchy %u: %u of %u nodes reachable", name, h, visited, count);
+    if (next_tri != tris) return BAD("%s: hierarchy %u: leaves cover %u of %u triangles", name, h, next_tri, tris);
+    return RTP_OK;
+}
+
+static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
+{
+    const uint64_t size = p->size;
+    if (size < sizeof(rtp_header)) return BAD("%s: byte 0: file of %llu bytes is shorter than the header", name,
+                                              (unsigned long long)size);
+    const rtp_header *h = (const rtp_header *)p->data;
+    p->hdr = h;
+    static const uint8_t zeros[sizeof(rtp_header)];
+    if (memcmp(h, zeros, sizeof zeros) == 0)
+        return BAD("%s: byte 0: incomplete file (the header is written last and is missing)", name);
+    if (memcmp(h->magic, RTP_MAGIC, 8) != 0) return BAD("%s: byte 0: not an .rtpack file (bad magic)", name);
+    if (h->header_checksum != XXH3_64bits(h, offsetof(rtp_header, header_checksum)))
+        return BAD("%s: byte 56: header checksum mismatch", name);
+    if (h->version_major != RTP_VERSION_MAJOR)
+        return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: byte 8: format version %u.%u is not supported (this reader: %d.x)",
+                        name, h->version_major, h->version_minor, RTP_VERSION_MAJOR);
+    if (!(h->flags & RTP_FLAG_COMPLETE)) return BAD("%s: byte 12: incomplete file (complete flag not set)", name);
+    if (h->flags & ~RTP_FLAG_COMPLETE) return BAD("%s: byte 12: unknown header flags 0x%x", name, h->flags);
+    if (h->required_features & ~RTP_FEATURE_KNOWN)
+        return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: byte 16: unsupported required features 0x%llx", name,
+                        (unsigned long long)(h->required_features & ~RTP_FEATURE_KNOWN));
+    if (h->file_size != size)
+        return BAD("%s: byte 24: file is %llu bytes, header says %llu (truncated or extended)", name,
+                   (unsigned long long)size, (unsigned long long)h->file_size);
+    if (h->reserved0) return BAD("%s: byte 44: reserved field not zero", name);
+    uint64_t dir_bytes;
+    if (!rtp_mul_ok(h->section_count, sizeof(rtp_section), &dir_bytes) || h->directory_offset < sizeof(rtp_header) ||
+        !rtp_range_ok(h->directory_offset, dir_bytes, size) || h->directory_offset % 8)
+        return BAD("%s: byte 32: directory (%u entries at %llu) outside the file", name, h->section_count,
+                   (unsigned long long)h->directory_offset);
+    if (XXH3_64bits(p->data + h->directory_offset, dir_bytes) != h->directory_checksum)
+        return BAD("%s: byte %llu: directory checksum mismatch", name, (unsigned long long)h->directory_offset);
+    p->dir = (const rtp_section *)(p->data + h->directory_offset);
+
+    /* Sections: alignment, ranges, checksums, no overlap. */
+    const rtp_section **sorted = malloc((h->section_count + 1) * sizeof *sorted);
+    if (!sorted) return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory", name);
+    rtp_status st = RTP_OK;
+    const rtp_section *one[16] = {0};
+    uint32_t hier = 0;
+    for (uint32_t i = 0; i < h->section_count && !st; i++) {
+        const rtp_section *s = &p->dir[i];
+        uint64_t at = h->directory_offset + (uint64_t)i * sizeof *s;
+        sorted[i] = s;
+        if (s->offset % RTP_ALIGN || s->offset < sizeof(rtp_header) || !rtp_range_ok(s->offset, s->size, size))
+            st = BAD("%s: byte %llu: section %u (%s): range [%llu, +%llu) invalid", name, (unsigned long long)at, i,
+                     rtp_section_name(s->type), (unsigned long long)s->offset, (unsigned long long)s->size);
+        else if (s->flags & ~RTP_SECTION_REQUIRED)
+            st = BAD("%s: byte %llu: section %u (%s): unknown flags 0x%x", name, (unsigned long long)at, i,
+                     rtp_section_name(s->type), s->flags);
+        else if (s->usize != s->size || s->reserved)
+            st = BAD("%s: byte %llu: section %u (%s): size fields inconsistent", name, (unsigned long long)at, i,
+                     rtp_section_name(s->type));
+        else if (XXH3_64bits(p->data + s->offset, s->size) != s->checksum)
+            st = BAD("%s: byte %llu: section %u (%s): checksum mismatch", name, (unsigned long long)s->offset, i,
+                     rtp_section_name(s->type));
+        else if (s->type == RTP_SEC_HIERARCHY)
+            hier++;
+        else if (s->type >= 1 && s->type < 16 && s->type != RTP_SEC_HIERARCHY && s->type <= RTP_SEC_TOPOLOGY_FRAMES) {
+            if (one[s->type]) st = BAD("%s: section %u: second %s section", name, i, rtp_section_name(s->type));
+            one[s->type] = s;
+        } else if (s->flags & RTP_SECTION_REQUIRED)
+            st = rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: section %u: unknown required section type %u", name, i, s->type);
+        /* else: unknown optional section, skipped */
+    }
+    if (!st && h->section_count) {
+        qsort(sorted, h->section_count, sizeof *sorted, cmp_sec_offset);
+        for (uint32_t i = 0; i + 1 < h->section_count && !st; i++)
+            if (sorted[i]->size > sorted[i + 1]->offset - sorted[i]->offset)
+                st = BAD("%s: byte %llu: sections overlap", name, (unsigned long long)sorted[i + 1]->offset);
+        const rtp_section *last = sorted[h->section_count - 1];
+        if (!st && last->offset + last->size > h->directory_offset && last->offset < h->directory_offset + dir_bytes)
+            st = BAD("%s: byte %llu: a section overlaps the directory", name, (unsigned long long)last->offset);
+    }
+    free(sorted);
+    if (st) return st;
+
+    static const uint32_t needed[] = {RTP_SEC_META, RTP_SEC_STRINGS, RTP_SEC_OBJECTS, RTP_SEC_BASE_POSITIONS,
+                                      RTP_SEC_FRAME_BOUNDS, RTP_SEC_TRANSFORMS, RTP_SEC_FRAME_TABLE,
+                                      RTP_SEC_FRAME_DATA, RTP_SEC_TOPOLOGY_FRAMES};
+    for (size_t i = 0; i < sizeof needed / sizeof needed[0]; i++)
+        if (!one[needed[i]]) return BAD("%s: missing %s section", name, rtp_section_name(needed[i]));
+#define SEC(t) (p->data + one[t]->offset)
+#define SECSIZE(t) (one[t]->size)
+
+    if (SECSIZE(RTP_SEC_META) != sizeof(rtp_meta)) return BAD("%s: META: size %llu, expected %zu", name,
+                                                              (unsigned long long)SECSIZE(RTP_SEC_META), sizeof(rtp_meta));
+    const rtp_meta *m = (const rtp_meta *)SEC(RTP_SEC_META);
+    p->meta = m;
+    for (int i = 0; i < 5; i++)
+        if (m->reserved[i]) return BAD("%s: META: reserved field not zero", name);
+    if (m->frame_count == 0) return BAD("%s: META: frame_count is 0", name);
+    if (!(m->seconds_per_frame > 0) || !isfinite(m->seconds_per_frame))
+        return BAD("%s: META: seconds_per_frame not positive", name);
+    if (m->hierarchy_count != hier) return BAD("%s: META: hierarchy_count %u but %u HIERARCHY sections", name,
+                                               m->hierarchy_count, hier);
+
+    p->strings = (const char *)SEC(RTP_SEC_STRINGS);
+    p->strings_size = SECSIZE(RTP_SEC_STRINGS);
+    if (p->strings_size == 0 || p->strings[p->strings_size - 1] != 0)
+        return BAD("%s: STRINGS: not NUL-terminated", name);
+    if ((st = check_string(p, m->source_string, name, "META.source_string", err)) ||
+        (st = check_string(p, m->options_string, name, "META.options_string", err)) ||
+        (st = check_string(p, m->tool_string, name, "META.tool_string", err)))
+        return st;
+
+    const uint64_t nf = m->frame_count, nv = m->vertex_count;
+    uint64_t need;
+    if (!rtp_mul_ok(m->object_count, sizeof(rtp_object_rec), &need) || SECSIZE(RTP_SEC_OBJECTS) != need)
+        return BAD("%s: OBJECTS: size does not match %u objects", name, m->object_count);
+    p->objects = (const rtp_object_rec *)SEC(RTP_SEC_OBJECTS);
+    uint64_t vsum = 0, tsum = 0, rigid = 0, dv = 0, topo = 0;
+    for (uint32_t i = 0; i < m->object_count; i++) {
+        const rtp_object_rec *o = &p->objects[i];
+        if ((st = check_string(p, o->name_string, name, "OBJECTS.name_string", err))) return st;
+        if (o->cls < RTP_CLASS_STATIC || o->cls > RTP_CLASS_TOPOLOGY || o->reserved)
+            return BAD("%s: OBJECTS: object %u: class %u invalid", name, i, o->cls);
+        if (o->cls == RTP_CLASS_TOPOLOGY) {
+            if (o->slot != topo || o->vertex_count || o->triangle_count)
+                return BAD("%s: OBJECTS: object %u: topology slot %u inconsistent", name, i, o->slot);
+            topo++;
+            continue;
+        }
+        if (o->first_vertex != vsum) return BAD("%s: OBJECTS: object %u: first_vertex %u, expected %llu", name, i,
+                                                o->first_vertex, (unsigned long long)vsum);
+        vsum += o->vertex_count;
+        tsum += o->triangle_count;
+        if (o->cls == RTP_CLASS_RIGID && o->slot != rigid++)
+            return BAD("%s: OBJECTS: object %u: transform slot %u inconsistent", name, i, o->slot);
+        if (o->cls == RTP_CLASS_DEFORMING) {
+            if (o->slot != dv) return BAD("%s: OBJECTS: object %u: frame-data slot %u inconsistent", name, i, o->slot);
+            dv += o->vertex_count;
+        }
+    }
+    if (vsum != nv || tsum != m->triangle_count || rigid != m->rigid_count || dv != m->deforming_vertex_count)
+        return BAD("%s: OBJECTS: counts disagree with META", name);
+
+    if (!rtp_mul_ok(nv, 12, &need) || SECSIZE(RTP_SEC_BASE_POSITIONS) != need)
+        return BAD("%s: BASE_POSITIONS: size does not match %llu vertices", name, (unsigned long long)nv);
+    p->base = (const float *)SEC(RTP_SEC_BASE_POSITIONS);
+    if (!rtp_mul_ok(nf, 24, &need) || SECSIZE(RTP_SEC_FRAME_BOUNDS) != need)
+        return BAD("%s: FRAME_BOUNDS: size does not match %llu frames", name, (unsigned long long)nf);
+    p->frame_bounds = (const float *)SEC(RTP_SEC_FRAME_BOUNDS);
+    if (!rtp_mul_ok(nf * 48, rigid, &need) || SECSIZE(RTP_SEC_TRANSFORMS) != need)
+        return BAD("%s: TRANSFORMS: size does not match %llu frames x %llu rigid objects", name,
+                   (unsigned long long)nf, (unsigned long long)rigid);
+    p->transforms = (const float *)SEC(RTP_SEC_TRANSFORMS);
+    if (SECSIZE(RTP_SEC_FRAME_TABLE) != nf * sizeof(rtp_frame_rec))
+        return BAD("%s: FRAME_TABLE: size does not match %llu frames", name, (unsigned long long)nf);
+    p->frames = (const rtp_frame_rec *)SEC(RTP_SEC_FRAME_TABLE);
+    p->frame_data = SEC(RTP_SEC_FRAME_DATA);
+    for (uint32_t f = 0; f < nf; f++) {
+        const rtp_frame_rec *fr = &p->frames[f];
+        if (fr->encoding != RTP_FRAME_RAW)
+            return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: FRAME_TABLE: frame %u: unknown encoding %u", name, f,
+                            fr->encoding);
+        if (fr->size != dv * 12 || fr->offset % 4 || !rtp_range_ok(fr->offset, fr->size, SECSIZE(RTP_SEC_FRAME_DATA)))
+            return BAD("%s: FRAME_TABLE: frame %u: data [%llu, +%u) invalid", name, f, (unsigned long long)fr->offset,
+                       fr->size);
+    }
+
+    /* Cameras (optional section). */
+    if (one[RTP_SEC_CAMERAS]) {
+        uint64_t csz = SECSIZE(RTP_SEC_CAMERAS);
+        if (!rtp_mul_ok(m->camera_count, sizeof(rtp_camera_rec), &need) || need > csz)
+            return BAD("%s: CAMERAS: %u records do not fit", name, m->camera_count);
+        p->cameras = SEC(RTP_SEC_CAMERAS);
+        p->camera_count = m->camera_count;
+        for (uint32_t c = 0; c < m->camera_count; c++) {
+            rtp_camera_rec r;
+            memcpy(&r, p->cameras + (size_t)c * sizeof r, sizeof r);
+            if ((st = check_string(p, r.name_string, name, "CAMERAS.name_string", err))) return st;
+            if (r.data_offset % 4 || !rtp_range_ok(r.data_offset, nf * 40, csz))
+                return BAD("%s: CAMERAS: camera %u: data outside the section", name, c);
+        }
+    }
+
+    /* Topology-changing objects. */
+    {
+        const uint8_t *t = SEC(RTP_SEC_TOPOLOGY_FRAMES);
+        uint64_t tsz = SECSIZE(RTP_SEC_TOPOLOGY_FRAMES);
+        uint32_t head[2];
+        if (tsz < 8) return BAD("%s: TOPOLOGY_FRAMES: shorter than its head", name);
+        memcpy(head, t, 8);
+        if (head[0] != topo || head[1] != nf) return BAD("%s: TOPOLOGY_FRAMES: counts disagree with OBJECTS/META", name);
+        if (!rtp_mul_ok((uint64_t)topo * nf, 16, &need) || !rtp_range_ok(8, need, tsz))
+            return BAD("%s: TOPOLOGY_FRAMES: records outside the section", name);
+        for (uint64_t k = 0; k < (uint64_t)topo * nf; k++) {
+            uint64_t off;
+            uint32_t v, tr;
+            memcpy(&off, t + 8 + k * 16, 8);
+            memcpy(&v, t + 16 + k * 16, 4);
+            memcpy(&tr, t + 20 + k * 16, 4);
+            uint64_t bytes = (uint64_t)v * 12 + (uint64_t)tr * 12;
+            if (off % 4 || !rtp_range_ok(off, bytes, tsz))
+                return BAD("%s: TOPOLOGY_FRAMES: record %llu: data outside the section", name, (unsigned long long)k);
+            const uint32_t *idx = (const uint32_t *)(t + off + (uint64_t)v * 12);
+            for (uint64_t q = 0; q < (uint64_t)tr * 3; q++)
+                if (idx[q] >= v)
+                    return BAD("%s: TOPOLOGY_FRAMES: record %llu: triangle %llu: index %u out of range", name,
+                               (unsigned long long)k, (unsigned long long)(q / 3), idx[q]);
+        }
+        p->topo = t;
+        p->topo_count = topo;
+    }
+
+    /* Hierarchies. */
+    p->hier = calloc(hier ? hier : 1, sizeof *p->hier);
+    if (!p->hier) return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory", name);
+    uint32_t hk = 0;
+    int64_t last_start[3] = {-1, -1, -1};
+    for (uint32_t i = 0; i < h->section_count; i++) {
+        const rtp_section *s = &p->dir[i];
+        if (s->type != RTP_SEC_HIERARCHY) continue;
+        if (s->size < sizeof(rtp_hierarchy_rec)) return BAD("%s: hierarchy %u: shorter than its head", name, hk);
+        const uint8_t *base = p->data + s->offset;
+        const rtp_hierarchy_rec *r = (const rtp_hierarchy_rec *)base;
+        if (r->kind != RTP_HIER_BVH2 && r->kind != RTP_HIER_SKD)
+            return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: hierarchy %u: unknown kind %u", name, hk, r->kind);
+        if (r->start_frame >= nf) return BAD("%s: hierarchy %u: start_frame %u >= frame_count", name, hk, r->start_frame);
+        if ((int64_t)r->start_frame <= last_start[r->kind] || (last_start[r->kind] < 0 && r->start_frame != 0))
+            return BAD("%s: hierarchy %u: start frames of one kind must begin at 0 and increase", name, hk);
+        last_start[r->kind] = r->start_frame;
+        size_t node_size = r->kind == RTP_HIER_SKD ? sizeof(rtp_skd_node) : sizeof(rtp_bvh_node);
+        uint64_t nb, tb;
+        if (r->node_offset % RTP_ALIGN || r->triangle_offset % RTP_ALIGN ||
+            !rtp_mul_ok(r->node_count, node_size, &nb) || !rtp_range_ok(r->node_offset, nb, s->size) ||
+            !rtp_mul_ok(r->triangle_count, 12, &tb) || !rtp_range_ok(r->triangle_offset, tb, s->size) ||
+            (r->node_offset < sizeof *r) || (r->triangle_offset < r->node_offset + nb))
+            return BAD("%s: hierarchy %u: node or triangle array outside its section", name, hk);
+        if (r->triangle_count != m->triangle_count)
+            return BAD("%s: hierarchy %u: %u triangles, scene has %u", name, hk, r->triangle_count, m->triangle_count);
+        const uint32_t *tri = (const uint32_t *)(base + r->triangle_offset);
+        for (uint64_t q = 0; q < (uint64_t)r->triangle_count * 3; q++)
+            if (tri[q] >= nv)
+                return BAD("%s: hierarchy %u: triangle %llu: vertex %u out of range (%llu vertices)", name, hk,
+                           (unsigned long long)(q / 3), tri[q], (unsigned long long)nv);
+        st = r->kind == RTP_HIER_BVH2
+                 ? validate_bvh(name, hk, (const rtp_bvh_node *)(base + r->node_offset), r->node_count, r->triangle_count, err)
+                 : validate_skd(name, hk, (const rtp_skd_node *)(base + r->node_offset), r->node_count, r->triangle_count, err);
+        if (st) return st;
+        p->hier[hk].rec = r;
+        p->hier[hk].nodes = base + r->node_offset;
+        p->hier[hk].triangles = tri;
+        hk++;
+    }
+    p->hier_count = hk;
+    return RTP_OK;
+#undef SEC
+#undef SECSIZE
+}
+
+rtp_status rtp_pack_open_memory(const void *data, size_t size, const char *name, rtp_pack **out, rtp_error *err)
+{
+    *out = NULL;
+    if ((uintptr_t)data % RTP_ALIGN) return rtp_fail(err, RTP_ERR_USAGE, "%s: buffer not 64-byte aligned", name);
+    rtp_pack *p = calloc(1, sizeof *p);
+    if (!p) return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory", name);
+    p->data = data;
+    p->size = size;
+    rtp_status st = validate(p, name, err);
+    if (st) {
+        rtp_pack_close(p);
+        return st;
+    }
+    *out = p;
+    return RTP_OK;
+}
+
+rtp_status rtp_pack_open(const char *path, rtp_pack **out, rtp_error *err)
+{
+    *out = NULL;
+    int fd = open(path, O_RDONLY | O_CLOEXEC);
+    if (fd < 0) return rtp_fail(err, RTP_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
+    struct stat sb;
+    if (fstat(fd, &sb) != 0 || !S_ISREG(sb.st_mode)) {
+        close(fd);
+        return rtp_fail(err, RTP_ERR_IO, "%s: not a regular file", path);
+    }
+    size_t size = (size_t)sb.st_size;
+    if (size == 0) {
+        close(fd);
+        return rtp_fail(err, RTP_ERR_INVALID, "%s: byte 0: empty file", path);
+    }
+    void *map = mmap(NULL, size, PROT_READ, MAP_PRIVATE, fd, 0);
+    close(fd);
+    if (map == MAP_FAILED) return rtp_fail(err, RTP_ERR_IO, "%s: cannot map: %s", path, strerror(errno));
+    rtp_status st = rtp_pack_open_memory(map, size, path, out, err);
+    if (st) {
+        munmap(map, size);
+        return st;
+    }
+    (*out)->mapped = 1;
+    return RTP_OK;
+}
+
+void rtp_pack_close(rtp_pack *p)
+{
+    if (!p) return;
+    if (p->mapped) munmap((void *)p->data, p->size);
+    free(p->hier);
+    free(p);
+}
+
+const rtp_meta *rtp_pack_meta(const rtp_pack *p) { return p->meta; }
+const rtp_object_rec *rtp_pack_objects(const rtp_pack *p) { return p->objects; }
+const char *rtp_pack_string(const rtp_pack *p, uint32_t off) { return off < p->strings_size ? p->strings + off : ""; }
+const float *rtp_pack_base_positions(const rtp_pack *p) { return p->base; }
+const float *rtp_pack_frame_bounds(const rtp_pack *p, uint32_t f) { return p->frame_bounds + (size_t)f * 6; }
+uint32_t rtp_pack_hierarchy_count(const rtp_pack *p) { return p->hier_count; }
+rtp_hierarchy_view rtp_pack_hierarchy(const rtp_pack *p, uint32_t i) { return p->hier[i]; }
+uint32_t rtp_pack_section_count(const rtp_pack *p) { return p->hdr->section_count; }
+const rtp_section *rtp_pack_section(const rtp_pack *p, uint32_t i) { return &p->dir[i]; }
+uint64_t rtp_pack_file_size(const rtp_pack *p) { return p->size; }
+uint32_t rtp_pack_camera_count(const rtp_pack *p) { return p->camera_count; }
+uint32_t rtp_pack_topology_object_count(const rtp_pack *p) { return p->topo_count; }
+
+int rtp_pack_find_hierarchy(const rtp_pack *p, rtp_hier_kind kind, uint32_t frame)
+{
+    int best = -1;
+    for (uint32_t i = 0; i < p->hier_count; i++)
+        if (p->hier[i].rec->kind == (uint32_t)kind && p->hier[i].rec->start_frame <= frame)
+            if (best < 0 || p->hier[i].rec->start_frame >= p->hier[best].rec->start_frame) best = (int)i;
+    return best;
+}
+
+const char *rtp_pack_camera(const rtp_pack *p, uint32_t i, uint32_t frame, float out[10])
+{
+    rtp_camera_rec r;
+    memcpy(&r, p->cameras + (size_t)i * sizeof r, sizeof r);
+    memcpy(out, p->cameras + r.data_offset + (size_t)frame * 40, 40);
+    return rtp_pack_string(p, r.name_string);
+}
+
+void rtp_pack_topology_frame(const rtp_pack *p, uint32_t object, uint32_t frame, uint32_t *vertex_count,
+                             const float **positions, uint32_t *triangle_count, const uint32_t **triangles)
+{
+    const uint8_t *rec = p->topo + 8 + ((size_t)object * p->meta->frame_count + frame) * 16;
+    uint64_t off;
+    memcpy(&off, rec, 8);
+    memcpy(vertex_count, rec + 8, 4);
+    memcpy(triangle_count, rec + 12, 4);
+    *positions = (const float *)(p->topo + off);
+    *triangles = (const uint32_t *)(p->topo + off + (size_t)*vertex_count * 12);
+}
+
+rtp_status rtp_pack_decode_frame(const rtp_pack *p, uint32_t frame, float *out, rtp_error *err)
+{
+    const rtp_meta *m = p->meta;
+    if (frame >= m->frame_count)
+        return rtp_fail(err, RTP_ERR_USAGE, "frame %u out of range (%u frames)", frame, m->frame_count);
+    const rtp_frame_rec *fr = &p->frames[frame];
+    const float *deform = (const float *)(p->frame_data + fr->offset);
+    for (uint32_t i = 0; i < m->object_count; i++) {
+        const rtp_object_rec *o = &p->objects[i];
+        float *dst = out + (size_t)o->first_vertex * 3;
+        const float *src = p->base + (size_t)o->first_vertex * 3;
+        switch (o->cls) {
+        case RTP_CLASS_STATIC:
+            memcpy(dst, src, (size_t)o->vertex_count * 12);
+            break;
+        case RTP_CLASS_RIGID: {
+            const float *x = p->transforms + ((size_t)frame * m->rigid_count + o->slot) * 12;
+            for (uint32_t v = 0; v < o->vertex_count; v++) rtp_xform_point(x, src + (size_t)v * 3, dst + (size_t)v * 3);
+            break;
+        }
+        case RTP_CLASS_DEFORMING:
+            memcpy(dst, deform + (size_t)o->slot * 3, (size_t)o->vertex_count * 12);
+            break;
+        default:
+            break;
+        }
+    }
+    return RTP_OK;
+}

@@ -1,0 +1,69 @@
+/* rtp_render.h - camera, shading, the per-frame trace loop and image output. */
+#ifndef RTP_RENDER_H
+#define RTP_RENDER_H
+
+#include "rtp_accel.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+typedef struct rtp_view {
+    float eye[3], target[3], up[3];
+    float fov_y_deg;
+} rtp_view;
+
+/* Frames an axis-aligned box (min xyz, max xyz) from a fixed three-quarter
+ * direction so the whole box is in view; used once for a whole animation so
+ * the camera does not jump between frames. */
+void rtp_view_auto(const float bounds[6], float aspect, rtp_view *v);
+/* Parses "ex,ey,ez,tx,ty,tz,ux,uy,uz,fov". */
+rtp_status rtp_view_parse(const char *s, rtp_view *v, rtp_error *err);
+
+typedef enum rtp_shade {
+    RTP_SHADE_EYELIGHT = 0, /* Lambert lit from the eye */
+    RTP_SHADE_NORMAL = 1,   /* geometric normal mapped to RGB */
+    RTP_SHADE_DEPTH = 2,    /* distance, normalised to the scene */
+} rtp_shade;
+
+typedef struct rtp_image {
+    uint32_t width, height;
+    float *rgb;      /* width*height*3, display-ready (sRGB-encoded) in [0,1] */
+    float *depth;    /* ray distance; +inf on a miss */
+    float *normal;   /* geometric normal, xyz */
+    uint32_t *prim;  /* leaf-order triangle index or RTP_NO_HIT */
+} rtp_image;
+
+rtp_status rtp_image_alloc(rtp_image *img, uint32_t width, uint32_t height, rtp_error *err);
+void rtp_image_free(rtp_image *img);
+
+/* What to trace: a BVH over leaf-ordered triangles of a position array. */
+typedef struct rtp_geometry {
+    const rtp_bvh_node *nodes;
+    uint32_t node_count;
+    const float *positions;
+    const uint32_t *triangles;
+    uint32_t triangle_count;
+} rtp_geometry;
+
+typedef struct rtp_render_stats {
+    uint64_t rays;
+    uint64_t hits;
+    double trace_ms;
+} rtp_render_stats;
+
+/* Traces one primary ray per pixel (OpenMP over rows) and shades it. */
+void rtp_render(const rtp_geometry *g, const rtp_view *v, rtp_shade shade, float scene_diagonal, rtp_image *img,
+                rtp_render_stats *stats);
+
+/* Writes img through OpenImageIO; the format follows the extension (PNG,
+ * EXR, TIFF, JPEG...). EXR also gets Z, N.xyz and primitive-id channels.
+ * Atomic: a temporary file renamed into place. */
+rtp_status rtp_image_write(const char *path, const rtp_image *img, rtp_error *err);
+/* Reads RGB of an image file (tests, comparisons); allocates img->rgb only. */
+rtp_status rtp_image_read(const char *path, rtp_image *img, rtp_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,232 @@
+/* test_pipeline.c - the walking skeleton end to end: sample -> source files
+ * -> import -> classify -> compile -> map -> decode/refit every frame ->
+ * render, checked against the source geometry and a golden image. */
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
+
+#include "testutil.h"
+
+#include "rtp_compile.h"
+#include "rtp_file.h"
+#include "rtp_import.h"
+#include "rtp_render.h"
+#include "rtp_samples.h"
+#include "rtpack.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Splits "a b" into argv-like pieces (sample inputs). */
+static uint32_t split_inputs(char *s, const char *out[4])
+{
+    uint32_t n = 0;
+    for (char *tok = strtok(s, " "); tok && n < 4; tok = strtok(NULL, " ")) out[n++] = tok;
+    return n;
+}
+
+static void import_sample(const char *name, uint32_t frames, const char *dir, rtp_scene *s)
+{
+    rtp_error err = {0};
+    char input[8192];
+    assert_int_equal(rtp_sample_write(name, frames, dir, input, sizeof input, &err), RTP_OK);
+    const char *inputs[4];
+    uint32_t n = split_inputs(input, inputs);
+    rtp_scene_init(s);
+    rtp_status st = rtp_import_files(inputs, n, NULL, s, &err);
+    if (st) fprintf(stderr, "%s\n", err.message);
+    assert_int_equal(st, RTP_OK);
+}
+
+/* Largest difference between the source's flattened frame f and decode. */
+static double frame_error(const rtp_scene *src, rtp_pack *p, uint32_t f, float *a, float *b)
+{
+    rtp_error err = {0};
+    const rtp_meta *m = rtp_pack_meta(p);
+    rtp_scene_flatten(src, f, a, NULL);
+    assert_int_equal(rtp_pack_decode_frame(p, f, b, &err), RTP_OK);
+    double worst = 0;
+    for (size_t k = 0; k < (size_t)m->vertex_count * 3; k++) worst = fmax(worst, fabs((double)a[k] - b[k]));
+    return worst;
+}
+
+static void test_rigid_sample_classes_and_round_trip(void **state)
+{
+    (void)state;
+    const char *dir = rtp_test_tmpdir("pipeline_rigid");
+    assert_non_null(dir);
+    rtp_scene s;
+    import_sample("rigid", 24, dir, &s);
+    assert_int_equal(s.frame_count, 24);
+    assert_int_equal(s.object_count, 4);
+
+    char out[4200];
+    snprintf(out, sizeof out, "%s/rigid.rtpack", dir);
+    rtp_compile_options co = {.tolerance = -1};
+    rtp_compile_stats cs;
+    rtp_error err = {0};
+    assert_int_equal(rtp_compile(&s, &co, out, &cs, &err), RTP_OK);
+    /* Floor static, every box rigid, through the OBJ text round trip. */
+    assert_int_equal(s.objects[0].cls, RTP_CLASS_STATIC);
+    for (int i = 1; i < 4; i++) assert_int_equal(s.objects[i].cls, RTP_CLASS_RIGID);
+    assert_int_equal(cs.class_count[RTP_CLASS_STATIC], 1);
+    assert_int_equal(cs.class_count[RTP_CLASS_RIGID], 3);
+    assert_true(cs.max_error <= cs.tolerance);
+
+    rtp_pack *p;
+    assert_int_equal(rtp_pack_open(out, &p, &err), RTP_OK);
+    const rtp_meta *m = rtp_pack_meta(p);
+    assert_int_equal(m->frame_count, 24);
+    assert_int_equal(m->rigid_count, 3);
+    assert_int_equal(m->deforming_vertex_count, 0); /* nothing stored per frame but transforms */
+    float *a = malloc((size_t)m->vertex_count * 12), *b = malloc((size_t)m->vertex_count * 12);
+    for (uint32_t f = 0; f < m->frame_count; f++) assert_true(frame_error(&s, p, f, a, b) <= m->tolerance);
+    free(a);
+    free(b);
+    rtp_pack_close(p);
+    rtp_scene_free(&s);
+}
+
+static void test_deforming_is_exact_at_tolerance_zero(void **state)
+{
+    (void)state;
+    const char *dir = rtp_test_tmpdir("pipeline_twist");
+    rtp_scene s;
+    import_sample("twist", 12, dir, &s); /* base OBJ + PC2 */
+    assert_int_equal(s.frame_count, 12);
+    char out[4200];
+    snprintf(out, sizeof out, "%s/twist.rtpack", dir);
+    rtp_compile_options co = {.tolerance = 0};
+    rtp_error err = {0};
+    assert_int_equal(rtp_compile(&s, &co, out, NULL, &err), RTP_OK);
+    assert_int_equal(s.objects[0].cls, RTP_CLASS_DEFORMING);
+    rtp_pack *p;
+    assert_int_equal(rtp_pack_open(out, &p, &err), RTP_OK);
+    const rtp_meta *m = rtp_pack_meta(p);
+    float *a = malloc((size_t)m->vertex_count * 12), *b = malloc((size_t)m->vertex_count * 12);
+    for (uint32_t f = 0; f < m->frame_count; f++) {
+        rtp_scene_flatten(&s, f, a, NULL);
+        assert_int_equal(rtp_pack_decode_frame(p, f, b, &err), RTP_OK);
+        assert_memory_equal(a, b, (size_t)m->vertex_count * 12); /* bit-exact */
+    }
+    free(a);
+    free(b);
+    rtp_pack_close(p);
+    rtp_scene_free(&s);
+}
+
+static void test_compile_is_deterministic(void **state)
+{
+    (void)state;
+    const char *dir = rtp_test_tmpdir("pipeline_determinism");
+    char d[4200], o1[4300], o2[4300];
+    snprintf(d, sizeof d, "%s", dir);
+    rtp_scene s1, s2;
+    import_sample("rigid", 8, d, &s1);
+    import_sample("rigid", 8, d, &s2);
+    snprintf(o1, sizeof o1, "%s/a.rtpack", d);
+    snprintf(o2, sizeof o2, "%s/b.rtpack", d);
+    rtp_compile_options co = {.tolerance = -1, .threads = 1};
+    rtp_error err = {0};
+    assert_int_equal(rtp_compile(&s1, &co, o1, NULL, &err), RTP_OK);
+    co.threads = 2;
+    assert_int_equal(rtp_compile(&s2, &co, o2, NULL, &err), RTP_OK);
+    uint8_t *b1, *b2;
+    size_t n1, n2;
+    assert_int_equal(rtp_read_file(o1, &b1, &n1, &err), RTP_OK);
+    assert_int_equal(rtp_read_file(o2, &b2, &n2, &err), RTP_OK);
+    assert_int_equal(n1, n2);
+    assert_memory_equal(b1, b2, n1);
+    free(b1);
+    free(b2);
+    rtp_scene_free(&s1);
+    rtp_scene_free(&s2);
+}
+
+/* Renders frame `f` of an .rtpack the way rtplay does: decode, refit, trace. */
+static void render_frame(rtp_pack *p, uint32_t f, uint32_t w, uint32_t h, rtp_image *img, rtp_render_stats *rs)
+{
+    rtp_error err = {0};
+    const rtp_meta *m = rtp_pack_meta(p);
+    rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)rtp_pack_find_hierarchy(p, RTP_HIER_BVH2, f));
+    rtp_bvh_node *nodes = malloc((size_t)hv.rec->node_count * sizeof *nodes);
+    float *pos = malloc((size_t)m->vertex_count * 12);
+    memcpy(nodes, hv.nodes, (size_t)hv.rec->node_count * sizeof *nodes);
+    assert_int_equal(rtp_pack_decode_frame(p, f, pos, &err), RTP_OK);
+    rtp_bvh_refit(nodes, hv.rec->node_count, pos, hv.triangles);
+    assert_int_equal(rtp_bvh_validate(nodes, hv.rec->node_count, pos, m->vertex_count, hv.triangles,
+                                      hv.rec->triangle_count, &err),
+                     RTP_OK);
+    rtp_view v;
+    rtp_view_auto(m->bounds, (float)w / h, &v);
+    assert_int_equal(rtp_image_alloc(img, w, h, &err), RTP_OK);
+    rtp_geometry g = {nodes, hv.rec->node_count, pos, hv.triangles, hv.rec->triangle_count};
+    rtp_render(&g, &v, RTP_SHADE_EYELIGHT, 1.0f, img, rs);
+    free(nodes);
+    free(pos);
+}
+
+static void test_cloth_renders_like_golden(void **state)
+{
+    (void)state;
+    const char *dir = rtp_test_tmpdir("pipeline_cloth");
+    char d[4200];
+    snprintf(d, sizeof d, "%s", dir);
+    rtp_scene s;
+    import_sample("cloth", 10, d, &s);
+    char out[4300];
+    snprintf(out, sizeof out, "%s/cloth.rtpack", d);
+    rtp_compile_options co = {.tolerance = -1};
+    rtp_error err = {0};
+    assert_int_equal(rtp_compile(&s, &co, out, NULL, &err), RTP_OK);
+    rtp_scene_free(&s);
+    rtp_pack *p;
+    assert_int_equal(rtp_pack_open(out, &p, &err), RTP_OK);
+
+    rtp_image img;
+    rtp_render_stats rs;
+    render_frame(p, 9, 96, 72, &img, &rs);
+    /* The sheet fills the centre of an auto-framed view. */
+    assert_true(rs.hits > 96 * 72 / 4);
+    assert_true(rs.hits < 96 * 72);
+    assert_int_not_equal(img.prim[36 * 96 + 48], RTP_NO_HIT);
+
+    char png[4300];
+    snprintf(png, sizeof png, "%s/frame9.png", d);
+    assert_int_equal(rtp_image_write(png, &img, &err), RTP_OK);
+    /* Golden image from tests/golden (regenerate: RTPACK_UPDATE_GOLDEN=1). */
+    char golden[4300];
+    snprintf(golden, sizeof golden, "%s/tests/golden/cloth_frame9_96x72.png", RTPACK_SOURCE_DIR);
+    if (getenv("RTPACK_UPDATE_GOLDEN")) assert_int_equal(rtp_image_write(golden, &img, &err), RTP_OK);
+    rtp_image ref, got;
+    assert_int_equal(rtp_image_read(golden, &ref, &err), RTP_OK);
+    assert_int_equal(rtp_image_read(png, &got, &err), RTP_OK);
+    assert_int_equal(ref.width, 96);
+    assert_int_equal(ref.height, 72);
+    /* Tolerance: 8-bit quantisation plus a few silhouette pixels that may
+     * flip between compilers' float contraction: at most 1% of pixels
+     * differ by more than 2/255, none of the rest by more. */
+    size_t differ = 0;
+    for (size_t i = 0; i < (size_t)96 * 72 * 3; i++)
+        if (fabsf(ref.rgb[i] - got.rgb[i]) > 2.0f / 255) differ++;
+    assert_true(differ <= 96 * 72 * 3 / 100);
+    rtp_image_free(&ref);
+    rtp_image_free(&got);
+    rtp_image_free(&img);
+    rtp_pack_close(p);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_rigid_sample_classes_and_round_trip),
+        cmocka_unit_test(test_deforming_is_exact_at_tolerance_zero),
+        cmocka_unit_test(test_compile_is_deterministic),
+        cmocka_unit_test(test_cloth_renders_like_golden),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
