@@ -404,8 +404,9 @@ static int cmd_extract(args *a)
         if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
         const rtp_meta *m = rtp_pack_meta(p);
         if (a->frame >= m->frame_count) {
+            uint32_t nf = m->frame_count;
             rtp_pack_close(p);
-            return cli_usage_error(TOOL, "extract: --frame %u out of range (file has %u frames)", a->frame, m->frame_count);
+            return cli_usage_error(TOOL, "extract: --frame %u out of range (file has %u frames)", a->frame, nf);
         }
         float *pos = malloc((size_t)m->vertex_count * 12 + 16);
         st = pos ? rtp_pack_decode_frame(p, a->frame, pos, &err) : rtp_fail(&err, RTP_ERR_NOMEM, "out of memory");

@@ -125,8 +125,9 @@ int main(int argc, char **argv)
             return cli_usage_error(TOOL, "--frames: '%s' is not A-B, N or all", frames_arg);
         }
         if (a > b || b >= m->frame_count) {
+            uint32_t nf = m->frame_count;
             rtp_pack_close(p);
-            return cli_usage_error(TOOL, "--frames: %u-%u outside the file's frames 0-%u", a, b, m->frame_count - 1);
+            return cli_usage_error(TOOL, "--frames: %u-%u outside the file's frames 0-%u", a, b, nf - 1);
         }
         first = a;
         last = b;

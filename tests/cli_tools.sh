@@ -1,0 +1,99 @@
+#!/usr/bin/env bash
+# CLI contract tests for rtpack and rtplay: exit codes, one-line errors that
+# name the file and place, atomic outputs, frame numbering.
+# Usage: cli_tools.sh RTPACK RTPLAY [SHARED_DATA]
+set -u
+RTPACK=$1 RTPLAY=$2
+T=$(mktemp -d "${TMPDIR:-/tmp}/rtpack-cli.XXXXXX")
+trap 'rm -rf "$T"' EXIT
+pass=0 fail=0
+
+# expect CODE "description" cmd...   (stderr kept in $T/err, stdout in $T/out)
+expect() {
+  local want=$1 what=$2; shift 2
+  "$@" >"$T/out" 2>"$T/err"
+  local got=$?
+  if [ "$got" = "$want" ]; then pass=$((pass+1)); else
+    fail=$((fail+1)); echo "FAIL: $what: exit $got, want $want"; sed 's/^/  | /' "$T/err" | head -5
+  fi
+}
+# grep_err PATTERN "description": the last command's stderr matches
+grep_err() {
+  if grep -qE -- "$1" "$T/err"; then pass=$((pass+1)); else
+    fail=$((fail+1)); echo "FAIL: $2: stderr lacks /$1/"; sed 's/^/  | /' "$T/err" | head -5
+  fi
+}
+check() { if eval "$1"; then pass=$((pass+1)); else fail=$((fail+1)); echo "FAIL: $2"; fi; }
+
+expect 0 "rtpack --help" "$RTPACK" --help
+check 'grep -q "Usage:" "$T/out"' "help on stdout"
+expect 0 "rtpack --version" "$RTPACK" --version
+expect 0 "rtplay --help" "$RTPLAY" --help
+expect 1 "rtpack without command" "$RTPACK"
+expect 1 "unknown command" "$RTPACK" frobnicate
+grep_err "unknown command" "unknown command message"
+check '[ $(wc -l < "$T/err") -le 2 ]' "usage error is one line plus a hint"
+expect 1 "compile without -o" "$RTPACK" compile x.obj
+expect 1 "bad tolerance" "$RTPACK" compile x.obj -o "$T/x.rtpack" --tolerance abc
+expect 2 "missing input" "$RTPACK" compile "$T/none.obj" -o "$T/x.rtpack"
+grep_err "none.obj" "missing input named"
+check '[ ! -e "$T/x.rtpack" ]' "no output after a failed compile"
+
+# Malformed OBJ: error names file and line; exit 3; no output left behind.
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 7\n' > "$T/bad.obj"
+expect 3 "index out of range" "$RTPACK" compile "$T/bad.obj" -o "$T/bad.rtpack"
+grep_err "bad.obj:4" "error names file:line"
+check '[ ! -e "$T/bad.rtpack" ] && [ -z "$(ls "$T" | grep tmp)" ]' "no partial or temporary output"
+printf 'v 0 0 nan\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' > "$T/nan.obj"
+expect 3 "non-finite coordinate refused" "$RTPACK" compile "$T/nan.obj" -o "$T/nan.rtpack"
+
+# The sample end to end.
+expect 0 "sample rigid" "$RTPACK" sample rigid -o "$T/rigid" --frames 12
+input=$(cat "$T/out")
+expect 0 "compile rigid" "$RTPACK" compile "$input" -o "$T/rigid.rtpack" --json
+check 'python3 -c "import json,sys; d=json.load(open(\"$T/out\")); assert d[\"classes\"][\"rigid\"]==3 and d[\"classes\"][\"static\"]==1 and d[\"triangles\"]>0 and d[\"file_bytes\"]>0 and \"build_ms\" in d and \"sah_cost\" in d"' "compile --json fields and classes"
+expect 0 "info" "$RTPACK" info "$T/rigid.rtpack"
+check 'grep -q "rigid" "$T/out" && grep -q "static" "$T/out"' "info lists classes"
+expect 0 "info --json" "$RTPACK" info "$T/rigid.rtpack" --json
+check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"frames\"]==12"' "info --json parses"
+expect 0 "verify" "$RTPACK" verify "$T/rigid.rtpack"
+expect 0 "verify --source" "$RTPACK" verify "$T/rigid.rtpack" --source "$input"
+expect 0 "extract" "$RTPACK" extract "$T/rigid.rtpack" --frame 5 -o "$T/f5.obj"
+expect 0 "extract from source" "$RTPACK" extract "$input" --frame 5 -o "$T/s5.obj"
+check '[ "$(grep -c "^f " "$T/f5.obj")" = "$(grep -c "^f " "$T/s5.obj")" ]' "extract: same triangle count from file and source"
+expect 1 "extract frame out of range" "$RTPACK" extract "$T/rigid.rtpack" --frame 99 -o "$T/f99.obj"
+
+# Corrupt and truncated files: exit 3, message names the file.
+cp "$T/rigid.rtpack" "$T/corrupt.rtpack"
+printf '\xff' | dd of="$T/corrupt.rtpack" bs=1 seek=4000 conv=notrunc status=none
+expect 3 "corrupt file refused" "$RTPACK" verify "$T/corrupt.rtpack"
+grep_err "corrupt.rtpack" "corrupt file named"
+head -c 1000 "$T/rigid.rtpack" > "$T/short.rtpack"
+expect 3 "truncated file refused" "$RTPLAY" "$T/short.rtpack" -o "$T/img/%04d.png"
+grep_err "truncated|shorter|file is" "truncation reported"
+
+# rtplay: ranges keep the file's numbering; errors.
+expect 0 "rtplay range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/frame_%04d.png" --frames 3-5 --size 64x48
+check '[ -f "$T/img/frame_0003.png" ] && [ -f "$T/img/frame_0005.png" ] && [ ! -e "$T/img/frame_0002.png" ] && [ ! -e "$T/img/frame_0006.png" ]' "frames 3-5 written as 0003..0005"
+check '[ -z "$(ls "$T/img" | grep tmp)" ]' "no temporary image files left"
+expect 0 "rtplay exr" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/frame_%04d.exr" --frames 0 --size 32x24
+expect 0 "rtplay --json" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/j_%04d.png" --frames 0-1 --size 32x24 --json
+check 'python3 -c "import json; s=json.load(open(\"$T/out\"))[\"summary\"]; assert s[\"frames\"]==2 and all(k in s for k in (\"ready_ms\",\"first_frame_ms\",\"decode_ms\",\"refit_ms\",\"trace_ms\",\"mrays_per_s\",\"peak_rss_bytes\"))"' "rtplay --json summary fields"
+expect 1 "rtplay bad range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-99
+expect 1 "rtplay reversed range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-3
+expect 1 "rtplay unknown camera" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --camera nosuchcam
+grep_err "nosuchcam" "unknown camera named"
+expect 1 "rtplay bad camera vector" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --camera 1,2,3
+expect 1 "rtplay pattern without %d" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/frame.png"
+expect 1 "rtplay bad size" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --size 0x10
+mkdir -p "$T/ro"; chmod 555 "$T/ro"
+if [ "$(id -u)" != 0 ]; then
+  expect 2 "rtplay unwritable output" "$RTPLAY" "$T/rigid.rtpack" -o "$T/ro/%04d.png" --frames 0 --size 8x8
+else
+  touch "$T/notadir"
+  expect 2 "rtplay unwritable output" "$RTPLAY" "$T/rigid.rtpack" -o "$T/notadir/%04d.png" --frames 0 --size 8x8
+fi
+expect 5 "rtplay unsupported image extension" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.nosuchformat" --frames 0 --size 8x8
+
+echo "$pass passed, $fail failed"
+[ "$fail" = 0 ]
