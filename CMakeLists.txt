@@ -22,6 +22,7 @@ set(CMAKE_POSITION_INDEPENDENT_CODE ON)
 
 find_package(PkgConfig REQUIRED)
 find_package(OpenMP REQUIRED COMPONENTS C)
+find_package(Threads REQUIRED)
 find_package(zstd REQUIRED)
 pkg_check_modules(XXHASH REQUIRED IMPORTED_TARGET libxxhash)
 find_package(meshoptimizer REQUIRED)
@@ -69,10 +70,19 @@ add_library(rtpack_accel STATIC ${ACCEL_SRC})
 target_include_directories(rtpack_accel PUBLIC accel)
 target_link_libraries(rtpack_accel PUBLIC rtpack_format OpenMP::OpenMP_C m)
 
-file(GLOB RENDER_SRC CONFIGURE_DEPENDS render/*.c render/*.cc)
+file(GLOB RENDER_SRC CONFIGURE_DEPENDS render/*.c)
 add_library(rtpack_render STATIC ${RENDER_SRC})
 target_include_directories(rtpack_render PUBLIC render)
-target_link_libraries(rtpack_render PUBLIC rtpack_accel rtpack_format OpenMP::OpenMP_C PRIVATE PkgConfig::OIIO)
+target_link_libraries(rtpack_render PUBLIC rtpack_accel rtpack_format OpenMP::OpenMP_C ${CMAKE_DL_LIBS} Threads::Threads)
+include(GNUInstallDirs)
+target_compile_definitions(rtpack_render PRIVATE RTPACK_MODULE_DIR="${PROJECT_BINARY_DIR}"
+  RTPACK_INSTALL_LIBDIR="${CMAKE_INSTALL_FULL_LIBDIR}")
+# OpenImageIO lives in a module loaded on the first image write, so the
+# players' start-up does not pay for loading its ~250 shared libraries.
+add_library(rtpack_oiio MODULE render/image_oiio.cc)
+target_include_directories(rtpack_oiio PRIVATE render accel format)
+target_link_libraries(rtpack_oiio PRIVATE rtpack_format PkgConfig::OIIO)
+set_target_properties(rtpack_oiio PROPERTIES PREFIX "lib" CXX_VISIBILITY_PRESET hidden)
 
 file(GLOB SAMPLES_SRC CONFIGURE_DEPENDS samples/*.c)
 add_library(rtpack_samples STATIC ${SAMPLES_SRC})
@@ -83,6 +93,8 @@ add_executable(rtpack cli/rtpack.c cli/cli_util.c)
 target_link_libraries(rtpack PRIVATE rtpack_import rtpack_render rtpack_accel rtpack_samples rtpack_format)
 add_executable(rtplay cli/rtplay.c cli/cli_util.c)
 target_link_libraries(rtplay PRIVATE rtpack_import rtpack_render rtpack_accel rtpack_format)
+add_dependencies(rtplay rtpack_oiio)
+add_dependencies(rtpack rtpack_oiio)
 
 if(RTPACK_BUILD_TESTS)
   enable_testing()

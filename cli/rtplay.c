@@ -8,12 +8,20 @@
 #include "rtpack.h"
 
 #include <getopt.h>
+#include <pthread.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
 
 static const char *TOOL = "rtplay";
+
+static void *preload_images(void *arg)
+{
+    (void)arg;
+    rtp_image_preload();
+    return NULL;
+}
 
 static void print_help(void)
 {
@@ -108,6 +116,11 @@ int main(int argc, char **argv)
     if (!pattern_ok(output)) return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
     cli_set_threads(threads);
     const char *path = argv[optind];
+    /* The image writer loads on a second thread while the first frame is
+     * traced; started once the hierarchy is ready, because dlopen holds the
+     * loader lock that thread creation (OpenMP's pool) also needs. */
+    pthread_t preload;
+    int preloading = 0;
 
     rtp_error err = {0};
     rtp_pack *p;
@@ -218,7 +231,10 @@ int main(int argc, char **argv)
             g.nodes = nodes;
             g.positions = pos;
         }
-        if (ready_ms < 0) ready_ms = cli_since_start_ms();
+        if (ready_ms < 0) {
+            ready_ms = cli_since_start_ms();
+            preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
+        }
         if (cam_index >= 0) {
             float cv[10];
             rtp_pack_camera(p, (uint32_t)cam_index, f, cv);
@@ -287,5 +303,6 @@ int main(int argc, char **argv)
     free(nodes);
     free(pos);
     rtp_pack_close(p);
+    if (preloading) pthread_join(preload, NULL);
     return rc;
 }

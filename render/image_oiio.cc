@@ -1,5 +1,8 @@
-// image_oiio.cc - the C++ shim around OpenImageIO. No C++ type crosses
-// rtp_render.h; every exception stops here.
+// image_oiio.cc - the C++ shim around OpenImageIO, built as a loadable module
+// (librtpack_oiio.so) that render/image.c opens on the first image read or
+// write. OpenImageIO drags in some 250 shared libraries whose loading costs
+// ~200 ms; a player that maps a file and traces must not pay that before its
+// first ray. No C++ type crosses the C interface; every exception stops here.
 #include "rtp_render.h"
 #include "rtp_file.h"
 
@@ -19,7 +22,7 @@ static bool ends_with(const std::string &s, const char *suffix)
     return true;
 }
 
-extern "C" rtp_status rtp_image_write(const char *path, const rtp_image *img, rtp_error *err)
+extern "C" __attribute__((visibility("default"))) rtp_status rtp_oiio_write(const char *path, const rtp_image *img, rtp_error *err)
 {
     try {
         std::string p(path);
@@ -70,7 +73,7 @@ extern "C" rtp_status rtp_image_write(const char *path, const rtp_image *img, rt
     }
 }
 
-extern "C" rtp_status rtp_image_read(const char *path, rtp_image *img, rtp_error *err)
+extern "C" __attribute__((visibility("default"))) rtp_status rtp_oiio_read(const char *path, rtp_image *img, rtp_error *err)
 {
     std::memset(img, 0, sizeof *img);
     try {

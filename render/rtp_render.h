@@ -60,6 +60,9 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, rtp_shade shade, float
  * EXR, TIFF, JPEG...). EXR also gets Z, N.xyz and primitive-id channels.
  * Atomic: a temporary file renamed into place. */
 rtp_status rtp_image_write(const char *path, const rtp_image *img, rtp_error *err);
+/* Loads the image module now (a player calls this on a second thread while
+ * it decodes and traces its first frame). Thread-safe, idempotent. */
+void rtp_image_preload(void);
 /* Reads RGB of an image file (tests, comparisons); allocates img->rgb only. */
 rtp_status rtp_image_read(const char *path, rtp_image *img, rtp_error *err);
 
