@@ -62,8 +62,11 @@ target_link_libraries(rtpack_format PUBLIC zstd::libzstd_shared PkgConfig::XXHAS
 file(GLOB IMPORT_SRC CONFIGURE_DEPENDS format/import/*.c format/import/*.cc)
 add_library(rtpack_import STATIC ${IMPORT_SRC})
 target_include_directories(rtpack_import PUBLIC format/import)
-target_link_libraries(rtpack_import PUBLIC rtpack_format PRIVATE draco::draco TinyGLTF::TinyGLTF nlohmann_json::nlohmann_json)
-target_compile_definitions(rtpack_import PRIVATE TINYGLTF_ENABLE_DRACO)
+# tinygltf is used header-only (its implementation is compiled in gltf.cc);
+# Debian's libtinygltf.so is built without Draco and is not linked.
+target_link_libraries(rtpack_import PUBLIC rtpack_format PRIVATE draco::draco nlohmann_json::nlohmann_json)
+get_target_property(TINYGLTF_INCLUDE TinyGLTF::TinyGLTF INTERFACE_INCLUDE_DIRECTORIES)
+target_include_directories(rtpack_import PRIVATE ${TINYGLTF_INCLUDE})
 
 file(GLOB ACCEL_SRC CONFIGURE_DEPENDS accel/*.c)
 add_library(rtpack_accel STATIC ${ACCEL_SRC})
