@@ -7,6 +7,7 @@
 #include "rtp_compile.h"
 #include "rtp_import.h"
 #include "rtp_samples.h"
+#include "rtp_skd.h"
 #include "rtpack.h"
 
 #include <getopt.h>
@@ -34,6 +35,13 @@ static void print_help(void)
            "                          diagonal; 0 = lossless (default 1e-4rel)\n"
            "  --builder sah|lbvh      hierarchy builder (default sah)\n"
            "  --accel bvh[,skd]       hierarchies to store (default bvh)\n"
+           "  --gop G                 an intra frame at least every G stored frames: seeking\n"
+           "                          decodes at most G blocks (default 32)\n"
+           "  --rebuild-threshold K   store a rebuilt hierarchy wherever the refitted SAH cost\n"
+           "                          would exceed K x a fresh build's; 'never' (default 1.5)\n"
+           "  --encoding auto|quantized|lossless|raw   per-frame vertex data (default auto:\n"
+           "                          quantized, lossless at --tolerance 0)\n"
+           "  --no-zstd               never wrap frame blocks in zstd\n"
            "  --fps F                 sampling rate for animated sources (default 30)\n"
            "  --frames N              number of frames to sample\n"
            "  --animation NAME|INDEX  glTF animation / MD2 frame group\n"
@@ -46,7 +54,7 @@ static void print_help(void)
 }
 
 enum { OPT_TOL = 256, OPT_BUILDER, OPT_ACCEL, OPT_FPS, OPT_FRAMES, OPT_ANIM, OPT_SCENE, OPT_THREADS, OPT_JSON,
-       OPT_FRAME, OPT_SOURCE };
+       OPT_FRAME, OPT_SOURCE, OPT_GOP, OPT_REBUILD, OPT_ENCODING, OPT_NO_ZSTD };
 
 static const struct option long_opts[] = {
     {"output", required_argument, 0, 'o'},   {"tolerance", required_argument, 0, OPT_TOL},
@@ -55,6 +63,8 @@ static const struct option long_opts[] = {
     {"animation", required_argument, 0, OPT_ANIM}, {"scene", required_argument, 0, OPT_SCENE},
     {"threads", required_argument, 0, OPT_THREADS}, {"json", no_argument, 0, OPT_JSON},
     {"frame", required_argument, 0, OPT_FRAME}, {"source", no_argument, 0, OPT_SOURCE},
+    {"gop", required_argument, 0, OPT_GOP},  {"rebuild-threshold", required_argument, 0, OPT_REBUILD},
+    {"encoding", required_argument, 0, OPT_ENCODING}, {"no-zstd", no_argument, 0, OPT_NO_ZSTD},
     {"quiet", no_argument, 0, 'q'},          {"help", no_argument, 0, 'h'},
     {"version", no_argument, 0, 'V'},        {0, 0, 0, 0}};
 
@@ -68,6 +78,10 @@ typedef struct args {
     int json, quiet, source;
     int have_frame;
     uint32_t frame;
+    uint32_t gop;
+    double rebuild_threshold;
+    rtp_frame_mode frame_mode;
+    int no_zstd;
     char **inputs;
     int input_count;
     char options[2048];
@@ -147,6 +161,23 @@ static int parse_args(int argc, char **argv, args *a)
             a->have_frame = 1;
             break;
         case OPT_SOURCE: a->source = 1; break;
+        case OPT_GOP:
+            if (!cli_parse_u32(optarg, &a->gop) || a->gop == 0)
+                return cli_usage_error(TOOL, "--gop: '%s' is not a positive integer", optarg);
+            break;
+        case OPT_REBUILD:
+            if (strcmp(optarg, "never") == 0 || strcmp(optarg, "off") == 0) a->rebuild_threshold = -1;
+            else if (!cli_parse_double(optarg, &a->rebuild_threshold) || !(a->rebuild_threshold >= 1))
+                return cli_usage_error(TOOL, "--rebuild-threshold: '%s' is not a number >= 1 or 'never'", optarg);
+            break;
+        case OPT_ENCODING:
+            if (strcmp(optarg, "auto") == 0) a->frame_mode = RTP_FRAMES_AUTO;
+            else if (strcmp(optarg, "quantized") == 0) a->frame_mode = RTP_FRAMES_QUANTIZED;
+            else if (strcmp(optarg, "lossless") == 0) a->frame_mode = RTP_FRAMES_LOSSLESS;
+            else if (strcmp(optarg, "raw") == 0) a->frame_mode = RTP_FRAMES_RAW;
+            else return cli_usage_error(TOOL, "--encoding: '%s' is not auto, quantized, lossless or raw", optarg);
+            break;
+        case OPT_NO_ZSTD: a->no_zstd = 1; break;
         case 'q': a->quiet = 1; break;
         default: return cli_usage_error(TOOL, "unknown option");
         }
@@ -176,6 +207,10 @@ static int cmd_compile(args *a)
     co.accel = a->accel;
     co.threads = a->threads;
     co.options_string = a->options;
+    co.gop = a->gop;
+    co.rebuild_threshold = a->rebuild_threshold;
+    co.frame_mode = a->frame_mode;
+    co.no_zstd = a->no_zstd;
     double t0 = cli_now_ms();
     rtp_scene scene;
     rtp_scene_init(&scene);
@@ -204,6 +239,20 @@ static int cmd_compile(args *a)
         cj_num(&j, "max_error", cs.max_error);
         cj_int(&j, "file_bytes", (long long)cs.file_bytes);
         cj_num(&j, "bytes_per_vertex_frame", cs.bytes_per_vertex_frame);
+        cj_str(&j, "frame_encoding", rtp_frame_encoding_name(cs.frame_encoding));
+        cj_int(&j, "deforming_vertices", cs.deforming_vertices);
+        cj_int(&j, "frame_data_bytes", (long long)cs.frame_data_bytes);
+        cj_num(&j, "frame_bytes_per_vertex_frame", cs.frame_bytes_per_vertex_frame);
+        cj_obj(&j, "frame_types");
+        cj_int(&j, "intra", cs.intra_frames);
+        cj_int(&j, "delta", cs.delta_frames);
+        cj_int(&j, "repeat", cs.repeat_frames);
+        cj_int(&j, "zstd", cs.zstd_frames);
+        cj_end_obj(&j);
+        cj_num(&j, "encode_ms", cs.encode_ms);
+        cj_num(&j, "keyframe_ms", cs.keyframe_ms);
+        if (isfinite(cs.rebuild_threshold)) cj_num(&j, "rebuild_threshold", cs.rebuild_threshold);
+        else cj_str(&j, "rebuild_threshold", "never");
         cj_num(&j, "import_ms", t_import);
         cj_num(&j, "total_ms", t_total);
         cj_arr(&j, "hierarchies");
@@ -214,6 +263,8 @@ static int cmd_compile(args *a)
             cj_int(&j, "nodes", cs.node_count[k]);
             cj_num(&j, "build_ms", cs.build_ms[k]);
             cj_num(&j, "sah_cost", cs.sah_cost[k]);
+            cj_int(&j, "keyframes", cs.keyframes[k]);
+            cj_num(&j, "worst_ratio", cs.worst_ratio[k]);
             cj_end_obj(&j);
         }
         cj_end_arr(&j);
@@ -223,12 +274,49 @@ static int cmd_compile(args *a)
         cj_finish(&j);
     } else if (!a->quiet) {
         fprintf(stderr, "%s: %s: %u objects (%u static, %u rigid, %u deforming, %u topology-changing), %u frames, "
-                        "%u triangles, %llu bytes, max error %.3g (tolerance %.3g), %.0f ms\n",
+                        "%u triangles, %llu bytes (%.3g bytes/vertex/frame, %s frames), max error %.3g (tolerance %.3g), "
+                        "%u BVH keyframes, %.0f ms\n",
                 TOOL, a->output, cs.objects, cs.class_count[1], cs.class_count[2], cs.class_count[3], cs.class_count[4],
-                cs.frames, cs.triangles, (unsigned long long)cs.file_bytes, cs.max_error, cs.tolerance, t_total);
+                cs.frames, cs.triangles, (unsigned long long)cs.file_bytes, cs.bytes_per_vertex_frame,
+                rtp_frame_encoding_name(cs.frame_encoding), cs.max_error, cs.tolerance, cs.keyframes[RTP_HIER_BVH2],
+                t_total);
     }
     return 0;
 }
+
+/* Frame-table and hierarchy summary shared by info's text and JSON forms. */
+typedef struct pack_summary {
+    uint32_t intra, delta, repeat, zstd;
+    uint32_t class_count[5];
+    uint32_t keyframes[3];
+    double worst_ratio[3];
+    uint64_t frame_bytes;
+    double frame_bpvf;   /* FRAME_DATA bytes / (deforming vertices x frames) */
+} pack_summary;
+
+static void summarise(const rtp_pack *p, pack_summary *ps)
+{
+    const rtp_meta *m = rtp_pack_meta(p);
+    memset(ps, 0, sizeof *ps);
+    for (uint32_t f = 0; f < m->frame_count; f++) {
+        const rtp_frame_rec *fr = rtp_pack_frame(p, f);
+        ps->intra += fr->type == RTP_FRAME_INTRA;
+        ps->delta += fr->type == RTP_FRAME_DELTA;
+        ps->repeat += fr->type == RTP_FRAME_REPEAT;
+        ps->zstd += (fr->flags & RTP_FRAME_ZSTD) != 0;
+    }
+    for (uint32_t i = 0; i < m->object_count; i++) ps->class_count[rtp_pack_objects(p)[i].cls]++;
+    for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
+        const rtp_hierarchy_rec *r = rtp_pack_hierarchy(p, i).rec;
+        ps->keyframes[r->kind]++;
+        if (r->worst_ratio > ps->worst_ratio[r->kind]) ps->worst_ratio[r->kind] = r->worst_ratio;
+    }
+    ps->frame_bytes = rtp_pack_frame_data_size(p);
+    if (m->deforming_vertex_count)
+        ps->frame_bpvf = (double)ps->frame_bytes / ((double)m->deforming_vertex_count * m->frame_count);
+}
+
+static const char *kind_name(uint32_t k) { return k == RTP_HIER_BVH2 ? "bvh" : "skd"; }
 
 static int cmd_info(args *a)
 {
@@ -241,6 +329,8 @@ static int cmd_info(args *a)
     uint64_t fsize = rtp_pack_file_size(p);
     double bpt = m->triangle_count ? (double)fsize / m->triangle_count : 0;
     double bpvf = m->vertex_count ? (double)fsize / ((double)m->vertex_count * m->frame_count) : 0;
+    pack_summary ps;
+    summarise(p, &ps);
     if (a->json) {
         cli_json j;
         cj_begin(&j, stdout);
@@ -256,6 +346,22 @@ static int cmd_info(args *a)
         cj_num(&j, "max_error", m->max_error);
         cj_num(&j, "bytes_per_triangle", bpt);
         cj_num(&j, "bytes_per_vertex_frame", bpvf);
+        cj_obj(&j, "classes");
+        for (int c = RTP_CLASS_STATIC; c <= RTP_CLASS_TOPOLOGY; c++) cj_int(&j, rtp_class_name((rtp_class)c), ps.class_count[c]);
+        cj_end_obj(&j);
+        cj_obj(&j, "frame_data");
+        cj_str(&j, "encoding", rtp_frame_encoding_name(m->frame_encoding));
+        cj_int(&j, "deforming_vertices", m->deforming_vertex_count);
+        cj_int(&j, "bytes", (long long)ps.frame_bytes);
+        cj_num(&j, "bytes_per_vertex_frame", ps.frame_bpvf);
+        cj_int(&j, "gop", m->gop);
+        cj_num(&j, "grid_step", m->grid_step);
+        cj_int(&j, "intra", ps.intra);
+        cj_int(&j, "delta", ps.delta);
+        cj_int(&j, "repeat", ps.repeat);
+        cj_int(&j, "zstd", ps.zstd);
+        cj_end_obj(&j);
+        cj_num(&j, "rebuild_threshold", m->rebuild_threshold);
         cj_str(&j, "source", rtp_pack_string(p, m->source_string));
         cj_str(&j, "options", rtp_pack_string(p, m->options_string));
         cj_str(&j, "tool", rtp_pack_string(p, m->tool_string));
@@ -276,6 +382,7 @@ static int cmd_info(args *a)
             cj_str(&j, "class", rtp_class_name((rtp_class)objs[i].cls));
             cj_int(&j, "vertices", objs[i].vertex_count);
             cj_int(&j, "triangles", objs[i].triangle_count);
+            cj_num(&j, "fit_error", objs[i].fit_error);
             cj_end_obj(&j);
         }
         cj_end_arr(&j);
@@ -283,13 +390,25 @@ static int cmd_info(args *a)
         for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
             rtp_hierarchy_view h = rtp_pack_hierarchy(p, i);
             cj_obj(&j, NULL);
-            cj_str(&j, "kind", h.rec->kind == RTP_HIER_BVH2 ? "bvh" : "skd");
+            cj_str(&j, "kind", kind_name(h.rec->kind));
             cj_int(&j, "start_frame", h.rec->start_frame);
+            cj_int(&j, "end_frame", h.rec->end_frame);
             cj_int(&j, "nodes", h.rec->node_count);
             cj_num(&j, "sah_cost", h.rec->sah_cost);
+            cj_num(&j, "worst_ratio", h.rec->worst_ratio);
+            cj_int(&j, "worst_frame", h.rec->worst_frame);
             cj_end_obj(&j);
         }
         cj_end_arr(&j);
+        cj_obj(&j, "keyframes");
+        for (int k = RTP_HIER_BVH2; k <= RTP_HIER_SKD; k++) {
+            if (!ps.keyframes[k]) continue;
+            cj_obj(&j, kind_name((uint32_t)k));
+            cj_int(&j, "count", ps.keyframes[k]);
+            cj_num(&j, "worst_ratio", ps.worst_ratio[k]);
+            cj_end_obj(&j);
+        }
+        cj_end_obj(&j);
         cj_end_obj(&j);
         cj_finish(&j);
     } else {
@@ -299,8 +418,15 @@ static int cmd_info(args *a)
                rtp_pack_string(p, m->options_string), rtp_pack_string(p, m->tool_string));
         printf("  frames:    %u at %.6g s\n  geometry:  %u objects, %u vertices, %u triangles\n", m->frame_count,
                m->seconds_per_frame, m->object_count, m->vertex_count, m->triangle_count);
-        printf("  error:     max %.3g, tolerance %.3g\n", m->max_error, m->tolerance);
-        printf("  density:   %.2f bytes/triangle, %.2f bytes/vertex/frame\n", bpt, bpvf);
+        printf("  classes:   %u static, %u rigid, %u deforming, %u topology-changing\n", ps.class_count[1],
+               ps.class_count[2], ps.class_count[3], ps.class_count[4]);
+        printf("  error:     max %.3g, tolerance %.3g (per coordinate)\n", m->max_error, m->tolerance);
+        printf("  density:   %.2f bytes/triangle, %.3f bytes/vertex/frame (whole file)\n", bpt, bpvf);
+        printf("  frames:    %s, %u deforming vertices, %.3f bytes/vertex/frame, gop %u", rtp_frame_encoding_name(m->frame_encoding),
+               m->deforming_vertex_count, ps.frame_bpvf, m->gop);
+        if (m->frame_encoding == RTP_FRAME_QUANTIZED) printf(", grid step %.3g", m->grid_step);
+        printf("\n             %u intra, %u delta, %u repeat (held pose), %u zstd\n", ps.intra, ps.delta, ps.repeat,
+               ps.zstd);
         printf("  sections:\n");
         for (uint32_t i = 0; i < rtp_pack_section_count(p); i++) {
             const rtp_section *s = rtp_pack_section(p, i);
@@ -311,15 +437,52 @@ static int cmd_info(args *a)
         for (uint32_t i = 0; i < m->object_count; i++)
             printf("    %-32s %-18s %8u vertices %8u triangles\n", rtp_pack_string(p, objs[i].name_string),
                    rtp_class_name((rtp_class)objs[i].cls), objs[i].vertex_count, objs[i].triangle_count);
-        printf("  hierarchies:\n");
+        printf("  hierarchies (keyframes, K = %.3g):\n", m->rebuild_threshold);
         for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
             rtp_hierarchy_view h = rtp_pack_hierarchy(p, i);
-            printf("    %-4s from frame %-6u %9u nodes  SAH cost %.3f\n", h.rec->kind == RTP_HIER_BVH2 ? "bvh" : "skd",
-                   h.rec->start_frame, h.rec->node_count, h.rec->sah_cost);
+            printf("    %-4s frames %u-%u %9u nodes  SAH cost %.3f  worst refit/fresh %.3f at frame %u\n",
+                   kind_name(h.rec->kind), h.rec->start_frame, h.rec->end_frame - 1, h.rec->node_count,
+                   h.rec->sah_cost, h.rec->worst_ratio, h.rec->worst_frame);
         }
+        for (int k = RTP_HIER_BVH2; k <= RTP_HIER_SKD; k++)
+            if (ps.keyframes[k])
+                printf("  keyframes: %s %u, worst cost ratio left between them %.3f\n", kind_name((uint32_t)k),
+                       ps.keyframes[k], ps.worst_ratio[k]);
     }
     rtp_pack_close(p);
     return 0;
+}
+
+/* Structure beyond what open checks: every frame decodes, and every
+ * hierarchy's boxes contain its triangles at its start frame. */
+static rtp_status verify_deep(rtp_pack *p, const char *path, rtp_error *err)
+{
+    const rtp_meta *m = rtp_pack_meta(p);
+    rtp_error e = {0};
+    float *pos = malloc((size_t)m->vertex_count * 12 + 16);
+    rtp_frame_decoder *d = NULL;
+    rtp_status st = pos ? rtp_frame_decoder_create(p, &d, &e) : rtp_fail(&e, RTP_ERR_NOMEM, "out of memory");
+    if (st) st = rtp_fail(err, st, "%s: %s", path, e.message);
+    for (uint32_t f = 0; f < m->frame_count && !st; f++) {
+        if ((st = rtp_frame_decoder_decode(d, f, pos, &e))) {
+            st = rtp_fail(err, st, "%s: %s", path, e.message);
+            break;
+        }
+        for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p) && !st; i++) {
+            rtp_hierarchy_view h = rtp_pack_hierarchy(p, i);
+            if (h.rec->start_frame != f) continue;
+            if (h.rec->kind == RTP_HIER_BVH2)
+                st = rtp_bvh_validate(h.nodes, h.rec->node_count, pos, m->vertex_count, h.triangles,
+                                      h.rec->triangle_count, &e);
+            else
+                st = rtp_skd_validate(h.nodes, h.rec->node_count, h.rec->bounds, h.rec->bounds + 3, pos,
+                                      m->vertex_count, h.triangles, h.rec->triangle_count, &e);
+            if (st) st = rtp_fail(err, st, "%s: hierarchy %u (frame %u): %s", path, i, f, e.message);
+        }
+    }
+    rtp_frame_decoder_free(d);
+    free(pos);
+    return st;
 }
 
 static int cmd_verify(args *a)
@@ -328,6 +491,10 @@ static int cmd_verify(args *a)
     rtp_error err = {0};
     rtp_pack *p;
     if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+    if (verify_deep(p, a->inputs[0], &err)) {
+        rtp_pack_close(p);
+        return cli_report(TOOL, &err);
+    }
     const rtp_meta *m = rtp_pack_meta(p);
     int rc = 0;
     if (a->source || a->input_count > 1) {
@@ -345,38 +512,51 @@ static int cmd_verify(args *a)
                 st = rtp_fail(&err, RTP_ERR_INVALID, "%s: source has %u vertices x %u frames, file has %u x %u",
                               a->inputs[0], nv, s.frame_count, m->vertex_count, m->frame_count);
         }
-        if (st) {
-            rtp_scene_free(&s);
-            rtp_pack_close(p);
-            return cli_report(TOOL, &err);
+        float *ref = NULL, *dec = NULL;
+        rtp_frame_decoder *d = NULL;
+        if (!st) {
+            ref = malloc((size_t)nv * 12 + 16);
+            dec = malloc((size_t)nv * 12 + 16);
+            st = ref && dec ? rtp_frame_decoder_create(p, &d, &err) : rtp_fail(&err, RTP_ERR_NOMEM, "out of memory");
         }
-        float *ref = malloc((size_t)nv * 12 + 16), *dec = malloc((size_t)nv * 12 + 16);
+        /* The bound is per coordinate (FORMAT.md, META.max_error). */
         double worst = 0;
-        uint32_t worst_frame = 0;
-        for (uint32_t f = 0; f < m->frame_count && ref && dec; f++) {
+        uint32_t worst_frame = 0, worst_vertex = 0;
+        for (uint32_t f = 0; f < m->frame_count && !st; f++) {
             rtp_scene_flatten(&s, f, ref, NULL);
-            rtp_pack_decode_frame(p, f, dec, &err);
+            if ((st = rtp_frame_decoder_decode(d, f, dec, &err))) break;
             for (size_t k = 0; k < (size_t)nv * 3; k++) {
-                double d = fabs((double)ref[k] - dec[k]);
-                if (d > worst || d != d) {
-                    worst = d != d ? INFINITY : d;
+                double e = fabs((double)ref[k] - dec[k]);
+                if (!(e <= worst)) {
+                    worst = e == e ? e : INFINITY;
                     worst_frame = f;
+                    worst_vertex = (uint32_t)(k / 3);
                 }
             }
         }
+        rtp_frame_decoder_free(d);
         free(ref);
         free(dec);
         rtp_scene_free(&s);
-        printf("%s: ok: structure and checksums; worst vertex error %.3g at frame %u (bound %.3g)\n", a->inputs[0],
-               worst, worst_frame, m->tolerance);
+        if (st) {
+            rtp_pack_close(p);
+            return cli_report(TOOL, &err);
+        }
+        printf("%s: ok: structure, checksums, %u frames decoded; worst vertex error %.3g (vertex %u, frame %u), "
+               "bound %.3g, recorded max_error %.3g\n",
+               a->inputs[0], m->frame_count, worst, worst_vertex, worst_frame, m->tolerance, m->max_error);
         if (!(worst <= m->tolerance)) {
-            fprintf(stderr, "%s: error: %s: frame %u: vertex error %.3g exceeds the file's bound %.3g\n", TOOL,
-                    a->inputs[0], worst_frame, worst, m->tolerance);
+            fprintf(stderr, "%s: error: %s: frame %u vertex %u: error %.3g exceeds the file's bound %.3g\n", TOOL,
+                    a->inputs[0], worst_frame, worst_vertex, worst, m->tolerance);
+            rc = 3;
+        } else if (!(worst <= m->max_error)) {
+            fprintf(stderr, "%s: error: %s: frame %u vertex %u: error %.3g exceeds the recorded max_error %.3g\n", TOOL,
+                    a->inputs[0], worst_frame, worst_vertex, worst, m->max_error);
             rc = 3;
         }
     } else {
-        printf("%s: ok: structure and checksums (%u sections, %u hierarchies)\n", a->inputs[0],
-               rtp_pack_section_count(p), rtp_pack_hierarchy_count(p));
+        printf("%s: ok: structure, checksums, %u frames decoded, %u hierarchies valid (%u sections)\n", a->inputs[0],
+               m->frame_count, rtp_pack_hierarchy_count(p), rtp_pack_section_count(p));
     }
     rtp_pack_close(p);
     return rc;

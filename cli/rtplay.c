@@ -4,6 +4,8 @@
  * 5 unsupported feature. */
 #include "cli_util.h"
 #include "rtp_accel.h"
+#include "rtp_import.h"
+#include "rtp_rebuild.h"
 #include "rtp_render.h"
 #include "rtpack.h"
 
@@ -34,7 +36,14 @@ static void print_help(void)
            "  --camera auto|NAME|ex,ey,ez,tx,ty,tz,ux,uy,uz,fov\n"
            "                         auto frames the whole animation once (default: the file's first\n"
            "                         camera if it has one, else auto)\n"
-           "  --shade eyelight|normal|depth   (default eyelight)\n"
+           "  --shade eyelight|normal|depth|ao|shadow   (default eyelight; ao and shadow trace\n"
+           "                         secondary rays)\n"
+           "  --rebuild keyframes|never|every:N|auto:K\n"
+           "                         hierarchy upkeep: the file's keyframe hierarchies refitted\n"
+           "                         between keyframes (default), refit only, or rebuild every N\n"
+           "                         frames / when SAH cost exceeds K times the last rebuild's\n"
+           "  --reference SOURCE...  also render the frames from the exact source geometry (fresh\n"
+           "                         build, double precision) and report PSNR and max pixel error\n"
            "  --threads T            worker threads (default: all cores)\n"
            "  --stats                per-frame timings on stderr\n"
            "  --json                 per-frame timings and a summary as JSON on stdout\n\n"
@@ -42,12 +51,13 @@ static void print_help(void)
            RTPACK_VERSION_STRING);
 }
 
-enum { OPT_FRAMES = 256, OPT_SIZE, OPT_CAMERA, OPT_SHADE, OPT_THREADS, OPT_STATS, OPT_JSON };
+enum { OPT_FRAMES = 256, OPT_SIZE, OPT_CAMERA, OPT_SHADE, OPT_THREADS, OPT_STATS, OPT_JSON, OPT_REBUILD, OPT_REFERENCE };
 static const struct option long_opts[] = {
     {"output", required_argument, 0, 'o'},      {"frames", required_argument, 0, OPT_FRAMES},
     {"size", required_argument, 0, OPT_SIZE},   {"camera", required_argument, 0, OPT_CAMERA},
     {"shade", required_argument, 0, OPT_SHADE}, {"threads", required_argument, 0, OPT_THREADS},
     {"stats", no_argument, 0, OPT_STATS},       {"json", no_argument, 0, OPT_JSON},
+    {"rebuild", required_argument, 0, OPT_REBUILD}, {"reference", no_argument, 0, OPT_REFERENCE},
     {"help", no_argument, 0, 'h'},              {"version", no_argument, 0, 'V'},
     {0, 0, 0, 0}};
 
@@ -77,7 +87,9 @@ int main(int argc, char **argv)
     const char *output = NULL, *frames_arg = "all", *camera = NULL;
     uint32_t width = 640, height = 480;
     rtp_shade shade = RTP_SHADE_EYELIGHT;
-    int threads = 0, stats = 0, json = 0, c;
+    int threads = 0, stats = 0, json = 0, c, use_keyframes = 1, reference = 0;
+    rtp_rebuild_policy policy;
+    memset(&policy, 0, sizeof policy);
     while ((c = getopt_long(argc, argv, "o:hV", long_opts, NULL)) != -1) {
         switch (c) {
         case 'o': output = optarg; break;
@@ -92,12 +104,21 @@ int main(int argc, char **argv)
             break;
         }
         case OPT_CAMERA: camera = optarg; break;
-        case OPT_SHADE:
-            if (strcmp(optarg, "eyelight") == 0) shade = RTP_SHADE_EYELIGHT;
-            else if (strcmp(optarg, "normal") == 0) shade = RTP_SHADE_NORMAL;
-            else if (strcmp(optarg, "depth") == 0) shade = RTP_SHADE_DEPTH;
-            else return cli_usage_error(TOOL, "--shade: '%s' is not eyelight, normal or depth", optarg);
+        case OPT_SHADE: {
+            int sh = rtp_shade_parse(optarg);
+            if (sh < 0) return cli_usage_error(TOOL, "--shade: '%s' is not eyelight, normal, depth, ao or shadow", optarg);
+            shade = (rtp_shade)sh;
             break;
+        }
+        case OPT_REBUILD:
+            if (strcmp(optarg, "keyframes") == 0) use_keyframes = 1;
+            else {
+                rtp_error perr = {0};
+                if (rtp_rebuild_parse(optarg, &policy, &perr)) return cli_usage_error(TOOL, "--rebuild: %s", perr.message);
+                use_keyframes = 0;
+            }
+            break;
+        case OPT_REFERENCE: reference = 1; break;
         case OPT_THREADS: {
             uint32_t v;
             if (!cli_parse_u32(optarg, &v) || v > 4096) return cli_usage_error(TOOL, "--threads: '%s' is not a thread count", optarg);
@@ -111,7 +132,10 @@ int main(int argc, char **argv)
         default: return cli_usage_error(TOOL, "unknown option");
         }
     }
-    if (optind != argc - 1) return cli_usage_error(TOOL, "expected one FILE.rtpack");
+    /* FILE [--reference SOURCE...]: sources follow the file. */
+    if (optind >= argc) return cli_usage_error(TOOL, "expected one FILE.rtpack");
+    if (!reference && optind != argc - 1) return cli_usage_error(TOOL, "expected one FILE.rtpack");
+    if (reference && optind == argc - 1) return cli_usage_error(TOOL, "--reference needs the source inputs after the file");
     if (!output) return cli_usage_error(TOOL, "-o out/frame_%%04d.png is required");
     if (!pattern_ok(output)) return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
     cli_set_threads(threads);
@@ -174,8 +198,7 @@ int main(int argc, char **argv)
     const float *b = m->bounds;
     float diag = sqrtf((b[3] - b[0]) * (b[3] - b[0]) + (b[4] - b[1]) * (b[4] - b[1]) + (b[5] - b[2]) * (b[5] - b[2]));
 
-    int hi = rtp_pack_find_hierarchy(p, RTP_HIER_BVH2, first);
-    if (hi < 0 && m->triangle_count) {
+    if (rtp_pack_find_hierarchy(p, RTP_HIER_BVH2, first) < 0 && m->triangle_count) {
         fprintf(stderr, "%s: error: %s: no BVH stored (compile with --accel bvh)\n", TOOL, path);
         rtp_pack_close(p);
         return 5;
@@ -183,30 +206,60 @@ int main(int argc, char **argv)
     if (rtp_pack_topology_object_count(p) && !json)
         fprintf(stderr, "%s: warning: %s: %u topology-changing objects are not rendered by this version\n", TOOL, path,
                 rtp_pack_topology_object_count(p));
-    rtp_hierarchy_view h = hi >= 0 ? rtp_pack_hierarchy(p, (uint32_t)hi) : (rtp_hierarchy_view){0};
-    /* Static scenes trace the mapped nodes and positions in place; animated
-     * ones refit a working copy of the nodes over decoded positions. */
+
+    /* The reference: the exact source, imported once. */
+    rtp_scene src;
+    rtp_scene_init(&src);
+    uint32_t src_nv = 0;
+    if (reference) {
+        rtp_import_options io;
+        memset(&io, 0, sizeof io);
+        io.scene_index = -1;
+        io.frames = m->frame_count;
+        rtp_status st = rtp_import_files((const char *const *)argv + optind + 1, (uint32_t)(argc - optind - 1), &io,
+                                         &src, &err);
+        if (!st) {
+            rtp_scene_flat_counts(&src, &src_nv, NULL);
+            if (src.frame_count != m->frame_count || src_nv != m->vertex_count)
+                st = rtp_fail(&err, RTP_ERR_USAGE, "--reference: source has %u frames x %u vertices, %s has %u x %u",
+                              src.frame_count, src_nv, path, m->frame_count, m->vertex_count);
+        }
+        if (st) {
+            rtp_scene_free(&src);
+            rtp_pack_close(p);
+            return cli_report(TOOL, &err);
+        }
+    }
+
+    /* Static scenes trace the mapped nodes, triangles and positions in place;
+     * animated ones refit a working copy of the nodes over decoded positions
+     * (and own their triangle order once they rebuild). */
     int animated = 0;
     for (uint32_t i = 0; i < m->object_count; i++)
         animated |= rtp_pack_objects(p)[i].cls == RTP_CLASS_RIGID || rtp_pack_objects(p)[i].cls == RTP_CLASS_DEFORMING;
+    const size_t nv = m->vertex_count, nt = m->triangle_count;
     rtp_bvh_node *nodes = NULL;
-    float *pos = NULL;
-    uint32_t node_count = h.rec ? h.rec->node_count : 0;
+    uint32_t *tris = NULL;
+    float *pos = NULL, *normals = malloc(nv * 12 + 16), *ref_pos = NULL, *ref_nrm = NULL;
+    uint32_t *ref_tris = NULL;
     if (animated) {
-        nodes = malloc((size_t)node_count * sizeof *nodes + 1);
-        pos = malloc((size_t)m->vertex_count * 12 + 16);
-        if (!nodes || !pos) {
-            rtp_pack_close(p);
-            fprintf(stderr, "%s: error: out of memory\n", TOOL);
-            return 4;
-        }
-        memcpy(nodes, h.nodes, (size_t)node_count * sizeof *nodes);
+        pos = malloc(nv * 12 + 16);
+        tris = malloc(nt * 12 + 16);
     }
-    rtp_image img;
-    if (rtp_image_alloc(&img, width, height, &err)) {
+    if (reference) {
+        ref_pos = malloc(nv * 12 + 16);
+        ref_nrm = malloc(nv * 12 + 16);
+        ref_tris = malloc(nt * 12 + 16);
+    }
+    rtp_image img, ref_img;
+    memset(&ref_img, 0, sizeof ref_img);
+    int oom = !normals || (animated && (!pos || !tris)) || (reference && (!ref_pos || !ref_nrm || !ref_tris));
+    if (oom || rtp_image_alloc(&img, width, height, &err) || (reference && rtp_image_alloc(&ref_img, width, height, &err))) {
+        if (oom) rtp_fail(&err, RTP_ERR_NOMEM, "out of memory for %zu vertices", nv);
         rtp_pack_close(p);
         return cli_report(TOOL, &err);
     }
+    if (reference) rtp_scene_flatten(&src, 0, NULL, ref_tris);
 
     cli_json j;
     if (json) {
@@ -216,25 +269,84 @@ int main(int argc, char **argv)
         cj_arr(&j, "per_frame");
     }
     double sum_decode = 0, sum_refit = 0, sum_trace = 0, sum_write = 0, ready_ms = -1, first_frame_ms = -1;
+    double worst_psnr = INFINITY, worst_abs = 0, sum_psnr = 0, max_cost_ratio = 0;
     uint64_t rays = 0;
-    int rc = 0, tty = isatty(2);
+    uint32_t rebuilds = 0;
+    int rc = 0, tty = isatty(2), cur_h = -1;
+    rtp_render_options ro;
+    memset(&ro, 0, sizeof ro);
+    ro.shade = shade;
+    ro.scene_diagonal = diag;
+    rtp_hierarchy_view h = {0};
+    uint32_t node_count = 0;
+    double base_cost = 0;
     for (uint32_t f = first; f <= last; f++) {
-        double t0 = cli_now_ms(), t_dec = 0, t_ref = 0;
-        rtp_geometry g = {h.nodes, node_count, rtp_pack_base_positions(p), h.triangles, h.rec ? h.rec->triangle_count : 0};
+        double t0 = cli_now_ms(), t_dec = 0, t_ref = 0, cost_ratio = 1;
+        int hf = rtp_pack_find_hierarchy(p, RTP_HIER_BVH2, f);
+        if (hf != cur_h && (use_keyframes || cur_h < 0)) {
+            /* A keyframe hierarchy starts here (or this is the first frame). */
+            cur_h = hf;
+            h = rtp_pack_hierarchy(p, (uint32_t)hf);
+            node_count = h.rec->node_count;
+            base_cost = h.rec->sah_cost;
+            if (animated) {
+                free(nodes);
+                nodes = malloc((size_t)node_count * sizeof *nodes + 1);
+                if (!nodes) {
+                    rc = cli_report(TOOL, &(rtp_error){RTP_ERR_NOMEM, "out of memory"});
+                    break;
+                }
+                memcpy(nodes, h.nodes, (size_t)node_count * sizeof *nodes);
+                memcpy(tris, h.triangles, nt * 12);
+            }
+        }
+        rtp_geometry g = {h.nodes, node_count, rtp_pack_base_positions(p), h.triangles, (uint32_t)nt, normals};
         if (animated) {
             rtp_pack_decode_frame(p, f, pos, &err);
             double t1 = cli_now_ms();
-            rtp_bvh_refit(nodes, node_count, pos, h.triangles);
-            double t2 = cli_now_ms();
             t_dec = t1 - t0;
-            t_ref = t2 - t1;
+            rtp_bvh_refit(nodes, node_count, pos, tris);
+            if (!use_keyframes) {
+                double cost = policy.kind == RTP_REBUILD_AUTO ? rtp_bvh_sah_cost(nodes, node_count) : 0;
+                if (rtp_rebuild_should(&policy, f, cost) && f != first) {
+                    /* Rebuild from the decoded frame; it owns a new triangle order. */
+                    rtp_bvh fresh;
+                    rtp_build_options bo = {RTP_BUILDER_SAH, 0, threads};
+                    memcpy(tris, h.triangles, nt * 12); /* any order: the builder permutes it */
+                    if (rtp_bvh_build(pos, (uint32_t)nv, tris, (uint32_t)nt, &bo, &fresh, &err) == RTP_OK) {
+                        uint32_t *perm = malloc(nt * 12 + 16);
+                        rtp_bvh_node *nn = perm ? realloc(nodes, (size_t)fresh.node_count * sizeof *nodes + 1) : NULL;
+                        if (perm && nn) {
+                            for (size_t k = 0; k < nt; k++) memcpy(perm + k * 3, tris + (size_t)fresh.prim_order[k] * 3, 12);
+                            memcpy(tris, perm, nt * 12);
+                            nodes = nn;
+                            memcpy(nodes, fresh.nodes, (size_t)fresh.node_count * sizeof *nodes);
+                            node_count = fresh.node_count;
+                            rebuilds++;
+                        } else if (nn) nodes = nn;
+                        free(perm);
+                        rtp_bvh_free(&fresh);
+                    }
+                    rtp_rebuild_note_built(&policy, f, rtp_bvh_sah_cost(nodes, node_count));
+                } else if (f == first) {
+                    rtp_rebuild_note_built(&policy, f, base_cost);
+                }
+            }
+            t_ref = cli_now_ms() - t1;
             g.nodes = nodes;
             g.positions = pos;
+            g.triangles = tris;
         }
         if (ready_ms < 0) {
             ready_ms = cli_since_start_ms();
             preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
         }
+        if (stats || json) {
+            double cost = rtp_bvh_sah_cost(g.nodes, node_count);
+            cost_ratio = base_cost > 0 ? cost / base_cost : 1;
+            if (cost_ratio > max_cost_ratio) max_cost_ratio = cost_ratio;
+        }
+        rtp_vertex_normals(g.positions, (uint32_t)nv, g.triangles, (uint32_t)nt, normals);
         if (cam_index >= 0) {
             float cv[10];
             rtp_pack_camera(p, (uint32_t)cam_index, f, cv);
@@ -243,8 +355,9 @@ int main(int argc, char **argv)
             memcpy(view.up, cv + 6, 12);
             view.fov_y_deg = cv[9];
         }
+        ro.seed = f;
         rtp_render_stats rs;
-        rtp_render(&g, &view, shade, diag, &img, &rs);
+        rtp_render(&g, &view, &ro, &img, &rs);
         char out[4096];
         snprintf(out, sizeof out, output, f);
         double t3 = cli_now_ms();
@@ -252,6 +365,34 @@ int main(int argc, char **argv)
                                                         : rtp_fail(&err, RTP_ERR_IO, "%s: cannot create its directory", out);
         if (!st) st = rtp_image_write(out, &img, &err);
         double t_write = cli_now_ms() - t3;
+        double psnr = INFINITY, max_abs = 0;
+        if (!st && reference) {
+            /* The exact path: source positions, a fresh SAH build, doubles. */
+            rtp_scene_flatten(&src, f, ref_pos, NULL);
+            rtp_bvh rb;
+            rtp_build_options bo = {RTP_BUILDER_SAH, 0, threads};
+            st = rtp_bvh_build(ref_pos, (uint32_t)nv, ref_tris, (uint32_t)nt, &bo, &rb, &err);
+            if (!st) {
+                uint32_t *rt = malloc(nt * 12 + 16);
+                if (!rt) st = rtp_fail(&err, RTP_ERR_NOMEM, "out of memory");
+                else {
+                    for (size_t k = 0; k < nt; k++) memcpy(rt + k * 3, ref_tris + (size_t)rb.prim_order[k] * 3, 12);
+                    rtp_vertex_normals(ref_pos, (uint32_t)nv, rt, (uint32_t)nt, ref_nrm);
+                    rtp_geometry rg = {rb.nodes, rb.node_count, ref_pos, rt, (uint32_t)nt, ref_nrm};
+                    rtp_render_options rro = ro;
+                    rro.precise = 1;
+                    rtp_render(&rg, &view, &rro, &ref_img, NULL);
+                    st = rtp_image_compare(&img, &ref_img, &psnr, &max_abs, &err);
+                    free(rt);
+                }
+                rtp_bvh_free(&rb);
+            }
+            if (!st) {
+                if (psnr < worst_psnr) worst_psnr = psnr;
+                if (max_abs > worst_abs) worst_abs = max_abs;
+                sum_psnr += isfinite(psnr) ? psnr : 100;
+            }
+        }
         if (st) {
             rc = cli_report(TOOL, &err);
             break;
@@ -263,10 +404,12 @@ int main(int argc, char **argv)
         sum_write += t_write;
         rays += rs.rays;
         double mrays = rs.trace_ms > 0 ? rs.rays / (rs.trace_ms * 1e3) : 0;
-        if (stats)
-            fprintf(stderr, "frame %u: decode %.2f ms, refit %.2f ms, trace %.2f ms (%.2f Mrays/s, %llu hits), write %.2f ms\n",
-                    f, t_dec, t_ref, rs.trace_ms, mrays, (unsigned long long)rs.hits, t_write);
-        else if (tty && !json)
+        if (stats) {
+            fprintf(stderr, "frame %u: decode %.2f ms, refit %.2f ms, trace %.2f ms (%.2f Mrays/s, %llu hits), write %.2f ms, SAH ratio %.3f",
+                    f, t_dec, t_ref, rs.trace_ms, mrays, (unsigned long long)rs.hits, t_write, cost_ratio);
+            if (reference) fprintf(stderr, ", PSNR %.2f dB, max abs %.4f", psnr, max_abs);
+            fprintf(stderr, "\n");
+        } else if (tty && !json)
             fprintf(stderr, "\r%s: frame %u/%u", TOOL, f - first + 1, last - first + 1);
         if (json) {
             cj_obj(&j, NULL);
@@ -277,6 +420,12 @@ int main(int argc, char **argv)
             cj_num(&j, "write_ms", t_write);
             cj_num(&j, "mrays_per_s", mrays);
             cj_int(&j, "hits", (long long)rs.hits);
+            cj_int(&j, "secondary_rays", (long long)rs.secondary_rays);
+            cj_num(&j, "sah_cost_ratio", cost_ratio);
+            if (reference) {
+                cj_num(&j, "psnr_db", psnr);
+                cj_num(&j, "max_abs_diff", max_abs);
+            }
             cj_end_obj(&j);
         }
     }
@@ -293,15 +442,32 @@ int main(int argc, char **argv)
         cj_num(&j, "trace_ms", sum_trace / done);
         cj_num(&j, "write_ms", sum_write / done);
         cj_num(&j, "mrays_per_s", sum_trace > 0 ? rays / (sum_trace * 1e3) : 0);
+        cj_num(&j, "max_sah_cost_ratio", max_cost_ratio);
+        cj_int(&j, "rebuilds", rebuilds);
+        if (reference) {
+            cj_num(&j, "psnr_db_mean", sum_psnr / done);
+            cj_num(&j, "psnr_db_min", worst_psnr);
+            cj_num(&j, "max_abs_diff", worst_abs);
+        }
         cj_int(&j, "peak_rss_bytes", (long long)cli_peak_rss_bytes());
         cj_int(&j, "file_bytes", (long long)rtp_pack_file_size(p));
         cj_end_obj(&j);
         cj_end_obj(&j);
         cj_finish(&j);
     }
+    if (reference && !json && !rc)
+        fprintf(stderr, "%s: reference: PSNR min %.2f dB, mean %.2f dB, max abs pixel difference %.4f over %u frames\n",
+                TOOL, worst_psnr, sum_psnr / done, worst_abs, done);
     rtp_image_free(&img);
+    rtp_image_free(&ref_img);
     free(nodes);
     free(pos);
+    free(tris);
+    free(normals);
+    free(ref_pos);
+    free(ref_nrm);
+    free(ref_tris);
+    rtp_scene_free(&src);
     rtp_pack_close(p);
     if (preloading) pthread_join(preload, NULL);
     return rc;

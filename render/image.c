@@ -6,6 +6,7 @@
 #include "rtp_render.h"
 
 #include <dlfcn.h>
+#include <math.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -80,3 +81,22 @@ rtp_status rtp_image_read(const char *path, rtp_image *img, rtp_error *err)
 }
 
 void rtp_image_preload(void) { pthread_once(&once, load_module); }
+
+/* PSNR over RGB with peak 1 (values as written: sRGB-encoded in [0,1]). */
+rtp_status rtp_image_compare(const rtp_image *a, const rtp_image *b, double *psnr, double *max_abs, rtp_error *err)
+{
+    if (a->width != b->width || a->height != b->height)
+        return rtp_fail(err, RTP_ERR_USAGE, "image compare: sizes differ (%ux%u vs %ux%u)", a->width, a->height,
+                        b->width, b->height);
+    size_t n = (size_t)a->width * a->height * 3;
+    double se = 0, worst = 0;
+    for (size_t i = 0; i < n; i++) {
+        double d = fabs((double)a->rgb[i] - b->rgb[i]);
+        se += d * d;
+        if (d > worst) worst = d;
+    }
+    double mse = n ? se / n : 0;
+    *psnr = mse > 0 ? 10 * log10(1.0 / mse) : INFINITY;
+    *max_abs = worst;
+    return RTP_OK;
+}

@@ -96,3 +96,4 @@ extern "C" __attribute__((visibility("default"))) rtp_status rtp_oiio_read(const
         return rtp_fail(err, RTP_ERR_RUNTIME, "%s: %s", path, e.what());
     }
 }
+

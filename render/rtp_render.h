@@ -22,9 +22,14 @@ rtp_status rtp_view_parse(const char *s, rtp_view *v, rtp_error *err);
 
 typedef enum rtp_shade {
     RTP_SHADE_EYELIGHT = 0, /* Lambert lit from the eye */
-    RTP_SHADE_NORMAL = 1,   /* geometric normal mapped to RGB */
+    RTP_SHADE_NORMAL = 1,   /* shading normal mapped to RGB */
     RTP_SHADE_DEPTH = 2,    /* distance, normalised to the scene */
+    RTP_SHADE_AO = 3,       /* ambient occlusion: cosine-distributed secondary rays */
+    RTP_SHADE_SHADOW = 4,   /* Lambert from a directional light, with a shadow ray */
 } rtp_shade;
+
+/* Parses eyelight|normal|depth|ao|shadow; returns -1 when unknown. */
+int rtp_shade_parse(const char *s);
 
 typedef struct rtp_image {
     uint32_t width, height;
@@ -44,16 +49,31 @@ typedef struct rtp_geometry {
     const float *positions;
     const uint32_t *triangles;
     uint32_t triangle_count;
+    const float *normals;    /* per vertex (interpolated), or NULL: geometric */
 } rtp_geometry;
 
+typedef struct rtp_render_options {
+    rtp_shade shade;
+    float scene_diagonal;    /* scales AO distance, depth shading and offsets */
+    uint32_t ao_samples;     /* rays per pixel for RTP_SHADE_AO; 0 = 8 */
+    float light_dir[3];      /* towards the light, RTP_SHADE_SHADOW; 0 = default */
+    uint32_t seed;           /* decorrelates AO noise between frames */
+    int precise;             /* double-precision intersection (the reference path) */
+} rtp_render_options;
+
+/* Area-weighted vertex normals of a triangle mesh (out: vertex_count * 3). */
+void rtp_vertex_normals(const float *positions, uint32_t vertex_count, const uint32_t *triangles,
+                        uint32_t triangle_count, float *out);
+
 typedef struct rtp_render_stats {
-    uint64_t rays;
+    uint64_t rays;           /* primary rays */
     uint64_t hits;
+    uint64_t secondary_rays; /* AO and shadow rays */
     double trace_ms;
 } rtp_render_stats;
 
 /* Traces one primary ray per pixel (OpenMP over rows) and shades it. */
-void rtp_render(const rtp_geometry *g, const rtp_view *v, rtp_shade shade, float scene_diagonal, rtp_image *img,
+void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_options *opt, rtp_image *img,
                 rtp_render_stats *stats);
 
 /* Writes img through OpenImageIO; the format follows the extension (PNG,
@@ -63,6 +83,10 @@ rtp_status rtp_image_write(const char *path, const rtp_image *img, rtp_error *er
 /* Loads the image module now (a player calls this on a second thread while
  * it decodes and traces its first frame). Thread-safe, idempotent. */
 void rtp_image_preload(void);
+/* PSNR (dB, peak 1; inf when equal) and largest absolute channel
+ * difference of two images' RGB, computed over the float pixels before any
+ * 8-bit quantisation of the output file. */
+rtp_status rtp_image_compare(const rtp_image *a, const rtp_image *b, double *psnr, double *max_abs, rtp_error *err);
 /* Reads RGB of an image file (tests, comparisons); allocates img->rgb only. */
 rtp_status rtp_image_read(const char *path, rtp_image *img, rtp_error *err);
 

@@ -95,5 +95,18 @@ else
 fi
 expect 5 "rtplay unsupported image extension" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.nosuchformat" --frames 0 --size 8x8
 
+# Shading modes with secondary rays, runtime rebuild policies, the reference.
+for sh in normal depth ao shadow; do
+  expect 0 "rtplay --shade $sh" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/$sh-%04d.png" --frames 2 --size 48x36 --shade $sh
+done
+expect 1 "rtplay unknown shade" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --shade phong
+for pol in never every:1 every:5 auto:1.1 keyframes; do
+  expect 0 "rtplay --rebuild $pol" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/rb-%04d.png" --size 32x24 --rebuild $pol --json
+done
+expect 1 "rtplay bad rebuild policy" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --rebuild sometimes
+expect 0 "rtplay --reference" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/ref-%04d.png" --size 48x36 --frames 0-3 --json --reference "$input"
+check 'python3 -c "import json; s=json.load(open(\"$T/out\"))[\"summary\"]; assert s[\"psnr_db_min\"] > 40, s"' "reference PSNR above 40 dB at the default tolerance"
+expect 1 "rtplay --reference without sources" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --reference
+
 echo "$pass passed, $fail failed"
 [ "$fail" = 0 ]

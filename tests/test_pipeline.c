@@ -165,7 +165,8 @@ static void render_frame(rtp_pack *p, uint32_t f, uint32_t w, uint32_t h, rtp_im
     rtp_view_auto(m->bounds, (float)w / h, &v);
     assert_int_equal(rtp_image_alloc(img, w, h, &err), RTP_OK);
     rtp_geometry g = {nodes, hv.rec->node_count, pos, hv.triangles, hv.rec->triangle_count};
-    rtp_render(&g, &v, RTP_SHADE_EYELIGHT, 1.0f, img, rs);
+    rtp_render_options ro = {.shade = RTP_SHADE_EYELIGHT, .scene_diagonal = 1.0f};
+    rtp_render(&g, &v, &ro, img, rs);
     free(nodes);
     free(pos);
 }
@@ -180,7 +181,9 @@ static void test_cloth_renders_like_golden(void **state)
     import_sample("cloth", 10, d, &s);
     char out[4300];
     snprintf(out, sizeof out, "%s/cloth.rtpack", d);
-    rtp_compile_options co = {.tolerance = -1};
+    /* Lossless, so the golden image pins the renderer, not the codec (whose
+     * error is measured against --reference elsewhere). */
+    rtp_compile_options co = {.tolerance = 0};
     rtp_error err = {0};
     assert_int_equal(rtp_compile(&s, &co, out, NULL, &err), RTP_OK);
     rtp_scene_free(&s);
