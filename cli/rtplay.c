@@ -4,6 +4,7 @@
  * 5 unsupported feature. */
 #include "cli_util.h"
 #include "rtp_accel.h"
+#include "rtp_compile.h"
 #include "rtp_import.h"
 #include "rtp_rebuild.h"
 #include "rtp_render.h"
@@ -28,7 +29,9 @@ static void *preload_images(void *arg)
 static void print_help(void)
 {
     printf("rtplay %s - ray trace the frames of an .rtpack file\n\n"
-           "Usage: rtplay FILE.rtpack -o out/frame_%%04d.png [options]\n\n"
+           "Usage: rtplay FILE.rtpack -o out/frame_%%04d.png [options]\n"
+           "       (a source file instead of an .rtpack is parsed and built in-process, losslessly:\n"
+           "       the slow path that an .rtpack replaces)\n\n"
            "  -o, --output PATTERN   image path with a printf frame number (PNG, EXR, TIFF, JPEG by extension);\n"
            "                         EXR frames also carry Z, N.X/N.Y/N.Z and primitive id channels\n"
            "  --frames A-B|N|all     frames to render, numbered as in the file (default all)\n"
@@ -148,7 +151,31 @@ int main(int argc, char **argv)
 
     rtp_error err = {0};
     rtp_pack *p;
-    if (rtp_pack_open(path, &p, &err)) return cli_report(TOOL, &err);
+    size_t plen = strlen(path);
+    if (plen < 7 || strcmp(path + plen - 7, ".rtpack") != 0) {
+        /* A source file: parse, classify and build in this process (what
+         * the .rtpack saves), through a temporary file that is unlinked as
+         * soon as it is mapped. */
+        rtp_scene sc;
+        rtp_scene_init(&sc);
+        rtp_import_options io;
+        memset(&io, 0, sizeof io);
+        io.scene_index = -1;
+        char tmp[4096];
+        const char *dir = getenv("TMPDIR");
+        snprintf(tmp, sizeof tmp, "%s/rtplay-%ld.rtpack", dir && *dir ? dir : "/tmp", (long)getpid());
+        rtp_compile_options co;
+        memset(&co, 0, sizeof co);
+        co.tolerance = 0;
+        co.threads = threads;
+        rtp_status st = rtp_import_files(&path, 1, &io, &sc, &err);
+        if (!st) st = rtp_compile(&sc, &co, tmp, NULL, &err);
+        rtp_scene_free(&sc);
+        if (!st) st = rtp_pack_open(tmp, &p, &err);
+        remove(tmp);
+        if (st) return cli_report(TOOL, &err);
+    } else if (rtp_pack_open(path, &p, &err))
+        return cli_report(TOOL, &err);
     const rtp_meta *m = rtp_pack_meta(p);
 
     uint32_t first = 0, last = m->frame_count - 1;

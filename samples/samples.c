@@ -2,6 +2,7 @@
 #include "rtp_samples.h"
 
 #include "rtp_file.h"
+#include "rtp_gltf_write.h"
 #include "rtp_import.h"
 
 #include <errno.h>
@@ -11,7 +12,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
-const char *const rtp_sample_names[] = {"cloth", "twist", "rigid", "hard", NULL};
+const char *const rtp_sample_names[] = {"cloth", "twist", "rigid", "hard", "skinned", NULL};
 
 static const double PI = 3.14159265358979323846;
 
@@ -222,6 +223,15 @@ rtp_status rtp_sample_write(const char *name, uint32_t frames, const char *dir, 
                             rtp_error *err)
 {
     if (rtp_make_dirs(dir, err)) return err->code;
+    if (strcmp(name, "skinned") == 0) {
+        /* A skinned glTF written by our glTF writer: a two-joint cylinder of
+         * 256 x 128 quads (65,536 triangles) bending over one second. */
+        rtp_gltf_test_params gp = {256, 128, 0};
+        char path[4096];
+        snprintf(path, sizeof path, "%s/skinned.glb", dir);
+        snprintf(input_out, input_size, "%s", path);
+        return rtp_gltf_write_test_asset(path, RTP_GLTF_TEST_SKINNED_CYLINDER, &gp, err);
+    }
     rtp_scene s;
     rtp_status st = rtp_sample_generate(name, frames, &s, err);
     char path[4096];
