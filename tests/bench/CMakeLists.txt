@@ -1,1 +1,27 @@
 # Benchmarks (measured, never asserted). Owned by the hierarchies/traversal work.
+# bench_build: build time, SAH cost, node counts, refit vs rebuild, peak memory
+# per builder; with -DRTPACK_WITH_EMBREE=ON also Embree 3 LOW/MEDIUM/HIGH/REFIT
+# on the same meshes and thread count. Not a ctest: run it by hand,
+#   ./build/tests/bench/bench_build --threads 2
+add_executable(bench_build bench_build.c)
+target_link_libraries(bench_build PRIVATE rtpack_accel rtpack_format m)
+target_compile_definitions(bench_build PRIVATE RTPACK_SHARED_DATA_DEFAULT="${RTPACK_SHARED_DATA}")
+if(RTPACK_WITH_EMBREE)
+  find_package(embree 3 REQUIRED)
+  target_link_libraries(bench_build PRIVATE embree)
+  target_compile_definitions(bench_build PRIVATE RTPACK_WITH_EMBREE=1)
+endif()
+
+# bench_trace: traversal Mrays/s per mode and structure (single, 2x2, 8x8,
+# 16x16 on BVH2 / wide BVH8 / skd; primary and ambient-occlusion rays), and
+# with -DRTPACK_WITH_EMBREE=ON Embree 3 rtcIntersect1/4/8/16 and rtcOccluded1
+# on the same rays, with ratios and hit agreement. Run by hand:
+#   ./build-trav/tests/bench/bench_trace --threads 2
+add_executable(bench_trace bench_trace.c)
+target_link_libraries(bench_trace PRIVATE rtpack_accel rtpack_samples rtpack_import rtpack_format OpenMP::OpenMP_C m)
+target_compile_definitions(bench_trace PRIVATE RTPACK_SHARED_DATA_DEFAULT="${RTPACK_SHARED_DATA}")
+if(RTPACK_WITH_EMBREE)
+  find_package(embree 3 REQUIRED)
+  target_link_libraries(bench_trace PRIVATE embree)
+  target_compile_definitions(bench_trace PRIVATE RTPACK_WITH_EMBREE=1)
+endif()
