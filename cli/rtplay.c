@@ -7,6 +7,7 @@
 #include "rtp_compile.h"
 #include "rtp_import.h"
 #include "rtp_rebuild.h"
+#include "rtp_live.h"
 #include "rtp_render.h"
 #include "rtpack.h"
 
@@ -39,6 +40,8 @@ static void print_help(void)
            "  --camera auto|NAME|ex,ey,ez,tx,ty,tz,ux,uy,uz,fov\n"
            "                         auto frames the whole animation once (default: the file's first\n"
            "                         camera if it has one, else auto)\n"
+           "  --accel bvh|skd        hierarchy to trace (default bvh; skd needs compile --accel bvh,skd)\n"
+           "  --packet 1|2x2|8x8|16x16  primary rays per packet (default 1: single rays)\n"
            "  --shade eyelight|normal|depth|ao|shadow   (default eyelight; ao and shadow trace\n"
            "                         secondary rays)\n"
            "  --rebuild keyframes|never|every:N|auto:K\n"
@@ -54,13 +57,15 @@ static void print_help(void)
            RTPACK_VERSION_STRING);
 }
 
-enum { OPT_FRAMES = 256, OPT_SIZE, OPT_CAMERA, OPT_SHADE, OPT_THREADS, OPT_STATS, OPT_JSON, OPT_REBUILD, OPT_REFERENCE };
+enum { OPT_FRAMES = 256, OPT_SIZE, OPT_CAMERA, OPT_SHADE, OPT_THREADS, OPT_STATS, OPT_JSON, OPT_REBUILD, OPT_REFERENCE,
+       OPT_ACCEL, OPT_PACKET };
 static const struct option long_opts[] = {
     {"output", required_argument, 0, 'o'},      {"frames", required_argument, 0, OPT_FRAMES},
     {"size", required_argument, 0, OPT_SIZE},   {"camera", required_argument, 0, OPT_CAMERA},
     {"shade", required_argument, 0, OPT_SHADE}, {"threads", required_argument, 0, OPT_THREADS},
     {"stats", no_argument, 0, OPT_STATS},       {"json", no_argument, 0, OPT_JSON},
     {"rebuild", required_argument, 0, OPT_REBUILD}, {"reference", no_argument, 0, OPT_REFERENCE},
+    {"accel", required_argument, 0, OPT_ACCEL}, {"packet", required_argument, 0, OPT_PACKET},
     {"help", no_argument, 0, 'h'},              {"version", no_argument, 0, 'V'},
     {0, 0, 0, 0}};
 
@@ -93,6 +98,8 @@ int main(int argc, char **argv)
     int threads = 0, stats = 0, json = 0, c, use_keyframes = 1, reference = 0;
     rtp_rebuild_policy policy;
     memset(&policy, 0, sizeof policy);
+    rtp_hier_kind accel = RTP_HIER_BVH2;
+    uint32_t packet = 1;
     while ((c = getopt_long(argc, argv, "o:hV", long_opts, NULL)) != -1) {
         switch (c) {
         case 'o': output = optarg; break;
@@ -122,6 +129,18 @@ int main(int argc, char **argv)
             }
             break;
         case OPT_REFERENCE: reference = 1; break;
+        case OPT_ACCEL:
+            if (strcmp(optarg, "bvh") == 0) accel = RTP_HIER_BVH2;
+            else if (strcmp(optarg, "skd") == 0) accel = RTP_HIER_SKD;
+            else return cli_usage_error(TOOL, "--accel: '%s' is not bvh or skd", optarg);
+            break;
+        case OPT_PACKET:
+            if (strcmp(optarg, "1") == 0) packet = 1;
+            else if (strcmp(optarg, "2x2") == 0) packet = 4;
+            else if (strcmp(optarg, "8x8") == 0) packet = 64;
+            else if (strcmp(optarg, "16x16") == 0) packet = 256;
+            else return cli_usage_error(TOOL, "--packet: '%s' is not 1, 2x2, 8x8 or 16x16", optarg);
+            break;
         case OPT_THREADS: {
             uint32_t v;
             if (!cli_parse_u32(optarg, &v) || v > 4096) return cli_usage_error(TOOL, "--threads: '%s' is not a thread count", optarg);
@@ -225,8 +244,9 @@ int main(int argc, char **argv)
     const float *b = m->bounds;
     float diag = sqrtf((b[3] - b[0]) * (b[3] - b[0]) + (b[4] - b[1]) * (b[4] - b[1]) + (b[5] - b[2]) * (b[5] - b[2]));
 
-    if (rtp_pack_find_hierarchy(p, RTP_HIER_BVH2, first) < 0 && m->triangle_count) {
-        fprintf(stderr, "%s: error: %s: no BVH stored (compile with --accel bvh)\n", TOOL, path);
+    if (rtp_pack_find_hierarchy(p, accel, first) < 0 && m->triangle_count) {
+        fprintf(stderr, "%s: error: %s: no %s stored (compile with --accel %s)\n", TOOL, path,
+                accel == RTP_HIER_SKD ? "skd-tree" : "BVH", accel == RTP_HIER_SKD ? "bvh,skd" : "bvh");
         rtp_pack_close(p);
         return 5;
     }
@@ -265,14 +285,9 @@ int main(int argc, char **argv)
     for (uint32_t i = 0; i < m->object_count; i++)
         animated |= rtp_pack_objects(p)[i].cls == RTP_CLASS_RIGID || rtp_pack_objects(p)[i].cls == RTP_CLASS_DEFORMING;
     const size_t nv = m->vertex_count, nt = m->triangle_count;
-    rtp_bvh_node *nodes = NULL;
-    uint32_t *tris = NULL;
     float *pos = NULL, *normals = malloc(nv * 12 + 16), *ref_pos = NULL, *ref_nrm = NULL;
     uint32_t *ref_tris = NULL;
-    if (animated) {
-        pos = malloc(nv * 12 + 16);
-        tris = malloc(nt * 12 + 16);
-    }
+    if (animated) pos = malloc(nv * 12 + 16);
     if (reference) {
         ref_pos = malloc(nv * 12 + 16);
         ref_nrm = malloc(nv * 12 + 16);
@@ -280,7 +295,7 @@ int main(int argc, char **argv)
     }
     rtp_image img, ref_img;
     memset(&ref_img, 0, sizeof ref_img);
-    int oom = !normals || (animated && (!pos || !tris)) || (reference && (!ref_pos || !ref_nrm || !ref_tris));
+    int oom = !normals || (animated && !pos) || (reference && (!ref_pos || !ref_nrm || !ref_tris));
     if (oom || rtp_image_alloc(&img, width, height, &err) || (reference && rtp_image_alloc(&ref_img, width, height, &err))) {
         if (oom) rtp_fail(&err, RTP_ERR_NOMEM, "out of memory for %zu vertices", nv);
         rtp_pack_close(p);
@@ -304,73 +319,51 @@ int main(int argc, char **argv)
     memset(&ro, 0, sizeof ro);
     ro.shade = shade;
     ro.scene_diagonal = diag;
-    rtp_hierarchy_view h = {0};
-    uint32_t node_count = 0;
-    double base_cost = 0;
+    ro.packet = packet;
+    rtp_live live;
+    memset(&live, 0, sizeof live);
     for (uint32_t f = first; f <= last; f++) {
         double t0 = cli_now_ms(), t_dec = 0, t_ref = 0, cost_ratio = 1;
-        int hf = rtp_pack_find_hierarchy(p, RTP_HIER_BVH2, f);
+        int hf = rtp_pack_find_hierarchy(p, accel, f);
         if (hf != cur_h && (use_keyframes || cur_h < 0)) {
             /* A keyframe hierarchy starts here (or this is the first frame). */
             cur_h = hf;
-            h = rtp_pack_hierarchy(p, (uint32_t)hf);
-            node_count = h.rec->node_count;
-            base_cost = h.rec->sah_cost;
-            if (animated) {
-                free(nodes);
-                nodes = malloc((size_t)node_count * sizeof *nodes + 1);
-                if (!nodes) {
-                    rc = cli_report(TOOL, &(rtp_error){RTP_ERR_NOMEM, "out of memory"});
-                    break;
-                }
-                memcpy(nodes, h.nodes, (size_t)node_count * sizeof *nodes);
-                memcpy(tris, h.triangles, nt * 12);
+            rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)hf);
+            if (!animated) rtp_live_borrow(&live, &hv);
+            else if (rtp_live_load(&live, &hv, &err)) {
+                rc = cli_report(TOOL, &err);
+                break;
             }
         }
-        rtp_geometry g = {h.nodes, node_count, rtp_pack_base_positions(p), h.triangles, (uint32_t)nt, normals};
+        const float *fpos = rtp_pack_base_positions(p);
         if (animated) {
             rtp_pack_decode_frame(p, f, pos, &err);
             double t1 = cli_now_ms();
             t_dec = t1 - t0;
-            rtp_bvh_refit(nodes, node_count, pos, tris);
+            rtp_live_refit(&live, pos);
             if (!use_keyframes) {
-                double cost = policy.kind == RTP_REBUILD_AUTO ? rtp_bvh_sah_cost(nodes, node_count) : 0;
-                if (rtp_rebuild_should(&policy, f, cost) && f != first) {
-                    /* Rebuild from the decoded frame; it owns a new triangle order. */
-                    rtp_bvh fresh;
-                    rtp_build_options bo = {RTP_BUILDER_SAH, 0, threads};
-                    memcpy(tris, h.triangles, nt * 12); /* any order: the builder permutes it */
-                    if (rtp_bvh_build(pos, (uint32_t)nv, tris, (uint32_t)nt, &bo, &fresh, &err) == RTP_OK) {
-                        uint32_t *perm = malloc(nt * 12 + 16);
-                        rtp_bvh_node *nn = perm ? realloc(nodes, (size_t)fresh.node_count * sizeof *nodes + 1) : NULL;
-                        if (perm && nn) {
-                            for (size_t k = 0; k < nt; k++) memcpy(perm + k * 3, tris + (size_t)fresh.prim_order[k] * 3, 12);
-                            memcpy(tris, perm, nt * 12);
-                            nodes = nn;
-                            memcpy(nodes, fresh.nodes, (size_t)fresh.node_count * sizeof *nodes);
-                            node_count = fresh.node_count;
-                            rebuilds++;
-                        } else if (nn) nodes = nn;
-                        free(perm);
-                        rtp_bvh_free(&fresh);
+                double cost = policy.kind == RTP_REBUILD_AUTO ? rtp_live_cost(&live) : 0;
+                if (f == first) rtp_rebuild_note_built(&policy, f, live.built_cost);
+                else if (rtp_rebuild_should(&policy, f, cost)) {
+                    if (rtp_live_rebuild(&live, pos, (uint32_t)nv, threads, &err)) {
+                        rc = cli_report(TOOL, &err);
+                        break;
                     }
-                    rtp_rebuild_note_built(&policy, f, rtp_bvh_sah_cost(nodes, node_count));
-                } else if (f == first) {
-                    rtp_rebuild_note_built(&policy, f, base_cost);
+                    rebuilds++;
+                    rtp_rebuild_note_built(&policy, f, live.built_cost);
                 }
             }
             t_ref = cli_now_ms() - t1;
-            g.nodes = nodes;
-            g.positions = pos;
-            g.triangles = tris;
+            fpos = pos;
         }
+        rtp_geometry g = rtp_live_geometry(&live, fpos, normals);
         if (ready_ms < 0) {
             ready_ms = cli_since_start_ms();
             preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
         }
         if (stats || json) {
-            double cost = rtp_bvh_sah_cost(g.nodes, node_count);
-            cost_ratio = base_cost > 0 ? cost / base_cost : 1;
+            double cost = rtp_live_cost(&live);
+            cost_ratio = live.built_cost > 0 ? cost / live.built_cost : 1;
             if (cost_ratio > max_cost_ratio) max_cost_ratio = cost_ratio;
         }
         rtp_vertex_normals(g.positions, (uint32_t)nv, g.triangles, (uint32_t)nt, normals);
@@ -405,7 +398,8 @@ int main(int argc, char **argv)
                 else {
                     for (size_t k = 0; k < nt; k++) memcpy(rt + k * 3, ref_tris + (size_t)rb.prim_order[k] * 3, 12);
                     rtp_vertex_normals(ref_pos, (uint32_t)nv, rt, (uint32_t)nt, ref_nrm);
-                    rtp_geometry rg = {rb.nodes, rb.node_count, ref_pos, rt, (uint32_t)nt, ref_nrm};
+                    rtp_geometry rg = {.nodes = rb.nodes, .node_count = rb.node_count, .positions = ref_pos,
+                                       .triangles = rt, .triangle_count = (uint32_t)nt, .normals = ref_nrm};
                     rtp_render_options rro = ro;
                     rro.precise = 1;
                     rtp_render(&rg, &view, &rro, &ref_img, NULL);
@@ -448,6 +442,12 @@ int main(int argc, char **argv)
             cj_num(&j, "mrays_per_s", mrays);
             cj_int(&j, "hits", (long long)rs.hits);
             cj_int(&j, "secondary_rays", (long long)rs.secondary_rays);
+            if (packet > 1) {
+                cj_int(&j, "packets", (long long)rs.packets.packets);
+                cj_int(&j, "frustum_packets", (long long)rs.packets.frustum);
+                cj_int(&j, "octant_splits", (long long)rs.packets.octant_split);
+                cj_int(&j, "small_fallbacks", (long long)rs.packets.small_fallback);
+            }
             cj_num(&j, "sah_cost_ratio", cost_ratio);
             if (reference) {
                 cj_num(&j, "psnr_db", psnr);
@@ -487,9 +487,8 @@ int main(int argc, char **argv)
                 TOOL, worst_psnr, sum_psnr / done, worst_abs, done);
     rtp_image_free(&img);
     rtp_image_free(&ref_img);
-    free(nodes);
+    rtp_live_free(&live);
     free(pos);
-    free(tris);
     free(normals);
     free(ref_pos);
     free(ref_nrm);

@@ -130,21 +130,6 @@ void rtp_vertex_normals(const float *pos, uint32_t nv, const uint32_t *tris, uin
     for (uint32_t i = 0; i < nv; i++) norm3(out + (size_t)i * 3);
 }
 
-/* Moves a hit point off its surface along the normal by a few float ULPs of
- * its own magnitude (Wächter and Binder, Ray Tracing Gems ch. 6), so a
- * secondary ray does not re-hit the triangle it starts on, at any distance
- * from the origin. */
-static void offset_origin(const float p[3], const float n[3], float out[3])
-{
-    const float origin = 1.0f / 32.0f, float_scale = 1.0f / 65536.0f, int_scale = 256.0f;
-    for (int k = 0; k < 3; k++) {
-        int of = (int)(int_scale * n[k]);
-        union { float f; int32_t i; } u = {p[k]};
-        u.i += (p[k] < 0) ? -of : of;
-        out[k] = fabsf(p[k]) < origin ? p[k] + float_scale * n[k] : u.f;
-    }
-}
-
 /* A small counter-based hash: deterministic noise for AO directions. */
 static uint32_t hash32(uint32_t x)
 {
@@ -158,135 +143,239 @@ static uint32_t hash32(uint32_t x)
 
 static int trace(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_hit *hit)
 {
+    if (g->skd_nodes) return rtp_skd_intersect1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r, hit);
     if (!g->node_count) return 0;
     return precise ? rtp_bvh_intersect1_precise(g->nodes, g->positions, g->triangles, r, hit)
                    : rtp_bvh_intersect1(g->nodes, g->positions, g->triangles, r, hit);
 }
 
+static int occluded(const rtp_geometry *g, const rtp_ray *r)
+{
+    if (g->skd_nodes) return rtp_skd_occluded1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r);
+    return g->node_count && rtp_bvh_occluded1(g->nodes, g->positions, g->triangles, r);
+}
+
+typedef struct frame_ctx {
+    const rtp_geometry *g;
+    const rtp_render_options *opt;
+    rtp_image *img;
+    float eye[3], fwd[3], right[3], up[3], light[3];
+    float tw, th, diag;
+    uint32_t ao_n;
+} frame_ctx;
+
+static void primary_ray(const frame_ctx *c, uint32_t x, uint32_t y, rtp_ray *r)
+{
+    const uint32_t w = c->img->width, h = c->img->height;
+    float sx = (2 * (x + 0.5f) / w - 1) * c->tw, sy = (1 - 2 * (y + 0.5f) / h) * c->th;
+    for (int k = 0; k < 3; k++) {
+        r->org[k] = c->eye[k];
+        r->dir[k] = c->fwd[k] + sx * c->right[k] + sy * c->up[k];
+    }
+    r->tmin = 0;
+    r->tmax = INFINITY;
+}
+
+/* Shades pixel (x, y) from its primary ray and hit; returns secondary rays. */
+static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray *r, const rtp_hit *hit, int got)
+{
+    const rtp_geometry *g = c->g;
+    const rtp_render_options *opt = c->opt;
+    rtp_image *img = c->img;
+    const uint32_t w = img->width, h = img->height;
+    size_t px = (size_t)y * w + x;
+    float *col = img->rgb + px * 3;
+    float *nrm = img->normal + px * 3;
+    if (!got) {
+        /* A quiet vertical gradient for the background. */
+        float b = 0.10f + 0.08f * (float)y / h;
+        col[0] = srgb(b), col[1] = srgb(b), col[2] = srgb(b * 1.2f);
+        img->depth[px] = INFINITY;
+        img->prim[px] = RTP_NO_HIT;
+        nrm[0] = nrm[1] = nrm[2] = 0;
+        return 0;
+    }
+    uint32_t secondary = 0;
+    const uint32_t *t = g->triangles + (size_t)hit->prim * 3;
+    const float *p0 = g->positions + (size_t)t[0] * 3, *p1 = g->positions + (size_t)t[1] * 3,
+                *p2 = g->positions + (size_t)t[2] * 3;
+    float e1[3], e2[3], ng[3], n[3];
+    sub3(p1, p0, e1);
+    sub3(p2, p0, e2);
+    cross3(e1, e2, ng);
+    norm3(ng);
+    if (dot3(ng, r->dir) > 0) ng[0] = -ng[0], ng[1] = -ng[1], ng[2] = -ng[2]; /* face the viewer */
+    memcpy(n, ng, 12);
+    if (g->normals) {
+        const float *n0 = g->normals + (size_t)t[0] * 3, *n1 = g->normals + (size_t)t[1] * 3,
+                    *n2 = g->normals + (size_t)t[2] * 3;
+        float w0 = 1 - hit->u - hit->v;
+        for (int k = 0; k < 3; k++) n[k] = w0 * n0[k] + hit->u * n1[k] + hit->v * n2[k];
+        norm3(n);
+        if (dot3(n, ng) < 0) n[0] = -n[0], n[1] = -n[1], n[2] = -n[2];
+    }
+    float dl = sqrtf(dot3(r->dir, r->dir));
+    memcpy(nrm, n, 12);
+    img->depth[px] = hit->t * dl;
+    img->prim[px] = hit->prim;
+    float dirn[3] = {r->dir[0] / dl, r->dir[1] / dl, r->dir[2] / dl};
+    float lam = fabsf(dot3(n, dirn));
+    static const float base[3] = {0.80f, 0.74f, 0.62f};
+    float hp[3], org[3];
+    for (int k = 0; k < 3; k++) hp[k] = r->org[k] + r->dir[k] * hit->t;
+    if (opt->shade == RTP_SHADE_NORMAL) {
+        for (int k = 0; k < 3; k++) col[k] = srgb(0.5f + 0.5f * n[k]);
+    } else if (opt->shade == RTP_SHADE_DEPTH) {
+        float d = 1 - hit->t * dl / (2 * c->diag);
+        col[0] = col[1] = col[2] = srgb(d);
+    } else if (opt->shade == RTP_SHADE_AO) {
+        rtp_offset_ray_origin(hp, ng, org);
+        /* Orthonormal basis around n (Duff et al. 2017). */
+        float sgn = n[2] >= 0 ? 1.0f : -1.0f, a = -1.0f / (sgn + n[2]), b = n[0] * n[1] * a;
+        float tx[3] = {1 + sgn * n[0] * n[0] * a, sgn * b, -sgn * n[0]};
+        float ty[3] = {b, sgn + n[1] * n[1] * a, -n[1]};
+        uint32_t open = 0;
+        for (uint32_t sidx = 0; sidx < c->ao_n; sidx++) {
+            uint32_t hsh = hash32((uint32_t)px * 9781u + sidx * 6271u + opt->seed * 31337u);
+            float u1 = (hsh & 0xFFFF) / 65536.0f, u2 = (hsh >> 16) / 65536.0f;
+            float rr = sqrtf(u1), phi = 6.2831853f * u2; /* cosine-distributed */
+            float lx = rr * cosf(phi), ly = rr * sinf(phi), lz = sqrtf(fmaxf(0.0f, 1 - u1));
+            rtp_ray sr;
+            memcpy(sr.org, org, 12);
+            for (int k = 0; k < 3; k++) sr.dir[k] = lx * tx[k] + ly * ty[k] + lz * n[k];
+            sr.tmin = 0;
+            sr.tmax = 0.25f * c->diag;
+            if (dot3(sr.dir, ng) <= 0) continue; /* below the geometric surface: occluded */
+            open += !occluded(g, &sr);
+        }
+        secondary += c->ao_n;
+        float k = (float)open / c->ao_n;
+        for (int q = 0; q < 3; q++) col[q] = srgb(base[q] * (0.1f + 0.9f * k));
+    } else if (opt->shade == RTP_SHADE_SHADOW) {
+        float nl = dot3(n, c->light);
+        float lit = 0;
+        if (nl > 0 && dot3(ng, c->light) > 0) {
+            rtp_ray sr;
+            rtp_offset_ray_origin(hp, ng, sr.org);
+            memcpy(sr.dir, c->light, 12);
+            sr.tmin = 0;
+            sr.tmax = INFINITY;
+            lit = occluded(g, &sr) ? 0 : nl;
+            secondary++;
+        }
+        for (int q = 0; q < 3; q++) col[q] = srgb(base[q] * (0.15f + 0.85f * lit));
+    } else {
+        float k = 0.12f + 0.88f * lam;
+        for (int q = 0; q < 3; q++) col[q] = srgb(base[q] * k);
+    }
+    return secondary;
+}
+
+static void add_packet_stats(rtp_packet_stats *a, const rtp_packet_stats *b)
+{
+    a->packets += b->packets;
+    a->invalid_rays += b->invalid_rays;
+    a->frustum += b->frustum;
+    a->no_frustum += b->no_frustum;
+    a->octant_split += b->octant_split;
+    a->octant_parts += b->octant_parts;
+    a->small_fallback += b->small_fallback;
+    a->frustum_culled += b->frustum_culled;
+}
+
 void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_options *opt, rtp_image *img,
                 rtp_render_stats *stats)
 {
+    frame_ctx c;
+    memset(&c, 0, sizeof c);
+    c.g = g;
+    c.opt = opt;
+    c.img = img;
     const uint32_t w = img->width, h = img->height;
-    const float diag = opt->scene_diagonal > 0 ? opt->scene_diagonal : 1.0f;
-    const uint32_t ao_n = opt->ao_samples ? opt->ao_samples : 8;
-    float light[3] = {opt->light_dir[0], opt->light_dir[1], opt->light_dir[2]};
-    if (dot3(light, light) == 0) light[0] = 0.4f, light[1] = 1.0f, light[2] = 0.6f;
-    norm3(light);
-    float fwd[3], right[3], up[3];
-    sub3(v->target, v->eye, fwd);
-    norm3(fwd);
-    cross3(fwd, v->up, right);
-    norm3(right);
-    cross3(right, fwd, up);
-    const float th = tanf(v->fov_y_deg * 0.5f * 3.14159265f / 180.0f);
-    const float tw = th * (float)w / (float)h;
+    c.diag = opt->scene_diagonal > 0 ? opt->scene_diagonal : 1.0f;
+    c.ao_n = opt->ao_samples ? opt->ao_samples : 8;
+    memcpy(c.light, opt->light_dir, 12);
+    if (dot3(c.light, c.light) == 0) c.light[0] = 0.4f, c.light[1] = 1.0f, c.light[2] = 0.6f;
+    norm3(c.light);
+    memcpy(c.eye, v->eye, 12);
+    sub3(v->target, v->eye, c.fwd);
+    norm3(c.fwd);
+    cross3(c.fwd, v->up, c.right);
+    norm3(c.right);
+    cross3(c.right, c.fwd, c.up);
+    c.th = tanf(v->fov_y_deg * 0.5f * 3.14159265f / 180.0f);
+    c.tw = c.th * (float)w / (float)h;
+    const uint32_t tile = opt->packet >= 256 ? 16 : opt->packet >= 64 ? 8 : opt->packet >= 4 ? 2 : 1;
+    const int use_packets = tile > 1 && !opt->precise && (g->skd_nodes || g->node_count);
+    const uint32_t tiles_x = (w + tile - 1) / tile, tiles_y = (h + tile - 1) / tile;
     uint64_t hits = 0, secondary = 0;
+    rtp_packet_stats total;
+    memset(&total, 0, sizeof total);
     double t0 = now_ms();
-#pragma omp parallel for schedule(dynamic, 4) reduction(+ : hits, secondary)
-    for (uint32_t y = 0; y < h; y++) {
-        for (uint32_t x = 0; x < w; x++) {
-            size_t px = (size_t)y * w + x;
-            float sx = (2 * (x + 0.5f) / w - 1) * tw, sy = (1 - 2 * (y + 0.5f) / h) * th;
-            rtp_ray r;
-            for (int k = 0; k < 3; k++) {
-                r.org[k] = v->eye[k];
-                r.dir[k] = fwd[k] + sx * right[k] + sy * up[k];
-            }
-            r.tmin = 0;
-            r.tmax = INFINITY;
-            rtp_hit hit;
-            hit.prim = RTP_NO_HIT;
-            int got = trace(g, opt->precise, &r, &hit);
-            float *c = img->rgb + px * 3;
-            float *nrm = img->normal + px * 3;
-            if (!got) {
-                /* A quiet vertical gradient for the background. */
-                float b = 0.10f + 0.08f * (float)y / h;
-                c[0] = srgb(b), c[1] = srgb(b), c[2] = srgb(b * 1.2f);
-                img->depth[px] = INFINITY;
-                img->prim[px] = RTP_NO_HIT;
-                nrm[0] = nrm[1] = nrm[2] = 0;
-                continue;
-            }
-            hits++;
-            const uint32_t *t = g->triangles + (size_t)hit.prim * 3;
-            const float *p0 = g->positions + (size_t)t[0] * 3, *p1 = g->positions + (size_t)t[1] * 3,
-                        *p2 = g->positions + (size_t)t[2] * 3;
-            float e1[3], e2[3], ng[3], n[3];
-            sub3(p1, p0, e1);
-            sub3(p2, p0, e2);
-            cross3(e1, e2, ng);
-            norm3(ng);
-            if (dot3(ng, r.dir) > 0) ng[0] = -ng[0], ng[1] = -ng[1], ng[2] = -ng[2]; /* face the viewer */
-            memcpy(n, ng, 12);
-            if (g->normals) {
-                const float *n0 = g->normals + (size_t)t[0] * 3, *n1 = g->normals + (size_t)t[1] * 3,
-                            *n2 = g->normals + (size_t)t[2] * 3;
-                float w0 = 1 - hit.u - hit.v;
-                for (int k = 0; k < 3; k++) n[k] = w0 * n0[k] + hit.u * n1[k] + hit.v * n2[k];
-                norm3(n);
-                if (dot3(n, ng) < 0) n[0] = -n[0], n[1] = -n[1], n[2] = -n[2];
-            }
-            float dl = sqrtf(dot3(r.dir, r.dir));
-            memcpy(nrm, n, 12);
-            img->depth[px] = hit.t * dl;
-            img->prim[px] = hit.prim;
-            float dirn[3] = {r.dir[0] / dl, r.dir[1] / dl, r.dir[2] / dl};
-            float lam = fabsf(dot3(n, dirn));
-            float base[3] = {0.80f, 0.74f, 0.62f};
-            float hp[3], org[3];
-            for (int k = 0; k < 3; k++) hp[k] = r.org[k] + r.dir[k] * hit.t;
-            if (opt->shade == RTP_SHADE_NORMAL) {
-                for (int k = 0; k < 3; k++) c[k] = srgb(0.5f + 0.5f * n[k]);
-            } else if (opt->shade == RTP_SHADE_DEPTH) {
-                float d = 1 - hit.t * dl / (2 * diag);
-                c[0] = c[1] = c[2] = srgb(d);
-            } else if (opt->shade == RTP_SHADE_AO) {
-                offset_origin(hp, ng, org);
-                /* Orthonormal basis around n (Duff et al. 2017). */
-                float sgn = n[2] >= 0 ? 1.0f : -1.0f, a = -1.0f / (sgn + n[2]), b = n[0] * n[1] * a;
-                float tx[3] = {1 + sgn * n[0] * n[0] * a, sgn * b, -sgn * n[0]};
-                float ty[3] = {b, sgn + n[1] * n[1] * a, -n[1]};
-                uint32_t open = 0;
-                for (uint32_t sidx = 0; sidx < ao_n; sidx++) {
-                    uint32_t hsh = hash32((uint32_t)px * 9781u + sidx * 6271u + opt->seed * 31337u);
-                    float u1 = (hsh & 0xFFFF) / 65536.0f, u2 = (hsh >> 16) / 65536.0f;
-                    float rr = sqrtf(u1), phi = 6.2831853f * u2; /* cosine-distributed */
-                    float lx = rr * cosf(phi), ly = rr * sinf(phi), lz = sqrtf(fmaxf(0.0f, 1 - u1));
-                    rtp_ray sr;
-                    memcpy(sr.org, org, 12);
-                    for (int k = 0; k < 3; k++) sr.dir[k] = lx * tx[k] + ly * ty[k] + lz * n[k];
-                    sr.tmin = 0;
-                    sr.tmax = 0.25f * diag;
-                    if (dot3(sr.dir, ng) <= 0) continue; /* below the geometric surface: occluded */
-                    open += !rtp_bvh_occluded1(g->nodes, g->positions, g->triangles, &sr);
+#pragma omp parallel reduction(+ : hits, secondary)
+    {
+        rtp_packet_stats local;
+        memset(&local, 0, sizeof local);
+        rtp_ray_packet *pk = use_packets ? aligned_alloc(64, (sizeof(rtp_ray_packet) + 63) / 64 * 64) : NULL;
+        rtp_packet_hits *ph = use_packets ? aligned_alloc(64, (sizeof(rtp_packet_hits) + 63) / 64 * 64) : NULL;
+#pragma omp for schedule(dynamic, 1)
+        for (uint32_t ty = 0; ty < tiles_y; ty++) {
+            for (uint32_t tx = 0; tx < tiles_x; tx++) {
+                if (!use_packets || !pk || !ph) {
+                    for (uint32_t y = ty * tile; y < ty * tile + tile && y < h; y++)
+                        for (uint32_t x = tx * tile; x < tx * tile + tile && x < w; x++) {
+                            rtp_ray r;
+                            rtp_hit hit;
+                            primary_ray(&c, x, y, &r);
+                            hit.prim = RTP_NO_HIT;
+                            int got = trace(g, opt->precise, &r, &hit);
+                            hits += got;
+                            secondary += shade(&c, x, y, &r, &hit, got);
+                        }
+                    continue;
                 }
-                secondary += ao_n;
-                float k = (float)open / ao_n;
-                for (int q = 0; q < 3; q++) c[q] = srgb(base[q] * (0.1f + 0.9f * k));
-            } else if (opt->shade == RTP_SHADE_SHADOW) {
-                float nl = dot3(n, light);
-                float lit = 0;
-                if (nl > 0 && dot3(ng, light) > 0) {
-                    rtp_ray sr;
-                    offset_origin(hp, ng, sr.org);
-                    memcpy(sr.dir, light, 12);
-                    sr.tmin = 0;
-                    sr.tmax = INFINITY;
-                    lit = rtp_bvh_occluded1(g->nodes, g->positions, g->triangles, &sr) ? 0 : nl;
-                    secondary++;
+                /* One packet per tile: ray i is pixel (i % tile, i / tile). */
+                memset(pk->active, 0, sizeof pk->active);
+                pk->size = tile * tile;
+                for (uint32_t i = 0; i < tile * tile; i++) {
+                    uint32_t x = tx * tile + i % tile, y = ty * tile + i / tile;
+                    rtp_ray r;
+                    if (x >= w || y >= h) {
+                        primary_ray(&c, tx * tile, ty * tile, &r); /* inactive filler */
+                        rtp_packet_set(pk, i, &r);
+                        pk->active[i / 32] &= ~(1u << (i % 32));
+                        continue;
+                    }
+                    primary_ray(&c, x, y, &r);
+                    rtp_packet_set(pk, i, &r);
                 }
-                for (int q = 0; q < 3; q++) c[q] = srgb(base[q] * (0.15f + 0.85f * lit));
-            } else {
-                float k = 0.12f + 0.88f * lam;
-                for (int q = 0; q < 3; q++) c[q] = srgb(base[q] * k);
+                if (g->skd_nodes)
+                    rtp_skd_intersect_packet(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, pk, ph,
+                                             &local);
+                else
+                    rtp_bvh_intersect_packet(g->nodes, g->positions, g->triangles, pk, ph, &local);
+                for (uint32_t i = 0; i < tile * tile; i++) {
+                    uint32_t x = tx * tile + i % tile, y = ty * tile + i / tile;
+                    if (x >= w || y >= h) continue;
+                    rtp_ray r;
+                    primary_ray(&c, x, y, &r);
+                    rtp_hit hit = {ph->t[i], ph->u[i], ph->v[i], ph->prim[i]};
+                    int got = hit.prim != RTP_NO_HIT;
+                    hits += got;
+                    secondary += shade(&c, x, y, &r, &hit, got);
+                }
             }
         }
+        free(pk);
+        free(ph);
+#pragma omp critical
+        add_packet_stats(&total, &local);
     }
     if (stats) {
         stats->rays = (uint64_t)w * h;
         stats->hits = hits;
         stats->secondary_rays = secondary;
         stats->trace_ms = now_ms() - t0;
+        stats->packets = total;
     }
 }

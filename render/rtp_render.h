@@ -3,6 +3,7 @@
 #define RTP_RENDER_H
 
 #include "rtp_accel.h"
+#include "rtp_skd.h"
 
 #ifdef __cplusplus
 extern "C" {
@@ -42,14 +43,17 @@ typedef struct rtp_image {
 rtp_status rtp_image_alloc(rtp_image *img, uint32_t width, uint32_t height, rtp_error *err);
 void rtp_image_free(rtp_image *img);
 
-/* What to trace: a BVH over leaf-ordered triangles of a position array. */
+/* What to trace: a BVH or an skd-tree over leaf-ordered triangles of a
+ * position array. */
 typedef struct rtp_geometry {
-    const rtp_bvh_node *nodes;
+    const rtp_bvh_node *nodes;     /* BVH, or NULL when skd_nodes is set */
     uint32_t node_count;
+    const rtp_skd_node *skd_nodes; /* skd-tree instead of the BVH */
+    float skd_bmin[3], skd_bmax[3];/* its root region */
     const float *positions;
     const uint32_t *triangles;
     uint32_t triangle_count;
-    const float *normals;    /* per vertex (interpolated), or NULL: geometric */
+    const float *normals;          /* per vertex (interpolated), or NULL: geometric */
 } rtp_geometry;
 
 typedef struct rtp_render_options {
@@ -58,7 +62,8 @@ typedef struct rtp_render_options {
     uint32_t ao_samples;     /* rays per pixel for RTP_SHADE_AO; 0 = 8 */
     float light_dir[3];      /* towards the light, RTP_SHADE_SHADOW; 0 = default */
     uint32_t seed;           /* decorrelates AO noise between frames */
-    int precise;             /* double-precision intersection (the reference path) */
+    int precise;             /* double-precision intersection (the reference path; BVH only) */
+    uint32_t packet;         /* primary rays per packet: 1 (single), 4 (2x2), 64 (8x8), 256 (16x16) */
 } rtp_render_options;
 
 /* Area-weighted vertex normals of a triangle mesh (out: vertex_count * 3). */
@@ -70,6 +75,7 @@ typedef struct rtp_render_stats {
     uint64_t hits;
     uint64_t secondary_rays; /* AO and shadow rays */
     double trace_ms;
+    rtp_packet_stats packets;/* how packets were traced (packet > 1) */
 } rtp_render_stats;
 
 /* Traces one primary ray per pixel (OpenMP over rows) and shades it. */

@@ -1,0 +1,127 @@
+/* live.c - see rtp_live.h. */
+#include "rtp_live.h"
+
+#include <stdlib.h>
+#include <string.h>
+
+static size_t node_size(rtp_hier_kind k) { return k == RTP_HIER_SKD ? sizeof(rtp_skd_node) : sizeof(rtp_bvh_node); }
+
+void rtp_live_borrow(rtp_live *l, const rtp_hierarchy_view *h)
+{
+    memset(l, 0, sizeof *l);
+    l->kind = (rtp_hier_kind)h->rec->kind;
+    l->view_nodes = h->nodes;
+    l->node_count = h->rec->node_count;
+    l->view_triangles = h->triangles;
+    l->triangle_count = h->rec->triangle_count;
+    memcpy(l->bmin, h->rec->bounds, 12);
+    memcpy(l->bmax, h->rec->bounds + 3, 12);
+    l->built_cost = h->rec->sah_cost;
+}
+
+rtp_status rtp_live_load(rtp_live *l, const rtp_hierarchy_view *h, rtp_error *err)
+{
+    rtp_live_free(l);
+    rtp_live_borrow(l, h);
+    size_t nb = (size_t)l->node_count * node_size(l->kind), tb = (size_t)l->triangle_count * 12;
+    l->nodes = malloc(nb + 1);
+    l->triangles = malloc(tb + 1);
+    if (!l->nodes || !l->triangles) {
+        rtp_live_free(l);
+        return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for a hierarchy of %u nodes", h->rec->node_count);
+    }
+    memcpy(l->nodes, h->nodes, nb);
+    memcpy(l->triangles, h->triangles, tb);
+    l->view_nodes = l->nodes;
+    l->view_triangles = l->triangles;
+    return RTP_OK;
+}
+
+void rtp_live_free(rtp_live *l)
+{
+    free(l->nodes);
+    free(l->triangles);
+    memset(l, 0, sizeof *l);
+}
+
+void rtp_live_refit(rtp_live *l, const float *positions)
+{
+    if (!l->nodes || !l->node_count) return;
+    if (l->kind == RTP_HIER_SKD)
+        rtp_skd_refit(l->nodes, l->node_count, positions, l->triangles, l->bmin, l->bmax);
+    else
+        rtp_bvh_refit(l->nodes, l->node_count, positions, l->triangles);
+}
+
+double rtp_live_cost(const rtp_live *l)
+{
+    if (!l->node_count) return 0;
+    return l->kind == RTP_HIER_SKD ? rtp_skd_sah_cost(l->view_nodes, l->node_count, l->bmin, l->bmax)
+                                   : rtp_bvh_sah_cost(l->view_nodes, l->node_count);
+}
+
+rtp_status rtp_live_rebuild(rtp_live *l, const float *positions, uint32_t vertex_count, int threads, rtp_error *err)
+{
+    if (!l->triangles || !l->triangle_count) return RTP_OK;
+    rtp_build_options bo;
+    memset(&bo, 0, sizeof bo);
+    bo.threads = threads;
+    const uint32_t nt = l->triangle_count;
+    uint32_t *order = NULL, *perm = malloc((size_t)nt * 12 + 1);
+    void *nodes = NULL;
+    uint32_t count = 0;
+    rtp_status st = perm ? RTP_OK : rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    rtp_bvh b;
+    rtp_skd k;
+    memset(&b, 0, sizeof b);
+    memset(&k, 0, sizeof k);
+    if (!st && l->kind == RTP_HIER_SKD) {
+        st = rtp_skd_build(positions, vertex_count, l->triangles, nt, &bo, &k, err);
+        nodes = k.nodes, count = k.node_count, order = k.prim_order;
+    } else if (!st) {
+        st = rtp_bvh_build(positions, vertex_count, l->triangles, nt, &bo, &b, err);
+        nodes = b.nodes, count = b.node_count, order = b.prim_order;
+    }
+    if (!st) {
+        /* The fresh tree owns a new leaf order: permute the triangles. */
+        for (uint32_t i = 0; i < nt; i++) memcpy(perm + (size_t)i * 3, l->triangles + (size_t)order[i] * 3, 12);
+        size_t nb = (size_t)count * node_size(l->kind);
+        void *grown = realloc(l->nodes, nb + 1);
+        if (!grown) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+        else {
+            l->nodes = grown;
+            memcpy(l->nodes, nodes, nb);
+            memcpy(l->triangles, perm, (size_t)nt * 12);
+            l->node_count = count;
+            l->view_nodes = l->nodes;
+            if (l->kind == RTP_HIER_SKD) {
+                memcpy(l->bmin, k.bmin, 12);
+                memcpy(l->bmax, k.bmax, 12);
+            }
+            l->built_cost = rtp_live_cost(l);
+        }
+    }
+    free(perm);
+    rtp_bvh_free(&b);
+    rtp_skd_free(&k);
+    return st;
+}
+
+rtp_geometry rtp_live_geometry(const rtp_live *l, const float *positions, const float *normals)
+{
+    rtp_geometry g;
+    memset(&g, 0, sizeof g);
+    if (l->kind == RTP_HIER_SKD && l->node_count) {
+        g.skd_nodes = l->view_nodes;
+        memcpy(g.skd_bmin, l->bmin, 12);
+        memcpy(g.skd_bmax, l->bmax, 12);
+    } else {
+        g.nodes = l->view_nodes;
+        g.node_count = l->node_count;
+    }
+    g.positions = positions;
+    g.triangles = l->view_triangles;
+    g.triangle_count = l->triangle_count;
+    g.normals = normals;
+    return g;
+}
