@@ -52,13 +52,15 @@ static void print_help(void)
            "                         build, double precision) and report PSNR and max pixel error\n"
            "  --threads T            worker threads (default: all cores)\n"
            "  --stats                per-frame timings on stderr\n"
+           "  --cost-vs-fresh        report each frame's SAH cost against a fresh build of that frame\n"
+           "                         (builds one per frame, outside the timings; for benchmarks)\n"
            "  --json                 per-frame timings and a summary as JSON on stdout\n\n"
            "Exit codes: 0 ok, 1 usage, 2 I/O, 3 invalid input, 4 runtime error, 5 unsupported.\n",
            RTPACK_VERSION_STRING);
 }
 
 enum { OPT_FRAMES = 256, OPT_SIZE, OPT_CAMERA, OPT_SHADE, OPT_THREADS, OPT_STATS, OPT_JSON, OPT_REBUILD, OPT_REFERENCE,
-       OPT_ACCEL, OPT_PACKET };
+       OPT_ACCEL, OPT_PACKET, OPT_FRESH };
 static const struct option long_opts[] = {
     {"output", required_argument, 0, 'o'},      {"frames", required_argument, 0, OPT_FRAMES},
     {"size", required_argument, 0, OPT_SIZE},   {"camera", required_argument, 0, OPT_CAMERA},
@@ -66,6 +68,7 @@ static const struct option long_opts[] = {
     {"stats", no_argument, 0, OPT_STATS},       {"json", no_argument, 0, OPT_JSON},
     {"rebuild", required_argument, 0, OPT_REBUILD}, {"reference", no_argument, 0, OPT_REFERENCE},
     {"accel", required_argument, 0, OPT_ACCEL}, {"packet", required_argument, 0, OPT_PACKET},
+    {"cost-vs-fresh", no_argument, 0, OPT_FRESH},
     {"help", no_argument, 0, 'h'},              {"version", no_argument, 0, 'V'},
     {0, 0, 0, 0}};
 
@@ -100,6 +103,7 @@ int main(int argc, char **argv)
     memset(&policy, 0, sizeof policy);
     rtp_hier_kind accel = RTP_HIER_BVH2;
     uint32_t packet = 1;
+    int cost_vs_fresh = 0;
     while ((c = getopt_long(argc, argv, "o:hV", long_opts, NULL)) != -1) {
         switch (c) {
         case 'o': output = optarg; break;
@@ -129,6 +133,7 @@ int main(int argc, char **argv)
             }
             break;
         case OPT_REFERENCE: reference = 1; break;
+        case OPT_FRESH: cost_vs_fresh = 1; break;
         case OPT_ACCEL:
             if (strcmp(optarg, "bvh") == 0) accel = RTP_HIER_BVH2;
             else if (strcmp(optarg, "skd") == 0) accel = RTP_HIER_SKD;
@@ -362,8 +367,17 @@ int main(int argc, char **argv)
             preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
         }
         if (stats || json) {
-            double cost = rtp_live_cost(&live);
-            cost_ratio = live.built_cost > 0 ? cost / live.built_cost : 1;
+            double cost = rtp_live_cost(&live), ref_cost = live.built_cost;
+            if (cost_vs_fresh && animated) {
+                rtp_live fresh;
+                memset(&fresh, 0, sizeof fresh);
+                rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)cur_h);
+                if (rtp_live_load(&fresh, &hv, &err) == RTP_OK &&
+                    rtp_live_rebuild(&fresh, fpos, (uint32_t)nv, threads, &err) == RTP_OK)
+                    ref_cost = fresh.built_cost;
+                rtp_live_free(&fresh);
+            }
+            cost_ratio = ref_cost > 0 ? cost / ref_cost : 1;
             if (cost_ratio > max_cost_ratio) max_cost_ratio = cost_ratio;
         }
         rtp_vertex_normals(g.positions, (uint32_t)nv, g.triangles, (uint32_t)nt, normals);
