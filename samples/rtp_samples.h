@@ -13,7 +13,8 @@ extern "C" {
  * "twist" (a tessellated column that bends and twists, deforming),
  * "rigid" (a static floor plus rigidly moving boxes),
  * "hard" (degenerate, sliver and duplicate triangles plus a copy of the
- * geometry offset by 1e6 units). frames 0 = the sample's default.
+ * geometry offset by 1e6 units), "terrain" (a static 1M-triangle height
+ * field). frames 0 = the sample's default.
  * rtp_sample_write also knows "skinned": a skinned glTF (.glb) cylinder
  * written by format/import's glTF writer, sampled by the glTF importer. */
 rtp_status rtp_sample_generate(const char *name, uint32_t frames, rtp_scene *out, rtp_error *err);

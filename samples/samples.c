@@ -12,7 +12,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
-const char *const rtp_sample_names[] = {"cloth", "twist", "rigid", "hard", "skinned", NULL};
+const char *const rtp_sample_names[] = {"cloth", "twist", "rigid", "hard", "skinned", "terrain", NULL};
 
 static const double PI = 3.14159265358979323846;
 
@@ -196,6 +196,29 @@ static rtp_status gen_hard(rtp_scene *s, rtp_error *err)
     return RTP_OK;
 }
 
+/* A static 1M-triangle height field (sums of sines, no randomness): the
+ * "large static scan" stand-in for load and trace benchmarks. */
+static rtp_status gen_terrain(rtp_scene *s, rtp_error *err)
+{
+    const uint32_t n = 708; /* 2 * 707^2 = 999,698 triangles */
+    rtp_object *o = NULL;
+    rtp_status st = grid_object(s, "terrain", n, n, &o, err);
+    if (st) return st;
+    float *p = o->positions;
+    for (uint32_t j = 0; j < n; j++)
+        for (uint32_t i = 0; i < n; i++) {
+            double u = (double)i / (n - 1) * 2 - 1, v = (double)j / (n - 1) * 2 - 1, h = 0, a = 0.25, f = 1.5;
+            for (int oct = 0; oct < 5; oct++, a *= 0.5, f *= 2.03)
+                h += a * sin(f * PI * u + 1.3 * oct) * cos(f * PI * v * 0.9 + 0.7 * oct);
+            *p++ = (float)u;
+            *p++ = (float)h;
+            *p++ = (float)v;
+        }
+    for (uint32_t f = 1; f < s->frame_count; f++)
+        memcpy(o->positions + (size_t)f * o->vertex_count * 3, o->positions, (size_t)o->vertex_count * 12);
+    return RTP_OK;
+}
+
 rtp_status rtp_sample_generate(const char *name, uint32_t frames, rtp_scene *s, rtp_error *err)
 {
     rtp_scene_init(s);
@@ -216,7 +239,11 @@ rtp_status rtp_sample_generate(const char *name, uint32_t frames, rtp_scene *s, 
         s->frame_count = frames ? frames : 2;
         return gen_hard(s, err);
     }
-    return rtp_fail(err, RTP_ERR_USAGE, "unknown sample '%s' (cloth, twist, rigid, hard)", name);
+    if (strcmp(name, "terrain") == 0) {
+        s->frame_count = frames ? frames : 1;
+        return gen_terrain(s, err);
+    }
+    return rtp_fail(err, RTP_ERR_USAGE, "unknown sample '%s' (cloth, twist, rigid, hard, skinned, terrain)", name);
 }
 
 rtp_status rtp_sample_write(const char *name, uint32_t frames, const char *dir, char *input_out, size_t input_size,

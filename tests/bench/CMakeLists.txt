@@ -25,3 +25,14 @@ if(RTPACK_WITH_EMBREE)
   target_link_libraries(bench_trace PRIVATE embree)
   target_compile_definitions(bench_trace PRIVATE RTPACK_WITH_EMBREE=1)
 endif()
+
+# bench_first_frame: Embree's best case for a first image (raw binary mesh,
+# MEDIUM build, one frame) beside `rtplay FILE.rtpack --frames 0`.
+add_executable(bench_first_frame bench_first_frame.c ${PROJECT_SOURCE_DIR}/cli/cli_util.c)
+target_include_directories(bench_first_frame PRIVATE ${PROJECT_SOURCE_DIR}/cli)
+target_link_libraries(bench_first_frame PRIVATE rtpack_render rtpack_format OpenMP::OpenMP_C m)
+add_dependencies(bench_first_frame rtpack_oiio)
+if(RTPACK_WITH_EMBREE)
+  target_link_libraries(bench_first_frame PRIVATE embree)
+  target_compile_definitions(bench_first_frame PRIVATE RTPACK_WITH_EMBREE=1)
+endif()
