@@ -144,6 +144,7 @@ rtp_status rtp_scene_validate(const rtp_scene *s, rtp_error *err)
                 rtp_status st = check_mesh(o->name, f, rtp_object_frame(s, o, f), o->vertex_count,
                                            f == 0 ? o->indices : NULL, o->triangle_count, err);
                 if (st) return st;
+                if (o->single_frame && f > 0) break; /* one stored frame: checked */
                 if (o->normals)
                     for (uint64_t k = 0; k < (uint64_t)o->vertex_count * 3; k++)
                         if (!isfinite(o->normals[(size_t)f * o->vertex_count * 3 + k]))
@@ -407,6 +408,10 @@ rtp_status rtp_scene_classify(rtp_scene *s, double tolerance, rtp_error *err)
                 o->cls = RTP_CLASS_TOPOLOGY;
                 continue;
             }
+        }
+        if (o->single_frame) {
+            o->cls = RTP_CLASS_STATIC;
+            continue;
         }
         const uint64_t nf = (uint64_t)o->vertex_count * 3;
         const float *base = o->positions;

@@ -40,8 +40,12 @@ typedef struct rtp_object {
     uint32_t vertex_count;
     uint32_t triangle_count;
     uint32_t *indices;       /* triangle_count * 3, shared by all frames */
-    float *positions;        /* frame_count * vertex_count * 3, frame-major */
+    float *positions;        /* frame_count * vertex_count * 3, frame-major
+                                (one frame when single_frame is set) */
     float *normals;          /* NULL, or the same shape as positions */
+    int single_frame;        /* positions/normals hold one frame that stands for
+                                every frame: an importer that knows an object
+                                never moves stores it once (it classifies static) */
 
     /* Topology-changing objects set frames (frame_count entries) instead and
      * leave indices/positions NULL. Importers may also fill frames for objects
@@ -111,7 +115,7 @@ rtp_status rtp_scene_classify(rtp_scene *s, double tolerance, rtp_error *err);
 static inline const float *rtp_object_frame(const rtp_scene *s, const rtp_object *o, uint32_t f)
 {
     (void)s;
-    return o->positions + (size_t)f * o->vertex_count * 3;
+    return o->positions + (o->single_frame ? 0 : (size_t)f * o->vertex_count * 3);
 }
 
 /* Axis-aligned bounds of every vertex of every frame; returns 0 when empty. */

@@ -1274,7 +1274,12 @@ static rtp_status build_scene(aff_ctx *c, const char *path)
             o->indices = gr->idx.v ? gr->idx.v : malloc(sizeof(uint32_t));
             gr->idx.v = NULL;
             /* Grow the local geometry into the per-frame array: frame 0 keeps
-             * the local positions until the last pass below. */
+             * the local positions until the last pass below. Geometry under
+             * no animated transform is stored once (single_frame). */
+            if (!gr->animated) {
+                bytes = nv * 3 * sizeof(float);
+                o->single_frame = 1;
+            }
             float *pos = o->indices ? realloc(gr->pos.v, (size_t)bytes) : NULL;
             if (!pos) {
                 st = rtp_fail(c->err, RTP_ERR_NOMEM, "%s: object '%s': out of memory for %u frames of %llu vertices",
@@ -1347,13 +1352,10 @@ static rtp_status build_scene(aff_ctx *c, const char *path)
             const aff_group *gr = &c->groups[g];
             if (gr->obj_rigid == UINT32_MAX) continue;
             rtp_object *o = &s->objects[gr->obj_rigid];
+            if (!gr->animated) continue; /* stored once (single_frame) */
             size_t nf = (size_t)o->vertex_count * 3;
             float *dst = o->positions + (size_t)f * nf;
             const float *src = o->positions;
-            if (!gr->animated) {
-                if (f) memcpy(dst, src, nf * sizeof(float));
-                continue;
-            }
             const double *m = world + g * 12;
             for (size_t v = 0; v < nf; v += 3) {
                 double p[3] = {src[v], src[v + 1], src[v + 2]}, q[3];
