@@ -1,22 +1,23 @@
 /* intersect.c - watertight ray/triangle intersection (Woop, Benthin, Wald,
- * "Watertight Ray/Triangle Intersection", JCGT 2013).
+ * "Watertight Ray/Triangle Intersection", JCGT 2013), ray validation and
+ * per-ray precomputation.
  *
  * The ray is sheared so it runs along +z from the origin; the triangle's 2D
  * edge functions U, V, W are then evaluated exactly the same way for a shared
  * edge from both sides, so a ray through an edge or vertex hits at least one
  * of the triangles that share it. When an edge function is exactly zero the
  * paper recomputes all three in double precision, which resolves the sign
- * consistently; we do the same. */
+ * consistently; we do the same. The test itself is rtp_tri_test in
+ * rtp_accel_internal.h (inlined into every traversal). */
 #include "rtp_accel_internal.h"
-
-#include <math.h>
 
 int rtp_ray_valid(const rtp_ray *r)
 {
     for (int k = 0; k < 3; k++)
         if (!isfinite(r->org[k]) || !isfinite(r->dir[k])) return 0;
     if (r->dir[0] == 0 && r->dir[1] == 0 && r->dir[2] == 0) return 0;
-    if (isnan(r->tmin) || isnan(r->tmax) || r->tmin < 0 || r->tmax < r->tmin) return 0;
+    /* tmax may be +inf (the usual "no limit"); tmin must be finite. */
+    if (!isfinite(r->tmin) || isnan(r->tmax) || r->tmin < 0 || r->tmax < r->tmin) return 0;
     return 1;
 }
 
@@ -42,52 +43,27 @@ void rtp_ray_prepare(const rtp_ray *r, rtp_ray_pre *p)
     for (int k = 0; k < 3; k++) {
         p->org[k] = r->org[k];
         p->inv[k] = 1.0f / d[k]; /* +-inf for +-0: the slab test handles it */
-        p->neg[k] = p->inv[k] < 0;
+        p->neg[k] = signbit(d[k]) != 0;
     }
 }
 
-int rtp_intersect_triangle_pre(const rtp_ray_pre *p, float tmin, const float *p0, const float *p1,
-                               const float *p2, rtp_hit *hit)
+void rtp_edge_double(float Ax, float Ay, float Bx, float By, float Cx, float Cy, float *U, float *V, float *W)
 {
-    const int kx = p->kx, ky = p->ky, kz = p->kz;
-    const float ax = p0[kx] - p->org[kx], ay = p0[ky] - p->org[ky], az = p0[kz] - p->org[kz];
-    const float bx = p1[kx] - p->org[kx], by = p1[ky] - p->org[ky], bz = p1[kz] - p->org[kz];
-    const float cx = p2[kx] - p->org[kx], cy = p2[ky] - p->org[ky], cz = p2[kz] - p->org[kz];
-    const float Ax = ax - p->sx * az, Ay = ay - p->sy * az;
-    const float Bx = bx - p->sx * bz, By = by - p->sy * bz;
-    const float Cx = cx - p->sx * cz, Cy = cy - p->sy * cz;
-    float U = Cx * By - Cy * Bx;
-    float V = Ax * Cy - Ay * Cx;
-    float W = Bx * Ay - By * Ax;
-    if (U == 0.0f || V == 0.0f || W == 0.0f) {
-        /* The paper's fallback: the products rounded to zero, so decide the
-         * sign in double precision, where these 2x2 determinants are exact. */
-        U = (float)((double)Cx * By - (double)Cy * Bx);
-        V = (float)((double)Ax * Cy - (double)Ay * Cx);
-        W = (float)((double)Bx * Ay - (double)By * Ax);
-    }
-    if ((U < 0 || V < 0 || W < 0) && (U > 0 || V > 0 || W > 0)) return 0;
-    const float det = U + V + W;
-    if (det == 0.0f) return 0;
-    const float Az = p->sz * az, Bz = p->sz * bz, Cz = p->sz * cz;
-    const float T = U * Az + V * Bz + W * Cz;
-    if (det > 0) {
-        if (T < tmin * det || T > hit->t * det) return 0;
-    } else {
-        if (T > tmin * det || T < hit->t * det) return 0;
-    }
-    const float rcp = 1.0f / det;
-    const float t = T * rcp;
-    if (!(t < hit->t) || t < tmin) return 0;
-    hit->t = t;
-    hit->u = V * rcp;
-    hit->v = W * rcp;
-    return 1;
+    /* The float products rounded to zero, so decide the sign in double
+     * precision, where these 2x2 determinants of floats are exact. */
+    *U = (float)((double)Cx * By - (double)Cy * Bx);
+    *V = (float)((double)Ax * Cy - (double)Ay * Cx);
+    *W = (float)((double)Bx * Ay - (double)By * Ax);
 }
 
 int rtp_intersect_triangle(const rtp_ray *ray, const float *p0, const float *p1, const float *p2, rtp_hit *hit)
 {
     rtp_ray_pre p;
     rtp_ray_prepare(ray, &p);
-    return rtp_intersect_triangle_pre(&p, ray->tmin, p0, p1, p2, hit);
+    float t, u, v;
+    if (!rtp_tri_test(&p, ray->tmin, hit->t, p0, p1, p2, &t, &u, &v) || !(t < hit->t)) return 0;
+    hit->t = t;
+    hit->u = u;
+    hit->v = v;
+    return 1;
 }

@@ -27,8 +27,9 @@ typedef struct rtp_build_options {
 /* Limits of every BVH the builders produce and rtp_bvh_validate accepts.
  * RTP_BVH_MAX_DEPTH: no leaf is deeper than this (root depth 0), so a
  * traversal stack of RTP_BVH_MAX_DEPTH entries always suffices. Leaves hold
- * 1..RTP_BVH_MAX_LEAF_SIZE triangles (max_leaf_size is clamped to it; the
- * default is RTP_BVH_DEFAULT_LEAF_SIZE for both builders). */
+ * 1..RTP_BVH_MAX_LEAF_SIZE triangles (SAH: max_leaf_size, default
+ * RTP_BVH_DEFAULT_LEAF_SIZE, clamped to the maximum; the SAH cost decides
+ * below it. LBVH: always one triangle per leaf, max_leaf_size ignored). */
 #define RTP_BVH_MAX_DEPTH 64
 #define RTP_BVH_MAX_LEAF_SIZE 255u
 #define RTP_BVH_DEFAULT_LEAF_SIZE 4u
@@ -116,6 +117,85 @@ int rtp_bvh_occluded1(const rtp_bvh_node *nodes, const float *positions,
  * closer than hit->t. Returns 1 on a closer hit. */
 int rtp_intersect_triangle(const rtp_ray *ray, const float *p0, const float *p1,
                            const float *p2, rtp_hit *hit);
+
+/* ---- traversal: robust secondary rays, skd, packets ----
+ * Every traversal below answers exactly like rtp_bvh_intersect1 on the same
+ * triangles: the closest hit, ties in t broken towards the smaller
+ * leaf-order primitive index, so the order of visiting leaves never
+ * changes the answer. Invalid rays (rtp_ray_valid) are refused: no hit,
+ * nothing read. */
+
+/* Moves a hit point p off its surface along the unit normal n (pointing to
+ * the side the new ray leaves towards) so the new ray does not hit the
+ * surface it starts on (Waechter and Binder, Ray Tracing Gems ch. 6). Use
+ * with tmin = 0. out may alias p. */
+void rtp_offset_ray_origin(const float p[3], const float n[3], float out[3]);
+
+/* Closest hit / any hit on a spatial kd-tree (rtp_skd.h) with root region
+ * (bmin, bmax). prim in hit is the skd's leaf-order index. */
+int rtp_skd_intersect1(const rtp_skd_node *nodes, const float bmin[3], const float bmax[3],
+                       const float *positions, const uint32_t *indices, const rtp_ray *ray, rtp_hit *hit);
+int rtp_skd_occluded1(const rtp_skd_node *nodes, const float bmin[3], const float bmax[3],
+                      const float *positions, const uint32_t *indices, const rtp_ray *ray);
+
+/* A packet of up to RTP_PACKET_MAX rays in SoA layout (32-byte aligned
+ * arrays). Rays are traced in groups of 8 AVX2 lanes: size 4 (2x2) is one
+ * group with lanes 4..7 masked off; larger sizes (64 = 8x8, 256 = 16x16) are
+ * large packets with frustum culling (traverse_packet.c). The scalar build
+ * (RTPACK_NO_SIMD) traces every packet as single rays. Rays whose bit in `active` is clear are not traced
+ * and get RTP_NO_HIT. Ray i of an 8x8/16x16 packet should be pixel
+ * (i % w, i / w): coherence is what makes packets fast, not correctness. */
+#define RTP_PACKET_MAX 256
+#ifdef __cplusplus
+#define RTP_ALIGN32 alignas(32)
+#else
+#define RTP_ALIGN32 _Alignas(32)
+#endif
+typedef struct rtp_ray_packet {
+    RTP_ALIGN32 float ox[RTP_PACKET_MAX];
+    RTP_ALIGN32 float oy[RTP_PACKET_MAX];
+    RTP_ALIGN32 float oz[RTP_PACKET_MAX];
+    RTP_ALIGN32 float dx[RTP_PACKET_MAX];
+    RTP_ALIGN32 float dy[RTP_PACKET_MAX];
+    RTP_ALIGN32 float dz[RTP_PACKET_MAX];
+    RTP_ALIGN32 float tmin[RTP_PACKET_MAX];
+    RTP_ALIGN32 float tmax[RTP_PACKET_MAX];
+    uint32_t active[RTP_PACKET_MAX / 32];
+    uint32_t size; /* 1..RTP_PACKET_MAX */
+} rtp_ray_packet;
+
+typedef struct rtp_packet_hits {
+    RTP_ALIGN32 float t[RTP_PACKET_MAX];
+    RTP_ALIGN32 float u[RTP_PACKET_MAX];
+    RTP_ALIGN32 float v[RTP_PACKET_MAX];
+    RTP_ALIGN32 uint32_t prim[RTP_PACKET_MAX];
+} rtp_packet_hits;
+
+/* Counters of how packets were traced; accumulate over calls (the caller
+ * zeroes them; not thread-safe: one per thread, then add up). */
+typedef struct rtp_packet_stats {
+    uint64_t packets;         /* calls */
+    uint64_t invalid_rays;    /* active rays refused by rtp_ray_valid */
+    uint64_t frustum;         /* large packets traced with a bounding frustum */
+    uint64_t no_frustum;      /* BVH large packets without one (no common origin, or the
+                                 dominant axis changes sign): per-ray box tests only */
+    uint64_t octant_split;    /* skd large packets whose rays span several octants: split */
+    uint64_t octant_parts;    /* one-octant sub-packets those splits produced */
+    uint64_t small_fallback;  /* skd large packets (or parts) without a common origin:
+                                 no inverse frustum, traced as 2x2 packets */
+    uint64_t frustum_culled;  /* nodes (BVH) / triangles (skd) culled by the frustum */
+} rtp_packet_stats;
+
+/* Sets ray i of a packet from a single ray (and marks it active). */
+void rtp_packet_set(rtp_ray_packet *pk, uint32_t i, const rtp_ray *r);
+
+/* Closest hits of every active ray; returns the number of rays that hit.
+ * stats may be NULL. */
+uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positions, const uint32_t *indices,
+                                  const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats);
+uint32_t rtp_skd_intersect_packet(const rtp_skd_node *nodes, const float bmin[3], const float bmax[3],
+                                  const float *positions, const uint32_t *indices, const rtp_ray_packet *pk,
+                                  rtp_packet_hits *hits, rtp_packet_stats *stats);
 
 #ifdef __cplusplus
 }

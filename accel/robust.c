@@ -1,0 +1,32 @@
+/* robust.c - origin offset for secondary rays (Waechter and Binder, "A Fast
+ * and Robust Method for Avoiding Self-Intersection", Ray Tracing Gems ch. 6).
+ *
+ * Far from the origin the point moves by a fixed number of float ulps along
+ * the normal (scaled by 256: the paper's constant, enough for the error of
+ * a barycentric or t-based hit point); within 1/32 of the origin, where ulps
+ * become tiny, by a fixed absolute distance of 1/65536 along the normal. */
+#include "rtp_accel.h"
+
+#include <math.h>
+#include <string.h>
+
+static float ulp_step(float p, int32_t k)
+{
+    int32_t i;
+    memcpy(&i, &p, 4);
+    /* Moving the integer image of a float moves it by k ulps away from zero
+     * when k has the sign of p (the representation is sign-magnitude). */
+    i += p < 0 ? -k : k;
+    float r;
+    memcpy(&r, &i, 4);
+    return r;
+}
+
+void rtp_offset_ray_origin(const float p[3], const float n[3], float out[3])
+{
+    const float origin = 1.0f / 32.0f, float_scale = 1.0f / 65536.0f, int_scale = 256.0f;
+    for (int k = 0; k < 3; k++) {
+        int32_t of = (int32_t)(int_scale * n[k]);
+        out[k] = fabsf(p[k]) < origin ? p[k] + float_scale * n[k] : ulp_step(p[k], of);
+    }
+}

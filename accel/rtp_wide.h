@@ -1,0 +1,92 @@
+/* rtp_wide.h - wide BVH (BVH8 with quantized child boxes), collapsed from a
+ * BVH2, and its single-ray traversal (AVX2: one node's eight child boxes are
+ * tested at once on the eight lanes).
+ *
+ * The wide tree shares the BVH2's leaf-ordered triangle array: a leaf child
+ * is the BVH2 leaf it came from (first triangle, count). Collapse: starting
+ * from a BVH2 inner node's two children, the inner child of largest surface
+ * area is replaced by its two children until eight slots are used or only
+ * leaves remain (Wald et al. 2008 / Ylitie et al. 2017's greedy variant).
+ *
+ * Proposed on-disk node (not yet in format/rtp_nodes.h; 128 bytes, two cache
+ * lines, little-endian, no padding), stored depth-first: every child node
+ * index is greater than its parent's, the first inner child of node i is
+ * i + 1, so the validator's cycle check and a reverse-sweep refit carry over
+ * from the BVH2.
+ *
+ *   offset size  field        meaning / valid range
+ *   0      12    origin[3]    float; the node box's lower corner
+ *   12     12    scale[3]     float; a power of two (2^-126 .. 2^127)
+ *   24     32    child[8]     uint32; inner child: node index (> own index);
+ *                             leaf child: first triangle (leaf order)
+ *   56     8     count[8]     uint8; 0 = inner child, 1..255 = leaf triangles
+ *   64     24    qlo[3][8]    uint8; child box lower bound, axis-major
+ *   88     24    qhi[3][8]    uint8; child box upper bound, qlo <= qhi
+ *   112    1     nchild       uint8; slots in use (1..8); unused slots zero
+ *   113    15    reserved     must be zero
+ *
+ * Decoding: bound = fmaf((float)q, scale, origin), one rounding. The
+ * encoder rounds lo down and hi up and then checks with exactly this
+ * expression that every decoded child box contains the BVH2 child box
+ * (bumping q where a rounding went the wrong way), so traversal is at least
+ * as conservative as on the BVH2. Thread safety: traversal is reentrant and
+ * read-only. */
+#ifndef RTP_WIDE_H
+#define RTP_WIDE_H
+
+#include "rtp_accel.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define RTP_WIDE_WIDTH 8
+
+typedef struct rtp_wide_node {
+    float origin[3];
+    float scale[3];
+    uint32_t child[RTP_WIDE_WIDTH];
+    uint8_t count[RTP_WIDE_WIDTH];
+    uint8_t qlo[3][RTP_WIDE_WIDTH];
+    uint8_t qhi[3][RTP_WIDE_WIDTH];
+    uint8_t nchild;
+    uint8_t reserved[15];
+} rtp_wide_node;
+
+RTP_STATIC_ASSERT(sizeof(rtp_wide_node) == 128, "wide node is 128 bytes");
+RTP_STATIC_ASSERT(offsetof(rtp_wide_node, child) == 24, "layout");
+RTP_STATIC_ASSERT(offsetof(rtp_wide_node, count) == 56, "layout");
+RTP_STATIC_ASSERT(offsetof(rtp_wide_node, qlo) == 64, "layout");
+RTP_STATIC_ASSERT(offsetof(rtp_wide_node, qhi) == 88, "layout");
+RTP_STATIC_ASSERT(offsetof(rtp_wide_node, nchild) == 112, "layout");
+
+typedef struct rtp_wide {
+    rtp_wide_node *nodes; /* 64-byte aligned; free with rtp_wide_free */
+    uint32_t node_count;
+} rtp_wide;
+
+/* Collapses a validated BVH2 (node_count > 0) into a BVH8. On failure *out
+ * is zeroed. */
+rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, rtp_wide *out, rtp_error *err);
+void rtp_wide_free(rtp_wide *w);
+
+/* Closest hit / any hit, same answers as rtp_bvh_intersect1 on the BVH2 the
+ * tree was collapsed from (same leaf order, same tie rule). */
+int rtp_wide_intersect1(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+                        const rtp_ray *ray, rtp_hit *hit);
+int rtp_wide_occluded1(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+                       const rtp_ray *ray);
+
+/* Checks a wide tree: child indices greater than the parent's and in
+ * range, every leaf child's decoded box contains its triangles' vertices,
+ * every inner child's decoded box contains the decoded boxes of that
+ * child's own children, counts and reserved bytes as documented. For tests
+ * (indices: leaf-ordered triangles; not hardened against hostile input
+ * beyond index ranges). */
+rtp_status rtp_wide_check(const rtp_wide_node *wide, uint32_t wide_count, const float *positions,
+                          uint32_t vertex_count, const uint32_t *indices, uint32_t tri_count, rtp_error *err);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,733 @@
+/* bench_trace.c - traversal throughput (measured, never asserted).
+ *
+ * Per mesh (the cloth sample's first frame, a generated 1M-triangle wavy
+ * grid, the PLY scans of <shared>/static): primary rays at WxH (default
+ * 1024x1024) from a camera framing the mesh, traced
+ *   single ray on BVH2, wide BVH8 and skd; 2x2, 8x8 and 16x16 packets on
+ *   BVH2 and skd;
+ * then one cosine-distributed ambient-occlusion ray per primary hit (origin
+ * moved off the surface with rtp_offset_ray_origin), traced as any-hit
+ * single rays and as closest-hit packets. Every mode's answer is compared
+ * ray by ray with the BVH2 single-ray reference (same primitive after
+ * mapping leaf order to the input order, t within 1e-6 relative); a
+ * mismatch count is printed per mode. With RTPACK_WITH_EMBREE also Embree 3
+ * (default scene flags, MEDIUM build) rtcIntersect1 / 4 (2x2) / 8 (4x2) /
+ * 16 (4x4) and rtcOccluded1 on the same rays and threads, the ratios
+ * rtpack/Embree and Embree's hit agreement (fraction of rays whose hit
+ * primitive, or miss, matches the reference).
+ *
+ * Mrays/s = rays / wall time of the best of --reps passes over the image
+ * (OpenMP, 16x16 tiles, dynamic schedule, --threads threads).
+ *
+ *   bench_trace [--threads N] [--size W] [--reps R] [--data DIR]
+ *               [--meshes cloth,grid1m,bunny,horse]
+ */
+#include "rtp_accel.h"
+#include "rtp_import.h"
+#include "rtp_samples.h"
+#include "rtp_skd.h"
+#include "rtp_wide.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <omp.h>
+#ifdef RTPACK_WITH_EMBREE
+#include <embree3/rtcore.h>
+#endif
+
+typedef struct mesh {
+    char name[64];
+    float *pos; /* padded by 4 floats: Embree reads 16 bytes per vertex */
+    uint32_t *idx;
+    uint32_t nv, nt;
+} mesh;
+
+static double now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_MONOTONIC, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static double cpu_now(void)
+{
+    struct timespec t;
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+/* CPU seconds of the last run(): with a busy machine, rays per CPU-second
+ * times the thread count estimates the uncontended throughput. */
+static double g_last_cpu;
+
+static int mesh_alloc(mesh *m, uint32_t nv, uint32_t nt)
+{
+    m->nv = nv, m->nt = nt;
+    m->pos = calloc((size_t)nv * 3 + 4, sizeof(float));
+    m->idx = calloc((size_t)nt * 3 + 3, sizeof(uint32_t));
+    return m->pos && m->idx;
+}
+
+static void mesh_free(mesh *m)
+{
+    free(m->pos);
+    free(m->idx);
+    memset(m, 0, sizeof *m);
+}
+
+static int from_scene(mesh *m, const rtp_scene *s)
+{
+    uint32_t nv = 0, nt = 0;
+    for (uint32_t o = 0; o < s->object_count; o++) {
+        if (s->objects[o].frames) continue;
+        nv += s->objects[o].vertex_count, nt += s->objects[o].triangle_count;
+    }
+    if (!nt || !mesh_alloc(m, nv, nt)) return 0;
+    uint32_t vb = 0, tb = 0;
+    for (uint32_t o = 0; o < s->object_count; o++) {
+        const rtp_object *ob = &s->objects[o];
+        if (ob->frames) continue;
+        memcpy(m->pos + (size_t)vb * 3, rtp_object_frame(s, ob, 0), (size_t)ob->vertex_count * 12);
+        for (size_t i = 0; i < (size_t)ob->triangle_count * 3; i++) m->idx[(size_t)tb * 3 + i] = ob->indices[i] + vb;
+        vb += ob->vertex_count, tb += ob->triangle_count;
+    }
+    return 1;
+}
+
+static int load_mesh(mesh *m, const char *what, const char *data)
+{
+    memset(m, 0, sizeof *m);
+    snprintf(m->name, sizeof m->name, "%s", what);
+    rtp_error err = {0};
+    rtp_scene s;
+    rtp_scene_init(&s);
+    int ok = 0;
+    if (strcmp(what, "cloth") == 0) {
+        ok = rtp_sample_generate("cloth", 1, &s, &err) == RTP_OK && from_scene(m, &s);
+    } else if (strcmp(what, "grid1m") == 0) {
+        const uint32_t n = 708; /* 2 * 707^2 = 999698 triangles */
+        ok = mesh_alloc(m, n * n, 2 * (n - 1) * (n - 1));
+        for (uint32_t j = 0; ok && j < n; j++)
+            for (uint32_t i = 0; i < n; i++) {
+                double u = (double)i / (n - 1), v = (double)j / (n - 1);
+                float *p = m->pos + 3 * ((size_t)j * n + i);
+                /* a heightfield in z, like the cloth, so the camera sees it from above */
+                p[0] = (float)(2 * u - 1);
+                p[1] = (float)(2 * v - 1);
+                p[2] = (float)(0.08 * sin(9 * u + 2 * sin(7 * v)) * cos(5 * v));
+            }
+        uint32_t *t = m->idx;
+        for (uint32_t j = 0; ok && j + 1 < n; j++)
+            for (uint32_t i = 0; i + 1 < n; i++) {
+                uint32_t a = j * n + i, b = a + 1, c = a + n, d = c + 1;
+                *t++ = a, *t++ = c, *t++ = b, *t++ = b, *t++ = c, *t++ = d;
+            }
+    } else {
+        char path[1024];
+        const char *rel = strcmp(what, "bunny") == 0 ? "static/stanford-bunny/bun_zipper.ply"
+                          : strcmp(what, "horse") == 0 ? "static/cyberware-horse/horse.ply"
+                                                       : what;
+        snprintf(path, sizeof path, "%s/%s", data, rel);
+        ok = rtp_import_ply(path, NULL, &s, &err) == RTP_OK && from_scene(m, &s);
+        if (!ok) fprintf(stderr, "bench_trace: %s: %s\n", path, err.message);
+    }
+    rtp_scene_free(&s);
+    if (!ok) mesh_free(m);
+    return ok;
+}
+
+static uint32_t *permute(const mesh *m, const uint32_t *order)
+{
+    uint32_t *out = malloc((size_t)m->nt * 12 + 12);
+    for (uint32_t k = 0; k < m->nt; k++)
+        for (int v = 0; v < 3; v++) out[3 * (size_t)k + v] = m->idx[3 * (size_t)order[k] + v];
+    return out;
+}
+
+/* ---------------------------------------------------------------- scene */
+
+typedef struct scene {
+    mesh m;
+    rtp_bvh bvh;
+    uint32_t *bidx;
+    rtp_wide wide;
+    rtp_skd skd;
+    uint32_t *sidx;
+    uint32_t W, H;
+    float eye[3], fwd[3], right[3], up[3];
+    float tw, th;
+#ifdef RTPACK_WITH_EMBREE
+    RTCDevice dev;
+    RTCScene esc;
+#endif
+} scene;
+
+static void cross3(const float a[3], const float b[3], float o[3])
+{
+    o[0] = a[1] * b[2] - a[2] * b[1], o[1] = a[2] * b[0] - a[0] * b[2], o[2] = a[0] * b[1] - a[1] * b[0];
+}
+static void norm3(float a[3])
+{
+    float l = sqrtf(a[0] * a[0] + a[1] * a[1] + a[2] * a[2]);
+    if (l > 0) a[0] /= l, a[1] /= l, a[2] /= l;
+}
+
+/* The renderer's framing (rtp_view_auto) and primary ray. */
+static void camera(scene *s)
+{
+    float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (uint32_t i = 0; i < s->m.nv; i++)
+        for (int k = 0; k < 3; k++) {
+            float x = s->m.pos[3 * (size_t)i + k];
+            lo[k] = x < lo[k] ? x : lo[k], hi[k] = x > hi[k] ? x : hi[k];
+        }
+    float c[3], r = 0;
+    for (int k = 0; k < 3; k++) c[k] = 0.5f * (lo[k] + hi[k]), r += (hi[k] - lo[k]) * (hi[k] - lo[k]);
+    r = 0.5f * sqrtf(r);
+    float dir[3] = {0.45f, 0.35f, 1.0f};
+    norm3(dir);
+    float half = 20.0f * 3.14159265f / 180.0f, dist = r / sinf(half) * 1.02f;
+    float up0[3] = {0, 1, 0};
+    for (int k = 0; k < 3; k++) s->eye[k] = c[k] + dir[k] * dist, s->fwd[k] = -dir[k];
+    cross3(s->fwd, up0, s->right);
+    norm3(s->right);
+    cross3(s->right, s->fwd, s->up);
+    s->th = tanf(half);
+    s->tw = s->th * (float)s->W / (float)s->H;
+}
+
+static inline void primary(const scene *s, uint32_t x, uint32_t y, rtp_ray *r)
+{
+    float sx = (2 * (x + 0.5f) / s->W - 1) * s->tw, sy = (1 - 2 * (y + 0.5f) / s->H) * s->th;
+    for (int k = 0; k < 3; k++) r->org[k] = s->eye[k], r->dir[k] = s->fwd[k] + sx * s->right[k] + sy * s->up[k];
+    r->tmin = 0;
+    r->tmax = INFINITY;
+}
+
+/* ----------------------------------------------------------------- modes */
+
+enum {
+    M_BVH1, M_WIDE1, M_SKD1, M_BVH4, M_BVH64, M_BVH256, M_SKD4, M_SKD64, M_SKD256,
+    M_E1, M_E4, M_E8, M_E16, M_COUNT
+};
+static const char *mode_name[M_COUNT] = {"bvh2 single", "wide8 single", "skd single", "bvh2 2x2", "bvh2 8x8",
+                                         "bvh2 16x16", "skd 2x2", "skd 8x8", "skd 16x16", "embree rtcIntersect1",
+                                         "embree rtcIntersect4 2x2", "embree rtcIntersect8 4x2",
+                                         "embree rtcIntersect16 4x4"};
+
+typedef struct rays {
+    /* Ray list in tile order: ray k belongs to pixel px[k]; packets take
+     * consecutive runs (tiles of 16x16 laid out as 2x2 / 8x8 / 16x16 blocks:
+     * k = tile * 256 + morton-free row-major within sub-blocks, see build). */
+    rtp_ray *r;
+    uint32_t *px;
+    uint8_t *valid; /* AO: 0 for pixels without a primary hit */
+    uint32_t n;
+} rays;
+
+typedef struct result {
+    uint32_t *prim; /* input-order triangle index or RTP_NO_HIT */
+    float *t;
+    uint8_t *occ;
+} result;
+
+static uint32_t to_input(const uint32_t *order, uint32_t p) { return p == RTP_NO_HIT ? p : order[p]; }
+
+/* Tile layout: the image is cut into 16x16 tiles; inside a tile, ray
+ * k = (by * 2 + bx) ... we simply store each 16x16 tile row-major, and a
+ * packet of size 4 / 64 takes a 2x2 / 8x8 sub-block gathered at trace time. */
+static void sub_block(uint32_t tile_k0, uint32_t bs, uint32_t b, uint32_t *k_out)
+{
+    /* b-th bs x bs block of a 16x16 row-major tile. */
+    uint32_t per = 16 / bs, bx = b % per, by = b / per;
+    for (uint32_t j = 0; j < bs; j++)
+        for (uint32_t i = 0; i < bs; i++) k_out[j * bs + i] = tile_k0 + (by * bs + j) * 16 + bx * bs + i;
+}
+
+static void trace_packet(const scene *s, int mode, const rays *R, const uint32_t *ks, uint32_t n, result *out,
+                         rtp_ray_packet *pk, rtp_packet_hits *ph, rtp_packet_stats *st)
+{
+    pk->size = n;
+    memset(pk->active, 0, sizeof pk->active);
+    for (uint32_t i = 0; i < n; i++) {
+        uint32_t k = ks[i];
+        if (R->valid && !R->valid[k]) {
+            /* keep the lane's data finite */
+            pk->ox[i] = pk->oy[i] = pk->oz[i] = 0, pk->dx[i] = 1, pk->dy[i] = pk->dz[i] = 0;
+            pk->tmin[i] = 0, pk->tmax[i] = INFINITY;
+            continue;
+        }
+        rtp_packet_set(pk, i, &R->r[k]);
+    }
+    if (mode <= M_BVH256)
+        rtp_bvh_intersect_packet(s->bvh.nodes, s->m.pos, s->bidx, pk, ph, st);
+    else
+        rtp_skd_intersect_packet(s->skd.nodes, s->skd.bmin, s->skd.bmax, s->m.pos, s->sidx, pk, ph, st);
+    const uint32_t *order = mode <= M_BVH256 ? s->bvh.prim_order : s->skd.prim_order;
+    for (uint32_t i = 0; i < n; i++) {
+        uint32_t k = ks[i];
+        out->prim[k] = to_input(order, ph->prim[i]);
+        out->t[k] = ph->t[i];
+    }
+}
+
+#ifdef RTPACK_WITH_EMBREE
+static void embree_packet(const scene *s, int w, const rays *R, const uint32_t *ks, result *out)
+{
+    struct RTCIntersectContext ctx;
+    rtcInitIntersectContext(&ctx);
+    ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    _Alignas(64) int valid[16];
+    _Alignas(64) struct RTCRayHit16 rh;
+    for (int i = 0; i < w; i++) {
+        uint32_t k = ks[i];
+        const rtp_ray *r = &R->r[k];
+        valid[i] = (R->valid && !R->valid[k]) ? 0 : -1;
+        rh.ray.org_x[i] = r->org[0], rh.ray.org_y[i] = r->org[1], rh.ray.org_z[i] = r->org[2];
+        rh.ray.dir_x[i] = r->dir[0], rh.ray.dir_y[i] = r->dir[1], rh.ray.dir_z[i] = r->dir[2];
+        rh.ray.tnear[i] = r->tmin, rh.ray.tfar[i] = r->tmax;
+        rh.ray.mask[i] = 0xFFFFFFFFu, rh.ray.time[i] = 0, rh.ray.flags[i] = 0, rh.ray.id[i] = 0;
+        rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
+    }
+    /* The RTCRayHitN layouts are arrays of N per field: repack for N < 16. */
+    if (w == 16) {
+        rtcIntersect16(valid, s->esc, &ctx, &rh);
+        for (int i = 0; i < 16; i++) {
+            out->prim[ks[i]] = rh.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID ? RTP_NO_HIT : rh.hit.primID[i];
+            out->t[ks[i]] = rh.ray.tfar[i];
+        }
+        return;
+    }
+    if (w == 8) {
+        _Alignas(32) struct RTCRayHit8 r8;
+#define CP(f) memcpy(r8.f, rh.f, 8 * sizeof r8.f[0])
+        CP(ray.org_x); CP(ray.org_y); CP(ray.org_z); CP(ray.dir_x); CP(ray.dir_y); CP(ray.dir_z);
+        CP(ray.tnear); CP(ray.tfar); CP(ray.mask); CP(ray.time); CP(ray.flags); CP(ray.id); CP(hit.geomID);
+#undef CP
+        rtcIntersect8(valid, s->esc, &ctx, &r8);
+        for (int i = 0; i < 8; i++) {
+            out->prim[ks[i]] = r8.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID ? RTP_NO_HIT : r8.hit.primID[i];
+            out->t[ks[i]] = r8.ray.tfar[i];
+        }
+        return;
+    }
+    _Alignas(16) struct RTCRayHit4 r4;
+#define CP(f) memcpy(r4.f, rh.f, 4 * sizeof r4.f[0])
+    CP(ray.org_x); CP(ray.org_y); CP(ray.org_z); CP(ray.dir_x); CP(ray.dir_y); CP(ray.dir_z);
+    CP(ray.tnear); CP(ray.tfar); CP(ray.mask); CP(ray.time); CP(ray.flags); CP(ray.id); CP(hit.geomID);
+#undef CP
+    rtcIntersect4(valid, s->esc, &ctx, &r4);
+    for (int i = 0; i < 4; i++) {
+        out->prim[ks[i]] = r4.hit.geomID[i] == RTC_INVALID_GEOMETRY_ID ? RTP_NO_HIT : r4.hit.primID[i];
+        out->t[ks[i]] = r4.ray.tfar[i];
+    }
+}
+#endif
+
+/* Traces every ray of R in mode; occ: any-hit instead of closest (single
+ * modes and Embree 1 only). Returns seconds. */
+static double run(const scene *s, int mode, int occ, const rays *R, result *out, int threads,
+                  rtp_packet_stats *stats_out)
+{
+    const uint32_t tiles = R->n / 256;
+    rtp_packet_stats total = {0};
+    double t0 = now(), c0 = cpu_now();
+#pragma omp parallel num_threads(threads)
+    {
+        rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
+        rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
+        rtp_packet_stats st = {0};
+#ifdef RTPACK_WITH_EMBREE
+        struct RTCIntersectContext ctx;
+        rtcInitIntersectContext(&ctx);
+#endif
+#pragma omp for schedule(dynamic, 2)
+        for (uint32_t tile = 0; tile < tiles; tile++) {
+            const uint32_t k0 = tile * 256;
+            uint32_t ks[256];
+            switch (mode) {
+            case M_BVH1:
+            case M_WIDE1:
+            case M_SKD1:
+            case M_E1:
+                for (uint32_t k = k0; k < k0 + 256; k++) {
+                    if (R->valid && !R->valid[k]) {
+                        if (occ) out->occ[k] = 0;
+                        else out->prim[k] = RTP_NO_HIT, out->t[k] = INFINITY;
+                        continue;
+                    }
+                    const rtp_ray *r = &R->r[k];
+                    rtp_hit h = {0, 0, 0, RTP_NO_HIT};
+                    int o = 0;
+                    if (mode == M_BVH1) {
+                        if (occ) o = rtp_bvh_occluded1(s->bvh.nodes, s->m.pos, s->bidx, r);
+                        else rtp_bvh_intersect1(s->bvh.nodes, s->m.pos, s->bidx, r, &h);
+                        h.prim = to_input(s->bvh.prim_order, h.prim);
+                    } else if (mode == M_WIDE1) {
+                        if (occ) o = rtp_wide_occluded1(s->wide.nodes, s->m.pos, s->bidx, r);
+                        else rtp_wide_intersect1(s->wide.nodes, s->m.pos, s->bidx, r, &h);
+                        h.prim = to_input(s->bvh.prim_order, h.prim);
+                    } else if (mode == M_SKD1) {
+                        if (occ) o = rtp_skd_occluded1(s->skd.nodes, s->skd.bmin, s->skd.bmax, s->m.pos, s->sidx, r);
+                        else rtp_skd_intersect1(s->skd.nodes, s->skd.bmin, s->skd.bmax, s->m.pos, s->sidx, r, &h);
+                        h.prim = to_input(s->skd.prim_order, h.prim);
+                    }
+#ifdef RTPACK_WITH_EMBREE
+                    else {
+                        struct RTCRayHit rh;
+                        rh.ray.org_x = r->org[0], rh.ray.org_y = r->org[1], rh.ray.org_z = r->org[2];
+                        rh.ray.dir_x = r->dir[0], rh.ray.dir_y = r->dir[1], rh.ray.dir_z = r->dir[2];
+                        rh.ray.tnear = r->tmin, rh.ray.tfar = r->tmax, rh.ray.mask = 0xFFFFFFFFu;
+                        rh.ray.time = 0, rh.ray.flags = 0, rh.ray.id = 0;
+                        rh.hit.geomID = RTC_INVALID_GEOMETRY_ID;
+                        if (occ) {
+                            rtcOccluded1(s->esc, &ctx, &rh.ray);
+                            o = rh.ray.tfar < 0;
+                        } else {
+                            rtcIntersect1(s->esc, &ctx, &rh);
+                            h.prim = rh.hit.geomID == RTC_INVALID_GEOMETRY_ID ? RTP_NO_HIT : rh.hit.primID;
+                            h.t = rh.ray.tfar;
+                        }
+                    }
+#endif
+                    if (occ) out->occ[k] = (uint8_t)o;
+                    else out->prim[k] = h.prim, out->t[k] = h.t;
+                }
+                break;
+            case M_BVH4:
+            case M_SKD4:
+                for (uint32_t b = 0; b < 64; b++) {
+                    sub_block(k0, 2, b, ks);
+                    trace_packet(s, mode, R, ks, 4, out, pk, ph, &st);
+                }
+                break;
+            case M_BVH64:
+            case M_SKD64:
+                for (uint32_t b = 0; b < 4; b++) {
+                    sub_block(k0, 8, b, ks);
+                    trace_packet(s, mode, R, ks, 64, out, pk, ph, &st);
+                }
+                break;
+            case M_BVH256:
+            case M_SKD256:
+                sub_block(k0, 16, 0, ks);
+                trace_packet(s, mode, R, ks, 256, out, pk, ph, &st);
+                break;
+#ifdef RTPACK_WITH_EMBREE
+            case M_E4:
+                for (uint32_t b = 0; b < 64; b++) {
+                    sub_block(k0, 2, b, ks);
+                    embree_packet(s, 4, R, ks, out);
+                }
+                break;
+            case M_E8: /* 4x2 blocks: two 2x2 halves of each 4x4 */
+                for (uint32_t b = 0; b < 16; b++) {
+                    uint32_t k16[16];
+                    sub_block(k0, 4, b, k16);
+                    embree_packet(s, 8, R, k16, out);
+                    embree_packet(s, 8, R, k16 + 8, out);
+                }
+                break;
+            case M_E16:
+                for (uint32_t b = 0; b < 16; b++) {
+                    sub_block(k0, 4, b, ks);
+                    embree_packet(s, 16, R, ks, out);
+                }
+                break;
+#endif
+            default:
+                break;
+            }
+        }
+#pragma omp critical
+        {
+            total.packets += st.packets, total.invalid_rays += st.invalid_rays, total.frustum += st.frustum;
+            total.no_frustum += st.no_frustum, total.octant_split += st.octant_split;
+            total.octant_parts += st.octant_parts, total.small_fallback += st.small_fallback;
+            total.frustum_culled += st.frustum_culled;
+        }
+        free(pk);
+        free(ph);
+    }
+    double dt = now() - t0;
+    g_last_cpu = cpu_now() - c0;
+    if (stats_out) *stats_out = total;
+    return dt;
+}
+
+static uint32_t hash32(uint32_t x)
+{
+    x ^= x >> 16, x *= 0x7feb352dU, x ^= x >> 15, x *= 0x846ca68bU, x ^= x >> 16;
+    return x;
+}
+
+/* One cosine-distributed ray per primary hit, from the hit point moved off
+ * the surface, in the same tile order. */
+static void make_ao(const scene *s, const rays *P, const result *ref, rays *A)
+{
+    A->n = P->n;
+    A->r = malloc(sizeof(rtp_ray) * P->n);
+    A->px = P->px;
+    A->valid = calloc(P->n, 1);
+    for (uint32_t k = 0; k < P->n; k++) {
+        A->r[k] = P->r[k];
+        if (ref->prim[k] == RTP_NO_HIT) continue;
+        const rtp_ray *r = &P->r[k];
+        const uint32_t *t = s->m.idx + 3 * (size_t)ref->prim[k];
+        const float *a = s->m.pos + 3 * (size_t)t[0], *b = s->m.pos + 3 * (size_t)t[1], *c = s->m.pos + 3 * (size_t)t[2];
+        float e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, e2[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]}, n[3];
+        cross3(e1, e2, n);
+        norm3(n);
+        if (n[0] * r->dir[0] + n[1] * r->dir[1] + n[2] * r->dir[2] > 0) n[0] = -n[0], n[1] = -n[1], n[2] = -n[2];
+        float p[3], o[3];
+        for (int i = 0; i < 3; i++) p[i] = r->org[i] + ref->t[k] * r->dir[i];
+        rtp_offset_ray_origin(p, n, o);
+        /* Cosine hemisphere around n. */
+        float u1 = (hash32(k * 2 + 1) >> 8) * (1.0f / 16777216.0f), u2 = (hash32(k * 2 + 2) >> 8) * (1.0f / 16777216.0f);
+        float rr = sqrtf(u1), phi = 6.2831853f * u2, lx = rr * cosf(phi), ly = rr * sinf(phi), lz = sqrtf(1 - u1);
+        float tx[3], ty[3], h[3] = {fabsf(n[0]) > 0.9f ? 0.0f : 1.0f, fabsf(n[0]) > 0.9f ? 1.0f : 0.0f, 0};
+        cross3(n, h, tx);
+        norm3(tx);
+        cross3(n, tx, ty);
+        rtp_ray *q = &A->r[k];
+        for (int i = 0; i < 3; i++) q->org[i] = o[i], q->dir[i] = lx * tx[i] + ly * ty[i] + lz * n[i];
+        q->tmin = 0;
+        q->tmax = INFINITY;
+        A->valid[k] = 1;
+    }
+}
+
+static void result_alloc(result *r, uint32_t n)
+{
+    r->prim = malloc(n * 4);
+    r->t = malloc(n * 4);
+    r->occ = calloc(n, 1);
+}
+static void result_free(result *r)
+{
+    free(r->prim);
+    free(r->t);
+    free(r->occ);
+}
+
+static void compare(const result *ref, const result *got, uint32_t n, const uint8_t *valid, int occ, double *agree,
+                    uint64_t *mismatch)
+{
+    uint64_t same = 0, m = 0, cnt = 0;
+    for (uint32_t k = 0; k < n; k++) {
+        if (valid && !valid[k]) continue;
+        cnt++;
+        int eq;
+        if (occ) {
+            eq = ref->occ[k] == got->occ[k];
+        } else {
+            eq = ref->prim[k] == got->prim[k];
+            same += (uint64_t)eq;
+            if (eq && ref->prim[k] != RTP_NO_HIT && fabsf(ref->t[k] - got->t[k]) > 1e-6f * fabsf(ref->t[k])) eq = 0;
+        }
+        if (occ) same += (uint64_t)eq;
+        m += (uint64_t)!eq;
+    }
+    *agree = cnt ? (double)same / (double)cnt : 1;
+    *mismatch = m;
+}
+
+static const char *g_modes; /* --modes: comma-separated mode indices to run (all when NULL) */
+static int mode_on(int m)
+{
+    if (!g_modes) return 1;
+    char buf[256];
+    snprintf(buf, sizeof buf, ",%s,", g_modes);
+    char key[16];
+    snprintf(key, sizeof key, ",%d,", m);
+    return strstr(buf, key) != NULL;
+}
+
+static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
+{
+    rtp_error err = {0};
+    rtp_build_options opt = {RTP_BUILDER_SAH, 0, threads};
+    double tb = now();
+    if (rtp_bvh_build(s->m.pos, s->m.nv, s->m.idx, s->m.nt, &opt, &s->bvh, &err) != RTP_OK) {
+        fprintf(stderr, "bvh build: %s\n", err.message);
+        return;
+    }
+    s->bidx = permute(&s->m, s->bvh.prim_order);
+    double tw = now();
+    if (rtp_wide_build(s->bvh.nodes, s->bvh.node_count, &s->wide, &err) != RTP_OK) {
+        fprintf(stderr, "wide build: %s\n", err.message);
+        return;
+    }
+    double ts = now();
+    if (rtp_skd_build(s->m.pos, s->m.nv, s->m.idx, s->m.nt, &opt, &s->skd, &err) != RTP_OK) {
+        fprintf(stderr, "skd build: %s\n", err.message);
+        return;
+    }
+    s->sidx = permute(&s->m, s->skd.prim_order);
+    double te = now();
+    printf("\n== %s: %u triangles; BVH2 %u nodes (%.0f ms), BVH8 %u nodes (%.0f ms collapse), skd %u nodes (%.0f ms)\n",
+           s->m.name, s->m.nt, s->bvh.node_count, (tw - tb) * 1e3, s->wide.node_count, (ts - tw) * 1e3,
+           s->skd.node_count, (te - ts) * 1e3);
+#ifdef RTPACK_WITH_EMBREE
+    s->esc = rtcNewScene(s->dev);
+    RTCGeometry g = rtcNewGeometry(s->dev, RTC_GEOMETRY_TYPE_TRIANGLE);
+    rtcSetSharedGeometryBuffer(g, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, s->m.pos, 0, 12, s->m.nv);
+    rtcSetSharedGeometryBuffer(g, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, s->m.idx, 0, 12, s->m.nt);
+    rtcCommitGeometry(g);
+    rtcAttachGeometry(s->esc, g);
+    rtcReleaseGeometry(g);
+    rtcCommitScene(s->esc);
+#endif
+    camera(s);
+    rays P;
+    P.n = s->W * s->H;
+    P.r = malloc(sizeof(rtp_ray) * P.n);
+    P.px = malloc(4 * P.n);
+    P.valid = NULL;
+    uint32_t tiles_x = s->W / 16;
+    for (uint32_t k = 0; k < P.n; k++) {
+        uint32_t tile = k / 256, in = k % 256;
+        uint32_t x = (tile % tiles_x) * 16 + in % 16, y = (tile / tiles_x) * 16 + in / 16;
+        P.px[k] = y * s->W + x;
+        primary(s, x, y, &P.r[k]);
+    }
+    result res[M_COUNT];
+    double secs[M_COUNT];
+    for (int m = 0; m < M_COUNT; m++) result_alloc(&res[m], P.n), secs[m] = 0;
+    for (int pass = 0; pass < 2; pass++) {
+        const int occ = pass == 1;
+        rays A;
+        const rays *R = &P;
+        if (occ) {
+            make_ao(s, &P, &res[M_BVH1], &A);
+            R = &A;
+        }
+        uint64_t nrays = 0;
+        for (uint32_t k = 0; k < R->n; k++) nrays += !R->valid || R->valid[k];
+        printf("-- %s rays: %llu\n", occ ? "ambient-occlusion (1 per hit)" : "primary", (unsigned long long)nrays);
+        printf("   %-30s %9s %9s %8s %10s %12s\n", "mode", "Mrays/s", "cpu-est", "ms", "mismatch", "agree(prim)");
+        for (int m = 0; m < M_COUNT; m++) {
+#ifndef RTPACK_WITH_EMBREE
+            if (m >= M_E1) continue;
+#endif
+            if (m == M_WIDE1 && skip_wide) continue;
+            if (m != M_BVH1 && !mode_on(m)) continue;
+            if (occ && (m == M_E4 || m == M_E8 || m == M_E16)) continue;
+            rtp_packet_stats st;
+            double best = 1e30, best_cpu = 1e30;
+            for (int r = 0; r < reps; r++) {
+                double dt = run(s, m, occ && (m <= M_SKD1 || m == M_E1), R, &res[m], threads, &st);
+                best = dt < best ? dt : best;
+                best_cpu = g_last_cpu < best_cpu ? g_last_cpu : best_cpu;
+            }
+            secs[m] = best_cpu / threads; /* ratios use the CPU-time estimate */
+            double agree = 1;
+            uint64_t mism = 0;
+            int occ_mode = occ && (m <= M_SKD1 || m == M_E1);
+            if (m != M_BVH1) compare(&res[M_BVH1], &res[m], R->n, R->valid, occ_mode, &agree, &mism);
+            char label[64];
+            snprintf(label, sizeof label, "%s%s", mode_name[m], occ_mode ? " (occluded)" : "");
+            printf("   %-30s %9.2f %9.2f %8.1f %10llu %12.6f", label, nrays / best * 1e-6, nrays / secs[m] * 1e-6, best * 1e3,
+                   (unsigned long long)mism, agree);
+            if (m >= M_BVH4 && m <= M_SKD256)
+                printf("  [packets %llu frustum %llu no_frustum %llu octant_split %llu->%llu small_fallback %llu culled %llu]",
+                       (unsigned long long)st.packets, (unsigned long long)st.frustum,
+                       (unsigned long long)st.no_frustum, (unsigned long long)st.octant_split,
+                       (unsigned long long)st.octant_parts, (unsigned long long)st.small_fallback,
+                       (unsigned long long)st.frustum_culled);
+            printf("\n");
+            if (occ && m == M_BVH1) {
+                /* the occlusion pass of the reference also needs closest hits for packet comparisons */
+                run(s, m, 0, R, &res[m], threads, NULL);
+            }
+        }
+#ifdef RTPACK_WITH_EMBREE
+        printf("   ratios rtpack/embree:");
+        if (!occ) {
+            double best_single = secs[M_BVH1] < secs[M_WIDE1] || skip_wide ? secs[M_BVH1] : secs[M_WIDE1];
+            double best_large = secs[M_BVH64];
+            const int large[] = {M_BVH256, M_SKD64, M_SKD256};
+            for (int i = 0; i < 3; i++) best_large = secs[large[i]] < best_large ? secs[large[i]] : best_large;
+            printf(" single(best of bvh2/wide8)/rtcIntersect1 %.2f  bvh2 2x2/rtcIntersect4 %.2f  skd 2x2/rtcIntersect4 %.2f"
+                   "  best large/rtcIntersect16 %.2f  best large/rtcIntersect8 %.2f\n",
+                   secs[M_E1] / best_single, secs[M_E4] / secs[M_BVH4], secs[M_E4] / secs[M_SKD4],
+                   secs[M_E16] / best_large, secs[M_E8] / best_large);
+        } else {
+            double best_single = secs[M_BVH1] < secs[M_WIDE1] || skip_wide ? secs[M_BVH1] : secs[M_WIDE1];
+            printf(" occluded single(best of bvh2/wide8)/rtcOccluded1 %.2f  skd/rtcOccluded1 %.2f\n",
+                   secs[M_E1] / best_single, secs[M_E1] / secs[M_SKD1]);
+        }
+#endif
+        if (occ) {
+            free(A.r);
+            free(A.valid);
+        }
+    }
+    for (int m = 0; m < M_COUNT; m++) result_free(&res[m]);
+    free(P.r);
+    free(P.px);
+#ifdef RTPACK_WITH_EMBREE
+    rtcReleaseScene(s->esc);
+#endif
+    rtp_bvh_free(&s->bvh);
+    rtp_wide_free(&s->wide);
+    rtp_skd_free(&s->skd);
+    free(s->bidx);
+    free(s->sidx);
+}
+
+int main(int argc, char **argv)
+{
+    int threads = 2, reps = 3, skip_wide = 0;
+    uint32_t size = 1024;
+    const char *data = RTPACK_SHARED_DATA_DEFAULT;
+    const char *meshes = "cloth,grid1m,bunny,horse";
+    for (int i = 1; i < argc; i++) {
+        if (!strcmp(argv[i], "--threads") && i + 1 < argc) threads = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--reps") && i + 1 < argc) reps = atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--size") && i + 1 < argc) size = (uint32_t)atoi(argv[++i]);
+        else if (!strcmp(argv[i], "--data") && i + 1 < argc) data = argv[++i];
+        else if (!strcmp(argv[i], "--meshes") && i + 1 < argc) meshes = argv[++i];
+        else if (!strcmp(argv[i], "--no-wide")) skip_wide = 1;
+        else if (!strcmp(argv[i], "--modes") && i + 1 < argc) g_modes = argv[++i];
+        else {
+            fprintf(stderr, "usage: bench_trace [--threads N] [--size W] [--reps R] [--data DIR] [--meshes a,b]\n");
+            return 1;
+        }
+    }
+    setenv("OMP_WAIT_POLICY", "passive", 0); /* idle threads must not burn the CPU time we measure */
+    if (size < 16) size = 16;
+    size &= ~15u;
+    if (threads < 1) threads = 1;
+    if (reps < 1) reps = 1;
+    printf("bench_trace: %ux%u, %d threads, best of %d\n", size, size, threads, reps);
+#ifdef RTPACK_WITH_EMBREE
+    char cfg[64];
+    snprintf(cfg, sizeof cfg, "threads=%d", threads);
+    RTCDevice dev = rtcNewDevice(cfg);
+#endif
+    char list[512];
+    snprintf(list, sizeof list, "%s", meshes);
+    for (char *tok = strtok(list, ","); tok; tok = strtok(NULL, ",")) {
+        scene *s = calloc(1, sizeof *s);
+        s->W = s->H = size;
+#ifdef RTPACK_WITH_EMBREE
+        s->dev = dev;
+#endif
+        if (!load_mesh(&s->m, tok, data)) {
+            printf("\n== %s: not available, skipped\n", tok);
+            free(s);
+            continue;
+        }
+        bench_mesh(s, threads, reps, skip_wide);
+        mesh_free(&s->m);
+        free(s);
+    }
+#ifdef RTPACK_WITH_EMBREE
+    rtcReleaseDevice(dev);
+#endif
+    return 0;
+}

@@ -1,0 +1,750 @@
+/* test_traverse.c - traversal: equal answers across modes and structures,
+ * no cracks, axis-parallel and -0.0 rays, refused rays, self-intersection
+ * with the robust origin offset, deep trees. */
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
+
+#include "testutil.h"
+
+#include "rtp_accel.h"
+#include "rtp_skd.h"
+#include "rtp_wide.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct mesh {
+    float *pos;
+    uint32_t *idx;
+    uint32_t nv, nt;
+} mesh;
+
+static uint64_t rng_state;
+static double rnd(void)
+{
+    rng_state = rng_state * 6364136223846793005ull + 1442695040888963407ull;
+    return (double)(rng_state >> 11) * (1.0 / 9007199254740992.0);
+}
+
+static void mesh_alloc(mesh *m, uint32_t nv, uint32_t nt)
+{
+    m->nv = nv, m->nt = nt;
+    m->pos = calloc((size_t)nv * 3 + 3, sizeof(float));
+    m->idx = calloc((size_t)nt * 3 + 3, sizeof(uint32_t));
+    assert_non_null(m->pos);
+    assert_non_null(m->idx);
+}
+
+static void mesh_free(mesh *m)
+{
+    free(m->pos);
+    free(m->idx);
+    memset(m, 0, sizeof *m);
+}
+
+/* Closed UV sphere: poles are single vertices, every edge is shared by
+ * exactly two triangles. */
+static mesh closed_sphere(uint32_t rings, uint32_t cols, double r, const double c[3])
+{
+    mesh m;
+    mesh_alloc(&m, 2 + (rings - 1) * cols, 2 * cols * (rings - 1));
+    float *p = m.pos;
+    *p++ = (float)c[0], *p++ = (float)c[1], *p++ = (float)(c[2] + r);
+    for (uint32_t i = 1; i < rings; i++)
+        for (uint32_t j = 0; j < cols; j++) {
+            double th = M_PI * i / rings, ph = 2 * M_PI * j / cols;
+            *p++ = (float)(c[0] + r * sin(th) * cos(ph));
+            *p++ = (float)(c[1] + r * sin(th) * sin(ph));
+            *p++ = (float)(c[2] + r * cos(th));
+        }
+    *p++ = (float)c[0], *p++ = (float)c[1], *p++ = (float)(c[2] - r);
+    const uint32_t south = 1 + (rings - 1) * cols;
+    uint32_t *t = m.idx;
+#define RV(i, j) (1 + ((i) - 1) * cols + ((j) % cols))
+    for (uint32_t j = 0; j < cols; j++) *t++ = 0, *t++ = RV(1, j), *t++ = RV(1, j + 1);
+    for (uint32_t i = 1; i + 1 < rings; i++)
+        for (uint32_t j = 0; j < cols; j++) {
+            uint32_t a = RV(i, j), b = RV(i, j + 1), cc = RV(i + 1, j), d = RV(i + 1, j + 1);
+            *t++ = a, *t++ = cc, *t++ = b;
+            *t++ = b, *t++ = cc, *t++ = d;
+        }
+    for (uint32_t j = 0; j < cols; j++) *t++ = south, *t++ = RV(rings - 1, j + 1), *t++ = RV(rings - 1, j);
+#undef RV
+    assert_int_equal((uint32_t)(t - m.idx), 3 * m.nt);
+    return m;
+}
+
+/* Closed cube [-1,1]^3, n x n quads per face, vertices on the integer
+ * lattice scaled by 2/n and shared between faces (lattice-indexed). */
+static mesh closed_cube(uint32_t n)
+{
+    mesh m;
+    const uint32_t s = n + 1;
+    mesh_alloc(&m, s * s * s, 12 * n * n);
+    for (uint32_t i = 0; i < s; i++)
+        for (uint32_t j = 0; j < s; j++)
+            for (uint32_t k = 0; k < s; k++) {
+                float *p = m.pos + 3 * ((size_t)(i * s + j) * s + k);
+                p[0] = -1.0f + 2.0f * (float)i / (float)n;
+                p[1] = -1.0f + 2.0f * (float)j / (float)n;
+                p[2] = -1.0f + 2.0f * (float)k / (float)n;
+            }
+    uint32_t *t = m.idx;
+    for (int axis = 0; axis < 3; axis++)
+        for (int side = 0; side < 2; side++)
+            for (uint32_t a = 0; a < n; a++)
+                for (uint32_t b = 0; b < n; b++) {
+                    uint32_t q[4][3];
+                    const uint32_t ua[4] = {a, a + 1, a, a + 1}, vb[4] = {b, b, b + 1, b + 1};
+                    for (int c = 0; c < 4; c++) {
+                        q[c][axis] = side ? n : 0;
+                        q[c][(axis + 1) % 3] = ua[c];
+                        q[c][(axis + 2) % 3] = vb[c];
+                    }
+                    uint32_t id[4];
+                    for (int c = 0; c < 4; c++) id[c] = (q[c][0] * s + q[c][1]) * s + q[c][2];
+                    *t++ = id[0], *t++ = id[1], *t++ = id[3];
+                    *t++ = id[0], *t++ = id[3], *t++ = id[2];
+                }
+    return m;
+}
+
+static mesh soup(uint32_t nt, double org, double size, double tri, uint64_t seed)
+{
+    mesh m;
+    rng_state = seed;
+    mesh_alloc(&m, 3 * nt, nt);
+    for (uint32_t t = 0; t < nt; t++) {
+        double c[3] = {org + rnd() * size, org + rnd() * size, org + rnd() * size};
+        for (int v = 0; v < 3; v++) {
+            for (int a = 0; a < 3; a++) m.pos[9 * (size_t)t + 3 * v + a] = (float)(c[a] + (rnd() - 0.5) * tri);
+            m.idx[3 * (size_t)t + v] = 3 * t + v;
+        }
+    }
+    return m;
+}
+
+/* Everything a test traces: the three structures over one mesh. */
+typedef struct accel {
+    const mesh *m;
+    rtp_bvh bvh;
+    uint32_t *bidx;
+    rtp_wide wide;
+    rtp_skd skd;
+    uint32_t *sidx;
+} accel;
+
+static uint32_t *permute(const mesh *m, const uint32_t *order)
+{
+    uint32_t *out = malloc((size_t)m->nt * 12 + 12);
+    assert_non_null(out);
+    for (uint32_t k = 0; k < m->nt; k++)
+        for (int v = 0; v < 3; v++) out[3 * (size_t)k + v] = m->idx[3 * (size_t)order[k] + v];
+    return out;
+}
+
+static void accel_build(accel *a, const mesh *m)
+{
+    memset(a, 0, sizeof *a);
+    a->m = m;
+    rtp_error err = {0};
+    assert_int_equal(rtp_bvh_build(m->pos, m->nv, m->idx, m->nt, NULL, &a->bvh, &err), RTP_OK);
+    a->bidx = permute(m, a->bvh.prim_order);
+    assert_int_equal(rtp_wide_build(a->bvh.nodes, a->bvh.node_count, &a->wide, &err), RTP_OK);
+    rtp_status st = rtp_wide_check(a->wide.nodes, a->wide.node_count, m->pos, m->nv, a->bidx, m->nt, &err);
+    if (st) fprintf(stderr, "%s\n", err.message);
+    assert_int_equal(st, RTP_OK);
+    assert_int_equal(rtp_skd_build(m->pos, m->nv, m->idx, m->nt, NULL, &a->skd, &err), RTP_OK);
+    a->sidx = permute(m, a->skd.prim_order);
+}
+
+static void accel_free(accel *a)
+{
+    rtp_bvh_free(&a->bvh);
+    rtp_wide_free(&a->wide);
+    rtp_skd_free(&a->skd);
+    free(a->bidx);
+    free(a->sidx);
+}
+
+static uint32_t in_bvh(const accel *a, uint32_t p) { return p == RTP_NO_HIT ? p : a->bvh.prim_order[p]; }
+static uint32_t in_skd(const accel *a, uint32_t p) { return p == RTP_NO_HIT ? p : a->skd.prim_order[p]; }
+
+/* Reference closest hit, input-order primitive. */
+static int ref_hit(const accel *a, const rtp_ray *r, rtp_hit *h)
+{
+    int got = rtp_bvh_intersect1(a->bvh.nodes, a->m->pos, a->bidx, r, h);
+    h->prim = in_bvh(a, h->prim);
+    return got;
+}
+
+/* Equal within the contract: same input-order primitive and t within 1e-6
+ * relative. Between the BVH and the skd, an exact tie in t between two
+ * triangles (a ray through a shared edge) may be resolved differently (the
+ * tie rule works on leaf order, which differs between the structures):
+ * that counts as equal only when t is bit-identical. */
+static void expect_same(const char *what, uint32_t ray, uint32_t pa, float ta, uint32_t pb, float tb, int cross,
+                        uint64_t *ties)
+{
+    if (pa == pb && (pa == RTP_NO_HIT || fabsf(ta - tb) <= 1e-6f * fabsf(ta))) return;
+    if (cross && pa != RTP_NO_HIT && pb != RTP_NO_HIT && ta == tb) {
+        if (getenv("RTP_TEST_VERBOSE")) fprintf(stderr, "tie %s ray %u: %u %u t %.9g\n", what, ray, pa, pb, (double)ta);
+        (*ties)++;
+        return;
+    }
+    fail_msg("%s: ray %u: prim %u t %.9g vs prim %u t %.9g", what, ray, pa, (double)ta, pb, (double)tb);
+}
+
+/* Traces rays every way and compares ray by ray with the reference. */
+static void compare_modes(const accel *a, const rtp_ray *rays, uint32_t n, rtp_packet_stats *st)
+{
+    rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
+    rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
+    assert_non_null(pk);
+    assert_non_null(ph);
+    uint32_t *rp = malloc(n * 4);
+    float *rt = malloc(n * 4);
+    uint64_t ties = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        rtp_hit h, w, s;
+        ref_hit(a, &rays[i], &h);
+        rp[i] = h.prim, rt[i] = h.t;
+        rtp_wide_intersect1(a->wide.nodes, a->m->pos, a->bidx, &rays[i], &w);
+        expect_same("wide8 single", i, h.prim, h.t, in_bvh(a, w.prim), w.t, 0, &ties);
+        rtp_skd_intersect1(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, &rays[i], &s);
+        expect_same("skd single", i, h.prim, h.t, in_skd(a, s.prim), s.t, 1, &ties);
+        int occ = rtp_bvh_occluded1(a->bvh.nodes, a->m->pos, a->bidx, &rays[i]);
+        assert_int_equal(occ, h.prim != RTP_NO_HIT);
+        assert_int_equal(rtp_wide_occluded1(a->wide.nodes, a->m->pos, a->bidx, &rays[i]), occ);
+        assert_int_equal(rtp_skd_occluded1(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, &rays[i]), occ);
+    }
+    const uint32_t sizes[3] = {4, 64, 256};
+    for (int si = 0; si < 3; si++) {
+        const uint32_t ps = sizes[si];
+        for (uint32_t b = 0; b < n; b += ps) {
+            memset(pk->active, 0, sizeof pk->active);
+            pk->size = ps;
+            for (uint32_t i = 0; i < ps; i++) {
+                rtp_ray r = b + i < n ? rays[b + i] : (rtp_ray){{0, 0, 0}, 0, {1, 0, 0}, INFINITY};
+                rtp_packet_set(pk, i, &r);
+                if (b + i >= n || (i % 7 == 3 && ps == 64)) pk->active[i >> 5] &= ~(1u << (i & 31)); /* masked lanes */
+            }
+            for (int structure = 0; structure < 2; structure++) {
+                if (structure == 0) rtp_bvh_intersect_packet(a->bvh.nodes, a->m->pos, a->bidx, pk, ph, st);
+                else rtp_skd_intersect_packet(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, pk, ph, st);
+                for (uint32_t i = 0; i < ps && b + i < n; i++) {
+                    const int on = (pk->active[i >> 5] >> (i & 31)) & 1u;
+                    uint32_t prim = structure ? in_skd(a, ph->prim[i]) : in_bvh(a, ph->prim[i]);
+                    if (!on) {
+                        assert_int_equal(ph->prim[i], RTP_NO_HIT);
+                        continue;
+                    }
+                    char what[64];
+                    snprintf(what, sizeof what, "%s %ux%u", structure ? "skd" : "bvh2", ps == 4 ? 2 : ps == 64 ? 8 : 16,
+                             ps == 4 ? 2 : ps == 64 ? 8 : 16);
+                    expect_same(what, b + i, rp[b + i], rt[b + i], prim, ph->t[i], structure, &ties);
+                }
+            }
+        }
+    }
+    /* Ties are a measure-zero event on these scenes; a handful at most. */
+    assert_true(ties <= n / 200 + 4); /* rays through shared edges of the symmetric views */
+    free(rp);
+    free(rt);
+    free(pk);
+    free(ph);
+}
+
+/* Rays of a w x h image (rows of 16x16 tiles so packets are coherent). */
+static rtp_ray *camera_rays(const float eye[3], const float target[3], float fov_deg, uint32_t w, uint32_t h)
+{
+    rtp_ray *r = malloc(sizeof *r * w * h);
+    assert_non_null(r);
+    float f[3] = {target[0] - eye[0], target[1] - eye[1], target[2] - eye[2]};
+    float l = sqrtf(f[0] * f[0] + f[1] * f[1] + f[2] * f[2]);
+    for (int k = 0; k < 3; k++) f[k] /= l;
+    float up[3] = {0, 1, 0}, rt[3] = {f[1] * up[2] - f[2] * up[1], f[2] * up[0] - f[0] * up[2], f[0] * up[1] - f[1] * up[0]};
+    l = sqrtf(rt[0] * rt[0] + rt[1] * rt[1] + rt[2] * rt[2]);
+    for (int k = 0; k < 3; k++) rt[k] /= l;
+    float u[3] = {rt[1] * f[2] - rt[2] * f[1], rt[2] * f[0] - rt[0] * f[2], rt[0] * f[1] - rt[1] * f[0]};
+    float th = tanf(fov_deg * 0.5f * 3.14159265f / 180.0f);
+    uint32_t k = 0;
+    for (uint32_t ty = 0; ty < h / 16; ty++)
+        for (uint32_t tx = 0; tx < w / 16; tx++)
+            for (uint32_t j = 0; j < 16; j++)
+                for (uint32_t i = 0; i < 16; i++, k++) {
+                    uint32_t x = tx * 16 + i, y = ty * 16 + j;
+                    float sx = (2 * (x + 0.5f) / w - 1) * th, sy = (1 - 2 * (y + 0.5f) / h) * th;
+                    for (int c = 0; c < 3; c++) r[k].org[c] = eye[c], r[k].dir[c] = f[c] + sx * rt[c] + sy * u[c];
+                    r[k].tmin = 0, r[k].tmax = INFINITY;
+                }
+    return r;
+}
+
+/* Secondary rays from the reference hits: origins differ, directions
+ * random (covers the no-frustum and small-packet fallbacks). */
+static rtp_ray *bounce_rays(const accel *a, const rtp_ray *p, uint32_t n, uint32_t *out_n)
+{
+    rtp_ray *r = malloc(sizeof *r * n);
+    uint32_t k = 0;
+    rng_state = 99;
+    for (uint32_t i = 0; i < n; i++) {
+        rtp_hit h;
+        if (!ref_hit(a, &p[i], &h)) continue;
+        const uint32_t *t = a->m->idx + 3 * (size_t)h.prim;
+        const float *v0 = a->m->pos + 3 * (size_t)t[0], *v1 = a->m->pos + 3 * (size_t)t[1], *v2 = a->m->pos + 3 * (size_t)t[2];
+        float e1[3], e2[3], nn[3], x[3];
+        for (int c = 0; c < 3; c++) e1[c] = v1[c] - v0[c], e2[c] = v2[c] - v0[c];
+        nn[0] = e1[1] * e2[2] - e1[2] * e2[1], nn[1] = e1[2] * e2[0] - e1[0] * e2[2], nn[2] = e1[0] * e2[1] - e1[1] * e2[0];
+        float l = sqrtf(nn[0] * nn[0] + nn[1] * nn[1] + nn[2] * nn[2]), dn = 0;
+        for (int c = 0; c < 3; c++) nn[c] /= l, dn += nn[c] * p[i].dir[c];
+        if (dn > 0)
+            for (int c = 0; c < 3; c++) nn[c] = -nn[c];
+        for (int c = 0; c < 3; c++) x[c] = p[i].org[c] + h.t * p[i].dir[c];
+        rtp_offset_ray_origin(x, nn, r[k].org);
+        float d[3] = {(float)(rnd() - 0.5), (float)(rnd() - 0.5), (float)(rnd() - 0.5)}, dd = 0;
+        for (int c = 0; c < 3; c++) dd += d[c] * nn[c];
+        for (int c = 0; c < 3; c++) r[k].dir[c] = d[c] + (dd < 0 ? -2 * dd : 0) * nn[c];
+        r[k].tmin = 0, r[k].tmax = INFINITY;
+        k++;
+    }
+    *out_n = k;
+    return r;
+}
+
+static void test_equal_modes(void **state)
+{
+    (void)state;
+    /* A sphere and an overlapping soup; views from outside and from inside
+     * (the inside view spans all eight octants, so skd packets split). */
+    mesh sp = closed_sphere(48, 96, 1.0, (double[3]){0, 0, 0});
+    mesh so = soup(20000, -1.5, 3.0, 0.08, 7);
+    mesh m;
+    mesh_alloc(&m, sp.nv + so.nv, sp.nt + so.nt);
+    memcpy(m.pos, sp.pos, (size_t)sp.nv * 12);
+    memcpy(m.pos + (size_t)sp.nv * 3, so.pos, (size_t)so.nv * 12);
+    memcpy(m.idx, sp.idx, (size_t)sp.nt * 12);
+    for (size_t i = 0; i < (size_t)so.nt * 3; i++) m.idx[(size_t)sp.nt * 3 + i] = so.idx[i] + sp.nv;
+    accel a;
+    accel_build(&a, &m);
+    rtp_packet_stats st = {0};
+    const float eyes[3][3] = {{3.5f, 2.0f, 4.0f}, {0.1f, 0.2f, 0.05f}, {0.0f, 0.0f, 5.0f}};
+    for (int e = 0; e < 3; e++) {
+        rtp_ray *r = camera_rays(eyes[e], (float[3]){0, 0, 0}, e == 1 ? 120.0f : 50.0f, 128, 128);
+        compare_modes(&a, r, 128 * 128, &st);
+        uint32_t nb;
+        rtp_ray *b = bounce_rays(&a, r, 128 * 128, &nb);
+        compare_modes(&a, b, nb, &st);
+        free(b);
+        free(r);
+    }
+    /* Tiny triangles seen from far away (a 300x300 heightfield, narrow view
+     * from 40 units): the inverse frustum's edge planes must not lose
+     * precision (they once cancelled two long vectors here). */
+    {
+        const uint32_t g = 300;
+        mesh hf;
+        mesh_alloc(&hf, g * g, 2 * (g - 1) * (g - 1));
+        for (uint32_t j = 0; j < g; j++)
+            for (uint32_t i = 0; i < g; i++) {
+                float *p = hf.pos + 3 * ((size_t)j * g + i);
+                const double u = (double)i / (g - 1), v = (double)j / (g - 1);
+                p[0] = (float)(2 * u - 1), p[1] = (float)(2 * v - 1);
+                p[2] = (float)(0.08 * sin(9 * u + 2 * sin(7 * v)) * cos(5 * v));
+            }
+        uint32_t *t = hf.idx;
+        for (uint32_t j = 0; j + 1 < g; j++)
+            for (uint32_t i = 0; i + 1 < g; i++) {
+                uint32_t q = j * g + i;
+                *t++ = q, *t++ = q + g, *t++ = q + 1, *t++ = q + 1, *t++ = q + g, *t++ = q + g + 1;
+            }
+        accel ha;
+        accel_build(&ha, &hf);
+        rtp_ray *r = camera_rays((float[3]){18.0f, 14.0f, 40.0f}, (float[3]){0.1f, -0.05f, 0}, 4.0f, 128, 128);
+        compare_modes(&ha, r, 128 * 128, &st);
+        free(r);
+        accel_free(&ha);
+        mesh_free(&hf);
+    }
+#ifndef RTPACK_NO_SIMD
+    /* Every fallback path ran (the scalar build traces packets as single rays). */
+    assert_true(st.frustum > 0);
+    assert_true(st.no_frustum > 0);
+    assert_true(st.octant_split > 0);
+    assert_true(st.small_fallback > 0);
+    assert_true(st.frustum_culled > 0);
+#endif
+    accel_free(&a);
+    mesh_free(&m);
+    mesh_free(&sp);
+    mesh_free(&so);
+}
+
+/* Rays from outside aimed exactly at vertices and at points of shared
+ * edges of a closed mesh: every one must hit. */
+static uint64_t crack_misses(const mesh *m, const float c[3], float R, uint32_t nrays, uint64_t seed)
+
+{
+    accel a;
+    accel_build(&a, m);
+    rng_state = seed;
+    uint64_t miss = 0;
+    for (uint32_t i = 0; i < nrays; i++) {
+        const uint32_t t = (uint32_t)(rnd() * m->nt) % m->nt, e = (uint32_t)(rnd() * 3) % 3;
+        const float *p = m->pos + 3 * (size_t)m->idx[3 * (size_t)t + e];
+        const float *q_ = m->pos + 3 * (size_t)m->idx[3 * (size_t)t + (e + 1) % 3];
+        const float s = (i & 1) ? (float)rnd() : 0.0f; /* odd rays: on the edge; even: the vertex */
+        /* From outside through the target towards an interior point q (the
+         * mesh is convex and contains the ball of radius 0.5 around c), so
+         * the ray crosses the surface at the target instead of grazing it. */
+        float target[3], o[3], dir[3], q[3];
+        double u = 2 * rnd() - 1, ph = 2 * M_PI * rnd(), w = sqrt(1 - u * u), rr = 0.5 * cbrt(rnd());
+        const double d[3] = {w * cos(ph), w * sin(ph), u};
+        for (int k = 0; k < 3; k++) {
+            target[k] = p[k] + s * (q_[k] - p[k]);
+            q[k] = c[k] + (float)(rr * d[k]);
+            o[k] = target[k] + R * (target[k] - q[k]);
+            dir[k] = target[k] - o[k];
+        }
+        rtp_ray r = {{o[0], o[1], o[2]}, 0, {dir[0], dir[1], dir[2]}, INFINITY};
+        rtp_hit h;
+        miss += !rtp_bvh_intersect1(a.bvh.nodes, m->pos, a.bidx, &r, &h);
+        if ((i & 15) == 0) { /* the other structures on a subset */
+            miss += !rtp_wide_intersect1(a.wide.nodes, m->pos, a.bidx, &r, &h);
+            miss += !rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m->pos, a.sidx, &r, &h);
+        }
+    }
+    accel_free(&a);
+    return miss;
+}
+
+static void test_no_cracks(void **state)
+{
+    (void)state;
+    mesh sp = closed_sphere(64, 128, 1.0, (double[3]){0.25, -0.5, 0.125});
+    assert_int_equal(crack_misses(&sp, (float[3]){0.25f, -0.5f, 0.125f}, 2.0f, 500000, 11), 0);
+    mesh_free(&sp);
+    mesh cu = closed_cube(32);
+    assert_int_equal(crack_misses(&cu, (float[3]){0, 0, 0}, 2.0f, 500000, 12), 0);
+    /* Axis-parallel rays exactly along lattice lines of the cube's faces:
+     * through shared edges and vertices, with +0.0 and -0.0 components. */
+    accel a;
+    accel_build(&a, &cu);
+    uint64_t miss = 0;
+    for (uint32_t i = 0; i <= 32; i++)
+        for (uint32_t j = 0; j <= 32; j++)
+            for (int axis = 0; axis < 3; axis++)
+                for (int sgn = 0; sgn < 2; sgn++) {
+                    rtp_ray r = {{0, 0, 0}, 0, {0, 0, 0}, INFINITY};
+                    r.org[axis] = sgn ? 3.0f : -3.0f;
+                    r.org[(axis + 1) % 3] = -1.0f + 2.0f * (float)i / 32.0f;
+                    r.org[(axis + 2) % 3] = -1.0f + 2.0f * (float)j / 32.0f;
+                    r.dir[axis] = sgn ? -1.0f : 1.0f;
+                    r.dir[(axis + 1) % 3] = (i + j) & 1 ? -0.0f : 0.0f;
+                    r.dir[(axis + 2) % 3] = (i & 1) ? -0.0f : 0.0f;
+                    rtp_hit h;
+                    if (!rtp_bvh_intersect1(a.bvh.nodes, cu.pos, a.bidx, &r, &h) || fabsf(h.t - 2.0f) > 1e-6f) miss++;
+                    if (!rtp_wide_intersect1(a.wide.nodes, cu.pos, a.bidx, &r, &h) || fabsf(h.t - 2.0f) > 1e-6f) miss++;
+                    if (!rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, cu.pos, a.sidx, &r, &h) ||
+                        fabsf(h.t - 2.0f) > 1e-6f)
+                        miss++;
+                }
+    assert_int_equal(miss, 0);
+    accel_free(&a);
+    mesh_free(&cu);
+}
+
+/* One triangle in the plane z = 0; rays along the axes with -0.0 and +0.0
+ * components, origins on the box planes, every mode. */
+static void test_axis_parallel(void **state)
+{
+    (void)state;
+    mesh m;
+    mesh_alloc(&m, 6, 2);
+    const float v[18] = {0, 0, 0, 1, 0, 0, 0, 1, 0, /* z = 0 */ 0, 0, 0, 0, 0, 1, 0, 1, 0 /* x = 0 */};
+    memcpy(m.pos, v, sizeof v);
+    for (uint32_t i = 0; i < 6; i++) m.idx[i] = i;
+    accel a;
+    accel_build(&a, &m);
+    const struct {
+        rtp_ray r;
+        uint32_t prim;
+        float t;
+    } cases[] = {
+        {{{0.25f, 0.25f, 2}, 0, {0, 0, -1}, INFINITY}, 0, 2},
+        {{{0.25f, 0.25f, 2}, 0, {-0.0f, -0.0f, -1}, INFINITY}, 0, 2},
+        {{{0.25f, 0.25f, -2}, 0, {0.0f, -0.0f, 1}, INFINITY}, 0, 2},
+        {{{-3, 0.25f, 0.25f}, 0, {1, -0.0f, 0.0f}, INFINITY}, 1, 3},
+        {{{3, 0.25f, 0.25f}, 0, {-1, 0.0f, -0.0f}, INFINITY}, 1, 3},
+        /* origin on the box's x = 0 plane, direction x = -0.0: slab NaN case */
+        {{{0, 0.25f, 3}, 0, {-0.0f, 0, -1}, INFINITY}, 0, 3},
+        {{{0, 0.25f, -3}, 0, {0.0f, 0, 1}, INFINITY}, 0, 3},
+        /* tmax short of the triangle: no hit */
+        {{{0.25f, 0.25f, 2}, 0, {0, 0, -1}, 1.5f}, RTP_NO_HIT, 0},
+        /* tmin beyond it: no hit */
+        {{{0.25f, 0.25f, 2}, 2.5f, {0, 0, -1}, INFINITY}, RTP_NO_HIT, 0},
+        /* tmin = tmax = t: inclusive interval */
+        {{{0.25f, 0.25f, 2}, 2.0f, {0, 0, -1}, 2.0f}, 0, 2},
+    };
+    rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
+    rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        rtp_hit h;
+        ref_hit(&a, &cases[c].r, &h);
+        assert_int_equal(h.prim, cases[c].prim);
+        if (h.prim != RTP_NO_HIT) assert_float_equal(h.t, cases[c].t, 1e-6);
+        rtp_hit w, s;
+        rtp_wide_intersect1(a.wide.nodes, m.pos, a.bidx, &cases[c].r, &w);
+        assert_int_equal(in_bvh(&a, w.prim), cases[c].prim);
+        rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, &cases[c].r, &s);
+        assert_int_equal(in_skd(&a, s.prim), cases[c].prim);
+        const uint32_t sizes[3] = {4, 64, 256};
+        for (int si = 0; si < 3; si++) {
+            memset(pk->active, 0, sizeof pk->active);
+            pk->size = sizes[si];
+            for (uint32_t i = 0; i < sizes[si]; i++) rtp_packet_set(pk, i, &cases[c].r);
+            rtp_bvh_intersect_packet(a.bvh.nodes, m.pos, a.bidx, pk, ph, NULL);
+            for (uint32_t i = 0; i < sizes[si]; i++) assert_int_equal(in_bvh(&a, ph->prim[i]), cases[c].prim);
+            rtp_skd_intersect_packet(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, pk, ph, NULL);
+            for (uint32_t i = 0; i < sizes[si]; i++) assert_int_equal(in_skd(&a, ph->prim[i]), cases[c].prim);
+        }
+    }
+    free(pk);
+    free(ph);
+    accel_free(&a);
+    mesh_free(&m);
+}
+
+/* NaN, Inf and zero directions (and bad intervals) are refused, never
+ * traversed: no hit, for every entry point. */
+static void test_refused(void **state)
+{
+    (void)state;
+    mesh m = closed_sphere(8, 16, 1.0, (double[3]){0, 0, 0});
+    accel a;
+    accel_build(&a, &m);
+    const rtp_ray bad[] = {
+        {{0, 0, 5}, 0, {0, 0, 0}, INFINITY},        {{0, 0, 5}, 0, {-0.0f, 0, -0.0f}, INFINITY},
+        {{0, 0, 5}, 0, {NAN, 0, -1}, INFINITY},     {{0, 0, 5}, 0, {0, INFINITY, -1}, INFINITY},
+        {{NAN, 0, 5}, 0, {0, 0, -1}, INFINITY},     {{0, 0, 5}, NAN, {0, 0, -1}, INFINITY},
+        {{0, 0, 5}, 0, {0, 0, -1}, NAN},            {{0, 0, 5}, -1, {0, 0, -1}, INFINITY},
+        {{0, 0, 5}, 3, {0, 0, -1}, 2},
+    };
+    const rtp_ray good = {{0, 0, 5}, 0, {0, 0, -1}, INFINITY};
+    rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
+    rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
+    for (size_t i = 0; i < sizeof bad / sizeof bad[0]; i++) {
+        assert_false(rtp_ray_valid(&bad[i]));
+        rtp_hit h;
+        assert_false(rtp_bvh_intersect1(a.bvh.nodes, m.pos, a.bidx, &bad[i], &h));
+        assert_int_equal(h.prim, RTP_NO_HIT);
+        assert_false(rtp_bvh_occluded1(a.bvh.nodes, m.pos, a.bidx, &bad[i]));
+        assert_false(rtp_wide_intersect1(a.wide.nodes, m.pos, a.bidx, &bad[i], &h));
+        assert_false(rtp_wide_occluded1(a.wide.nodes, m.pos, a.bidx, &bad[i]));
+        assert_false(rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, &bad[i], &h));
+        assert_false(rtp_skd_occluded1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, &bad[i]));
+        for (uint32_t size = 4; size <= 64; size += 60) {
+            memset(pk->active, 0, sizeof pk->active);
+            pk->size = size;
+            for (uint32_t k = 0; k < size; k++) rtp_packet_set(pk, k, k == 1 ? &bad[i] : &good);
+            rtp_packet_stats st = {0};
+            assert_int_equal(rtp_bvh_intersect_packet(a.bvh.nodes, m.pos, a.bidx, pk, ph, &st), size - 1);
+            assert_int_equal(ph->prim[1], RTP_NO_HIT);
+            assert_int_not_equal(ph->prim[0], RTP_NO_HIT);
+            assert_int_equal(st.invalid_rays, 1);
+            assert_int_equal(rtp_skd_intersect_packet(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, pk, ph, &st),
+                             size - 1);
+            assert_int_equal(ph->prim[1], RTP_NO_HIT);
+        }
+    }
+    free(pk);
+    free(ph);
+    accel_free(&a);
+    mesh_free(&m);
+}
+
+/* Secondary rays from hit points, origin moved with rtp_offset_ray_origin,
+ * leaving into the normal's hemisphere: none may hit its own triangle.
+ * Scenes: a sphere and a soup offset by 1e6 from the origin, and a scene of
+ * size ~1 whose sphere of triangles is 1e-6 of that. */
+static uint64_t self_hits(const mesh *m, const float eye[3], const float target[3], float fov, uint64_t *secondary)
+{
+    accel a;
+    accel_build(&a, m);
+    rtp_ray *r = camera_rays(eye, target, fov, 128, 128);
+    uint64_t self = 0, n2 = 0;
+    rng_state = 5;
+    for (uint32_t i = 0; i < 128 * 128; i++) {
+        rtp_hit h;
+        if (!ref_hit(&a, &r[i], &h)) continue;
+        const uint32_t *t = m->idx + 3 * (size_t)h.prim;
+        const float *v0 = m->pos + 3 * (size_t)t[0], *v1 = m->pos + 3 * (size_t)t[1], *v2 = m->pos + 3 * (size_t)t[2];
+        double e1[3], e2[3], nn[3], l = 0, dn = 0;
+        for (int c = 0; c < 3; c++) e1[c] = (double)v1[c] - v0[c], e2[c] = (double)v2[c] - v0[c];
+        nn[0] = e1[1] * e2[2] - e1[2] * e2[1], nn[1] = e1[2] * e2[0] - e1[0] * e2[2], nn[2] = e1[0] * e2[1] - e1[1] * e2[0];
+        for (int c = 0; c < 3; c++) l += nn[c] * nn[c];
+        l = sqrt(l);
+        float n[3], x[3];
+        for (int c = 0; c < 3; c++) n[c] = (float)(nn[c] / l), dn += n[c] * r[i].dir[c];
+        if (dn > 0)
+            for (int c = 0; c < 3; c++) n[c] = -n[c];
+        /* the hit point from barycentrics (as a shader would) */
+        const float w0 = 1 - h.u - h.v;
+        for (int c = 0; c < 3; c++) x[c] = w0 * v0[c] + h.u * v1[c] + h.v * v2[c];
+        rtp_ray s;
+        rtp_offset_ray_origin(x, n, s.org);
+        for (int k = 0; k < 4; k++) {
+            float d[3] = {(float)(rnd() - 0.5), (float)(rnd() - 0.5), (float)(rnd() - 0.5)}, dd = 0;
+            for (int c = 0; c < 3; c++) dd += d[c] * n[c];
+            /* into the hemisphere, and never closer than ~3 degrees to the surface */
+            for (int c = 0; c < 3; c++) s.dir[c] = d[c] + (dd < 0 ? -2 * dd : 0) * n[c] + 0.05f * n[c];
+            s.tmin = 0, s.tmax = INFINITY;
+            rtp_hit h2, w2, k2;
+            ref_hit(&a, &s, &h2);
+            self += h2.prim == h.prim;
+            rtp_wide_intersect1(a.wide.nodes, m->pos, a.bidx, &s, &w2);
+            self += in_bvh(&a, w2.prim) == h.prim;
+            rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m->pos, a.sidx, &s, &k2);
+            self += in_skd(&a, k2.prim) == h.prim;
+            n2++;
+        }
+    }
+    free(r);
+    accel_free(&a);
+    *secondary = n2;
+    return self;
+}
+
+static void test_self_intersection(void **state)
+{
+    (void)state;
+    uint64_t n2;
+    /* 1e6 from the origin */
+    mesh sp = closed_sphere(64, 128, 1.0, (double[3]){1e6, 1e6, 1e6});
+    assert_int_equal(self_hits(&sp, (float[3]){1e6f + 2.5f, 1e6f + 1.5f, 1e6f + 2.0f}, (float[3]){1e6f, 1e6f, 1e6f},
+                               40, &n2),
+                     0);
+    assert_true(n2 > 10000);
+    mesh_free(&sp);
+    mesh so = soup(20000, 1e6 - 1, 2.0, 0.05, 3);
+    assert_int_equal(self_hits(&so, (float[3]){1e6f + 2.5f, 1e6f + 1.5f, 1e6f + 2.0f}, (float[3]){1e6f, 1e6f, 1e6f},
+                               40, &n2),
+                     0);
+    mesh_free(&so);
+    /* triangles of 1e-6 of the scene's size: a sphere of radius 1e-6 next to
+     * a unit-sized soup, seen from close by */
+    mesh tiny = closed_sphere(16, 32, 1e-6, (double[3]){0.3, 0.2, 0.1});
+    mesh big = soup(2000, -1.0, 2.0, 0.05, 4);
+    mesh m;
+    mesh_alloc(&m, tiny.nv + big.nv, tiny.nt + big.nt);
+    memcpy(m.pos, tiny.pos, (size_t)tiny.nv * 12);
+    memcpy(m.pos + (size_t)tiny.nv * 3, big.pos, (size_t)big.nv * 12);
+    memcpy(m.idx, tiny.idx, (size_t)tiny.nt * 12);
+    for (size_t i = 0; i < (size_t)big.nt * 3; i++) m.idx[(size_t)tiny.nt * 3 + i] = big.idx[i] + tiny.nv;
+    assert_int_equal(self_hits(&m, (float[3]){0.3f + 3e-6f, 0.2f + 2e-6f, 0.1f + 2.5e-6f}, (float[3]){0.3f, 0.2f, 0.1f},
+                               40, &n2),
+                     0);
+    assert_true(n2 > 1000);
+    mesh_free(&m);
+    mesh_free(&tiny);
+    mesh_free(&big);
+}
+
+/* A degenerate chain: each inner node has a one-triangle leaf and the rest
+ * of the chain, `depth` levels; triangles along z so that rays along -z and
+ * +z push at every level. Hand-built in the on-disk layout. */
+static void chain(uint32_t depth, rtp_bvh_node **out_nodes, uint32_t *out_count, mesh *m)
+{
+    const uint32_t nt = depth + 1, nn = 2 * depth + 1;
+    mesh_alloc(m, 3 * nt, nt);
+    for (uint32_t t = 0; t < nt; t++) {
+        const float z = (float)t;
+        const float v[9] = {-1, -1, z, 1, -1, z, 0, 1, z};
+        memcpy(m->pos + 9 * (size_t)t, v, sizeof v);
+        for (int k = 0; k < 3; k++) m->idx[3 * t + k] = 3 * t + k;
+    }
+    rtp_bvh_node *n = calloc(nn, sizeof *n);
+    /* node 2d: inner (depth d), left = 2d+1: leaf with triangle d; right = 2d+2: the rest. */
+    for (uint32_t d = 0; d < depth; d++) {
+        rtp_bvh_node *in = &n[2 * d], *lf = &n[2 * d + 1];
+        in->bmin[0] = -1, in->bmin[1] = -1, in->bmin[2] = (float)d;
+        in->bmax[0] = 1, in->bmax[1] = 1, in->bmax[2] = (float)depth;
+        in->offset = 2 * d + 2;
+        in->axis = 2;
+        lf->bmin[0] = -1, lf->bmin[1] = -1, lf->bmin[2] = (float)d;
+        lf->bmax[0] = 1, lf->bmax[1] = 1, lf->bmax[2] = (float)d;
+        lf->offset = d, lf->count = 1;
+    }
+    rtp_bvh_node *last = &n[2 * depth];
+    last->bmin[0] = -1, last->bmin[1] = -1, last->bmin[2] = (float)depth;
+    last->bmax[0] = 1, last->bmax[1] = 1, last->bmax[2] = (float)depth;
+    last->offset = depth, last->count = 1;
+    *out_nodes = n;
+    *out_count = nn;
+}
+
+static void test_deep_tree(void **state)
+{
+    (void)state;
+    const uint32_t depths[] = {64, 100, 127};
+    rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
+    rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
+    for (size_t di = 0; di < 3; di++) {
+        const uint32_t depth = depths[di];
+        rtp_bvh_node *nodes;
+        uint32_t nn;
+        mesh m;
+        chain(depth, &nodes, &nn, &m);
+        rtp_error err = {0};
+        rtp_status vs = rtp_bvh_validate(nodes, nn, m.pos, m.nv, m.idx, m.nt, &err);
+        assert_int_equal(vs, depth <= RTP_BVH_MAX_DEPTH ? RTP_OK : RTP_ERR_INVALID);
+        rtp_wide wide;
+        assert_int_equal(rtp_wide_build(nodes, nn, &wide, &err), RTP_OK);
+        assert_int_equal(rtp_wide_check(wide.nodes, wide.node_count, m.pos, m.nv, m.idx, m.nt, &err), RTP_OK);
+        /* from below (+z): the nearest triangle is 0, the leaf at depth 1; from
+         * above (-z) the nearest is `depth`, the deepest leaf, and every level
+         * pushes its near... both orders covered. */
+        const rtp_ray up = {{0.1f, -0.2f, -5}, 0, {0, 0, 1}, INFINITY};
+        const rtp_ray down = {{0.1f, -0.2f, (float)depth + 5}, 0, {-0.0f, 0, -1}, INFINITY};
+        rtp_hit h;
+        assert_true(rtp_bvh_intersect1(nodes, m.pos, m.idx, &up, &h));
+        assert_int_equal(h.prim, 0);
+        assert_true(rtp_bvh_intersect1(nodes, m.pos, m.idx, &down, &h));
+        assert_int_equal(h.prim, depth);
+        assert_true(rtp_wide_intersect1(wide.nodes, m.pos, m.idx, &up, &h));
+        assert_int_equal(h.prim, 0);
+        assert_true(rtp_wide_intersect1(wide.nodes, m.pos, m.idx, &down, &h));
+        assert_int_equal(h.prim, depth);
+        /* any-hit for a ray that only the deepest leaf stops (tmin beyond the others) */
+        const rtp_ray deep = {{0.1f, -0.2f, -5}, (float)depth + 4.5f, {0, 0, 1}, INFINITY};
+        assert_true(rtp_bvh_occluded1(nodes, m.pos, m.idx, &deep));
+        assert_true(rtp_wide_occluded1(wide.nodes, m.pos, m.idx, &deep));
+        for (uint32_t size = 4; size <= 256; size *= 4) {
+            memset(pk->active, 0, sizeof pk->active);
+            pk->size = size;
+            for (uint32_t i = 0; i < size; i++) rtp_packet_set(pk, i, i & 1 ? &up : &down);
+            rtp_bvh_intersect_packet(nodes, m.pos, m.idx, pk, ph, NULL);
+            for (uint32_t i = 0; i < size; i++) assert_int_equal(ph->prim[i], i & 1 ? 0 : depth);
+        }
+        rtp_wide_free(&wide);
+        free(nodes);
+        mesh_free(&m);
+    }
+    free(pk);
+    free(ph);
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_equal_modes),   cmocka_unit_test(test_no_cracks),
+        cmocka_unit_test(test_axis_parallel), cmocka_unit_test(test_refused),
+        cmocka_unit_test(test_self_intersection), cmocka_unit_test(test_deep_tree),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
