@@ -40,7 +40,8 @@ static void print_help(void)
            "  --camera auto|NAME|ex,ey,ez,tx,ty,tz,ux,uy,uz,fov\n"
            "                         auto frames the whole animation once (default: the file's first\n"
            "                         camera if it has one, else auto)\n"
-           "  --accel bvh|skd        hierarchy to trace (default bvh; skd needs compile --accel bvh,skd)\n"
+           "  --accel bvh|skd|wide   hierarchy to trace (default bvh; skd needs compile --accel bvh,skd;\n"
+           "                         wide: a BVH8 with quantized boxes collapsed from the BVH each frame)\n"
            "  --packet 1|2x2|8x8|16x16  primary rays per packet (default 1: single rays)\n"
            "  --shade eyelight|normal|depth|ao|shadow   (default eyelight; ao and shadow trace\n"
            "                         secondary rays)\n"
@@ -103,7 +104,7 @@ int main(int argc, char **argv)
     memset(&policy, 0, sizeof policy);
     rtp_hier_kind accel = RTP_HIER_BVH2;
     uint32_t packet = 1;
-    int cost_vs_fresh = 0;
+    int cost_vs_fresh = 0, wide = 0;
     while ((c = getopt_long(argc, argv, "o:hV", long_opts, NULL)) != -1) {
         switch (c) {
         case 'o': output = optarg; break;
@@ -137,7 +138,8 @@ int main(int argc, char **argv)
         case OPT_ACCEL:
             if (strcmp(optarg, "bvh") == 0) accel = RTP_HIER_BVH2;
             else if (strcmp(optarg, "skd") == 0) accel = RTP_HIER_SKD;
-            else return cli_usage_error(TOOL, "--accel: '%s' is not bvh or skd", optarg);
+            else if (strcmp(optarg, "wide") == 0) accel = RTP_HIER_BVH2, wide = 1;
+            else return cli_usage_error(TOOL, "--accel: '%s' is not bvh, skd or wide", optarg);
             break;
         case OPT_PACKET:
             if (strcmp(optarg, "1") == 0) packet = 1;
@@ -327,6 +329,7 @@ int main(int argc, char **argv)
     ro.packet = packet;
     rtp_live live;
     memset(&live, 0, sizeof live);
+    live.want_wide = wide;
     for (uint32_t f = first; f <= last; f++) {
         double t0 = cli_now_ms(), t_dec = 0, t_ref = 0, cost_ratio = 1;
         int hf = rtp_pack_find_hierarchy(p, accel, f);
@@ -358,8 +361,15 @@ int main(int argc, char **argv)
                     rtp_rebuild_note_built(&policy, f, live.built_cost);
                 }
             }
+            if (wide && rtp_live_update_wide(&live, &err)) {
+                rc = cli_report(TOOL, &err);
+                break;
+            }
             t_ref = cli_now_ms() - t1;
             fpos = pos;
+        } else if (wide && !live.wide.nodes && rtp_live_update_wide(&live, &err)) {
+            rc = cli_report(TOOL, &err);
+            break;
         }
         rtp_geometry g = rtp_live_geometry(&live, fpos, normals);
         if (ready_ms < 0) {

@@ -8,7 +8,10 @@ static size_t node_size(rtp_hier_kind k) { return k == RTP_HIER_SKD ? sizeof(rtp
 
 void rtp_live_borrow(rtp_live *l, const rtp_hierarchy_view *h)
 {
+    int want = l->want_wide;
+    rtp_wide_free(&l->wide);
     memset(l, 0, sizeof *l);
+    l->want_wide = want;
     l->kind = (rtp_hier_kind)h->rec->kind;
     l->view_nodes = h->nodes;
     l->node_count = h->rec->node_count;
@@ -41,7 +44,17 @@ void rtp_live_free(rtp_live *l)
 {
     free(l->nodes);
     free(l->triangles);
+    rtp_wide_free(&l->wide);
+    int want = l->want_wide;
     memset(l, 0, sizeof *l);
+    l->want_wide = want;
+}
+
+rtp_status rtp_live_update_wide(rtp_live *l, rtp_error *err)
+{
+    if (!l->want_wide || l->kind != RTP_HIER_BVH2 || !l->node_count) return RTP_OK;
+    rtp_wide_free(&l->wide);
+    return rtp_wide_build(l->view_nodes, l->node_count, &l->wide, err);
 }
 
 void rtp_live_refit(rtp_live *l, const float *positions)
@@ -118,6 +131,7 @@ rtp_geometry rtp_live_geometry(const rtp_live *l, const float *positions, const 
     } else {
         g.nodes = l->view_nodes;
         g.node_count = l->node_count;
+        g.wide_nodes = l->want_wide ? l->wide.nodes : NULL;
     }
     g.positions = positions;
     g.triangles = l->view_triangles;

@@ -1,6 +1,7 @@
 /* render.c - camera, eye-light shading and the primary-ray loop. */
 #include "rtp_render.h"
 #include "rtp_reference.h"
+#include "rtp_wide.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -145,13 +146,15 @@ static int trace(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_hit *
 {
     if (g->skd_nodes) return rtp_skd_intersect1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r, hit);
     if (!g->node_count) return 0;
-    return precise ? rtp_bvh_intersect1_precise(g->nodes, g->positions, g->triangles, r, hit)
-                   : rtp_bvh_intersect1(g->nodes, g->positions, g->triangles, r, hit);
+    if (precise) return rtp_bvh_intersect1_precise(g->nodes, g->positions, g->triangles, r, hit);
+    if (g->wide_nodes) return rtp_wide_intersect1(g->wide_nodes, g->positions, g->triangles, r, hit);
+    return rtp_bvh_intersect1(g->nodes, g->positions, g->triangles, r, hit);
 }
 
 static int occluded(const rtp_geometry *g, const rtp_ray *r)
 {
     if (g->skd_nodes) return rtp_skd_occluded1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r);
+    if (g->wide_nodes) return rtp_wide_occluded1(g->wide_nodes, g->positions, g->triangles, r);
     return g->node_count && rtp_bvh_occluded1(g->nodes, g->positions, g->triangles, r);
 }
 

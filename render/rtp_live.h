@@ -8,6 +8,7 @@
 #define RTP_LIVE_H
 
 #include "rtp_render.h"
+#include "rtp_wide.h"
 #include "rtpack.h"
 
 #ifdef __cplusplus
@@ -24,6 +25,8 @@ typedef struct rtp_live {
     uint32_t triangle_count;
     float bmin[3], bmax[3];   /* skd root region */
     double built_cost;        /* SAH cost right after load or rebuild */
+    int want_wide;            /* keep a BVH8 collapsed from the BVH2 current */
+    rtp_wide wide;
 } rtp_live;
 
 /* Copies the stored hierarchy (to be refitted). */
@@ -37,6 +40,10 @@ double rtp_live_cost(const rtp_live *l);
 /* A fresh build over positions (the kind's SAH builder); keeps the object
  * on failure. */
 rtp_status rtp_live_rebuild(rtp_live *l, const float *positions, uint32_t vertex_count, int threads, rtp_error *err);
+
+/* Re-collapses the BVH8 from the current BVH2 (after a refit or rebuild)
+ * when want_wide is set. */
+rtp_status rtp_live_update_wide(rtp_live *l, rtp_error *err);
 
 /* The geometry to trace with these positions and normals. */
 rtp_geometry rtp_live_geometry(const rtp_live *l, const float *positions, const float *normals);

@@ -100,6 +100,9 @@ for sh in normal depth ao shadow; do
   expect 0 "rtplay --shade $sh" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/$sh-%04d.png" --frames 2 --size 48x36 --shade $sh
 done
 expect 1 "rtplay unknown shade" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --shade phong
+for acc in wide; do
+  expect 0 "rtplay --accel $acc" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/w-%04d.png" --frames 0-2 --size 32x24 --accel $acc --shade ao
+done
 for pol in never every:1 every:5 auto:1.1 keyframes; do
   expect 0 "rtplay --rebuild $pol" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/rb-%04d.png" --size 32x24 --rebuild $pol --json
 done
