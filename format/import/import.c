@@ -1,5 +1,6 @@
 /* import.c - choose a reader from the inputs' file extensions. */
 #include "rtp_import.h"
+#include "rtp_jsmesh.h"
 
 #include <stdlib.h>
 #include <string.h>
@@ -38,6 +39,7 @@ static rtp_status import_single(const char *path, const rtp_import_options *opt,
     if (has_ext(path, "aff")) return rtp_import_aff(path, opt, scene, err);
     if (has_ext(path, "md2")) return rtp_import_md2(path, opt, scene, err);
     if (has_ext(path, "obj")) return rtp_import_obj_sequence(&path, 1, opt, scene, err);
+    if (has_ext(path, "js") || has_ext(path, "json")) return rtp_import_jsmesh(path, opt, scene, err);
     return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: unknown input format '.%s'", path, ext_of(path));
 }
 

@@ -19,7 +19,8 @@ extern "C" {
 
 /* Dispatch on the inputs' extensions: a list of .obj frames (or one printf
  * pattern like frames/cloth_%04d.obj, or a glob), .ply, a base mesh followed
- * by a .pc2 / .mdd cache, .gltf / .glb, .drc, .aff, .md2. */
+ * by a .pc2 / .mdd cache, .gltf / .glb, .drc, .aff, .md2, and .js/.json mesh
+ * modules ({positions, cells} arrays, as npm mesh packages ship them). */
 rtp_status rtp_import_files(const char *const *inputs, uint32_t input_count,
                             const rtp_import_options *opt, rtp_scene *scene, rtp_error *err);
 
