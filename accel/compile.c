@@ -1,5 +1,6 @@
 /* compile.c - the `rtpack compile` pipeline. */
 #include "rtp_compile.h"
+#include "rtp_skd.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -32,6 +33,172 @@ rtp_status rtp_parse_tolerance(const char *s, double *value, int *relative, rtp_
     return RTP_OK;
 }
 
+/* One built hierarchy of either kind, owning its arrays. */
+typedef struct tree {
+    rtp_hier_kind kind;
+    void *nodes;
+    uint32_t node_count;
+    uint32_t *leaf_tris;      /* leaf order */
+    float bounds[6];
+    double cost;
+} tree;
+
+static void tree_free(tree *t)
+{
+    free(t->nodes);
+    free(t->leaf_tris);
+    memset(t, 0, sizeof *t);
+}
+
+static size_t node_size(rtp_hier_kind k) { return k == RTP_HIER_SKD ? sizeof(rtp_skd_node) : sizeof(rtp_bvh_node); }
+
+static rtp_status tree_build(rtp_hier_kind kind, const float *pos, uint32_t nv, const uint32_t *tris, uint32_t nt,
+                             const rtp_build_options *bo, tree *t, rtp_error *err)
+{
+    memset(t, 0, sizeof *t);
+    t->kind = kind;
+    uint32_t *order;
+    rtp_status st;
+    if (kind == RTP_HIER_BVH2) {
+        rtp_bvh b;
+        st = rtp_bvh_build(pos, nv, tris, nt, bo, &b, err);
+        if (st) return st;
+        t->nodes = b.nodes;
+        t->node_count = b.node_count;
+        order = b.prim_order;
+        if (b.node_count) {
+            memcpy(t->bounds, b.nodes[0].bmin, 12);
+            memcpy(t->bounds + 3, b.nodes[0].bmax, 12);
+        }
+        t->cost = rtp_bvh_sah_cost(b.nodes, b.node_count);
+    } else {
+        rtp_skd k;
+        st = rtp_skd_build(pos, nv, tris, nt, bo, &k, err);
+        if (st) return st;
+        t->nodes = k.nodes;
+        t->node_count = k.node_count;
+        order = k.prim_order;
+        memcpy(t->bounds, k.bmin, 12);
+        memcpy(t->bounds + 3, k.bmax, 12);
+        t->cost = rtp_skd_sah_cost(k.nodes, k.node_count, k.bmin, k.bmax);
+    }
+    t->leaf_tris = malloc((size_t)nt * 12 + 16);
+    if (!t->leaf_tris) {
+        free(order);
+        tree_free(t);
+        return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    }
+    for (uint32_t k = 0; k < nt; k++) memcpy(t->leaf_tris + (size_t)k * 3, tris + (size_t)order[k] * 3, 12);
+    free(order);
+    return RTP_OK;
+}
+
+/* SAH cost of key's tree refitted to pos (work: scratch of node_count nodes). */
+static double refit_cost(const tree *key, const float *pos, void *work)
+{
+    memcpy(work, key->nodes, (size_t)key->node_count * node_size(key->kind));
+    if (key->kind == RTP_HIER_BVH2) {
+        rtp_bvh_refit(work, key->node_count, pos, key->leaf_tris);
+        return rtp_bvh_sah_cost(work, key->node_count);
+    }
+    float bmin[3], bmax[3];
+    rtp_skd_refit(work, key->node_count, pos, key->leaf_tris, bmin, bmax);
+    return rtp_skd_sah_cost(work, key->node_count, bmin, bmax);
+}
+
+typedef struct keyframe {
+    tree t;
+    uint32_t start;
+    double worst;
+    uint32_t worst_frame;
+    double worst_cost;
+} keyframe;
+
+/* Refits through every decoded frame (what the player sees) and stores a
+ * rebuilt hierarchy wherever refit cost / fresh cost would exceed K.
+ * Appends to *kf (count *n). */
+static rtp_status keyframes_for(rtp_hier_kind kind, const rtp_pack *view, const uint32_t *tris, double K,
+                                int animated, const rtp_build_options *bo, keyframe **kf, uint32_t *n, double *build_ms,
+                                rtp_error *err)
+{
+    const rtp_meta *m = rtp_pack_meta(view);
+    const uint32_t nv = m->vertex_count, nt = m->triangle_count, nf = m->frame_count;
+    float *pos = malloc((size_t)nv * 12 + 16);
+    rtp_frame_decoder *d = NULL;
+    void *work = NULL;
+    rtp_status st = pos ? rtp_frame_decoder_create(view, &d, err) : rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    if (!st) st = rtp_frame_decoder_decode(d, 0, pos, err);
+    keyframe cur;
+    memset(&cur, 0, sizeof cur);
+    if (!st) {
+        double t0 = now_ms();
+        st = tree_build(kind, pos, nv, tris, nt, bo, &cur.t, err);
+        *build_ms = now_ms() - t0;
+    }
+    cur.worst = 1;
+    cur.worst_cost = cur.t.cost;
+    if (!st && !(work = malloc((size_t)cur.t.node_count * node_size(kind) + 64)))
+        st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    /* Fresh builds to measure the true ratio: every `stride` frames, where
+     * stride keeps triangles x checked frames within the budget, and at
+     * every frame whose estimate (fresh cost as last measured) exceeds K. */
+    const double checks = nf > 1 ? (double)nt * (nf - 1) / RTP_EXACT_KEYFRAME_BUDGET : 1;
+    const uint32_t stride = checks <= 1 ? 1u : (uint32_t)ceil(checks);
+    double c_fresh = cur.t.cost;
+    for (uint32_t f = 1; f < nf && !st && animated && nt && cur.t.cost > 0; f++) {
+        if ((st = rtp_frame_decoder_decode(d, f, pos, err))) break;
+        double c_ref = refit_cost(&cur.t, pos, work);
+        double ratio = c_ref / c_fresh; /* estimate: fresh cost as last measured */
+        if (isfinite(K) && ((f - cur.start) % stride == 0 || ratio > K)) {
+            tree fresh;
+            if ((st = tree_build(kind, pos, nv, tris, nt, bo, &fresh, err))) break;
+            ratio = fresh.cost > 0 ? c_ref / fresh.cost : 1;
+            if (fresh.cost > 0) c_fresh = fresh.cost;
+            if (ratio > K) {
+                keyframe *g = realloc(*kf, (*n + 1) * sizeof **kf);
+                void *w2 = realloc(work, (size_t)fresh.node_count * node_size(kind) + 64);
+                if (!g || !w2) {
+                    if (g) *kf = g;
+                    if (w2) work = w2;
+                    tree_free(&fresh);
+                    st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+                    break;
+                }
+                *kf = g;
+                work = w2;
+                (*kf)[(*n)++] = cur;
+                memset(&cur, 0, sizeof cur);
+                cur.t = fresh;
+                cur.start = f;
+                cur.worst = 1;
+                cur.worst_frame = f;
+                cur.worst_cost = fresh.cost;
+                continue;
+            }
+            tree_free(&fresh);
+        }
+        if (ratio > cur.worst) {
+            cur.worst = ratio;
+            cur.worst_frame = f;
+            cur.worst_cost = c_ref;
+        }
+    }
+    if (!st) {
+        keyframe *g = realloc(*kf, (*n + 1) * sizeof **kf);
+        if (!g) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+        else {
+            *kf = g;
+            (*kf)[(*n)++] = cur;
+            memset(&cur, 0, sizeof cur);
+        }
+    }
+    tree_free(&cur.t);
+    free(work);
+    free(pos);
+    rtp_frame_decoder_free(d);
+    return st;
+}
+
 rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const char *out_path,
                        rtp_compile_stats *stats, rtp_error *err)
 {
@@ -49,66 +216,95 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     if (tol < 0) tol = RTP_DEFAULT_TOLERANCE_REL * diag;
     else if (opt->tolerance_relative) tol *= diag;
     stats->tolerance = tol;
+    double K = opt->rebuild_threshold;
+    if (K == 0) K = RTP_DEFAULT_REBUILD_THRESHOLD;
+    if (K < 0 || !(K >= 1)) K = INFINITY; /* "never" (K < 1 would rebuild every frame: refused by the CLI) */
+    stats->rebuild_threshold = K;
 
     if ((st = rtp_scene_classify(scene, tol, err))) return st;
 
     uint32_t nv, nt;
     rtp_scene_flat_counts(scene, &nv, &nt);
-    float *pos = malloc((size_t)nv * 3 * sizeof(float) + 16);
     uint32_t *tris = malloc((size_t)nt * 3 * sizeof(uint32_t) + 16);
-    if (!pos || !tris) {
-        free(pos);
-        free(tris);
-        return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for %u vertices", nv);
-    }
-    rtp_scene_flatten(scene, 0, pos, tris);
+    if (!tris) return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for %u triangles", nt);
+    rtp_scene_flatten(scene, 0, NULL, tris);
 
-    rtp_pack_hier_in hier[2];
-    uint32_t hcount = 0;
-    rtp_bvh bvh;
-    memset(&bvh, 0, sizeof bvh);
-    uint32_t *leaf_tris = NULL;
+    /* Frames first: hierarchies are built over the decoded positions. */
+    rtp_pack_input in;
+    memset(&in, 0, sizeof in);
+    in.scene = scene;
+    in.tolerance = tol;
+    in.options = opt->options_string ? opt->options_string : "";
+    in.frame_mode = opt->frame_mode;
+    in.gop = opt->gop;
+    in.no_zstd = opt->no_zstd;
+    in.rebuild_threshold = isfinite(K) ? (float)K : 0;
+    double t0 = now_ms();
+    rtp_pack_prepared *pp = NULL;
+    st = rtp_pack_prepare(&in, &pp, err);
+    stats->encode_ms = now_ms() - t0;
+    const rtp_pack *view = st ? NULL : rtp_pack_prepared_view(pp);
+
+    int animated = 0;
+    for (uint32_t i = 0; i < scene->object_count; i++)
+        animated |= scene->objects[i].cls == RTP_CLASS_RIGID || scene->objects[i].cls == RTP_CLASS_DEFORMING;
+    keyframe *kf = NULL;
+    uint32_t nkf = 0;
     uint32_t accel = opt->accel ? opt->accel : RTP_ACCEL_BVH;
-    if (accel & RTP_ACCEL_BVH) {
-        rtp_build_options bo;
-        memset(&bo, 0, sizeof bo);
-        bo.builder = opt->builder;
-        bo.threads = opt->threads;
-        double t0 = now_ms();
-        st = rtp_bvh_build(pos, nv, tris, nt, &bo, &bvh, err);
-        stats->build_ms[RTP_HIER_BVH2] = now_ms() - t0;
-        if (!st) {
-            leaf_tris = malloc((size_t)nt * 3 * sizeof(uint32_t) + 16);
-            if (!leaf_tris) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
-        }
-        if (!st) {
-            for (uint32_t k = 0; k < nt; k++) memcpy(leaf_tris + (size_t)k * 3, tris + (size_t)bvh.prim_order[k] * 3, 12);
-            rtp_pack_hier_in *h = &hier[hcount++];
-            memset(h, 0, sizeof *h);
-            h->kind = RTP_HIER_BVH2;
-            h->nodes = bvh.nodes;
-            h->node_count = bvh.node_count;
-            h->triangles = leaf_tris;
-            h->triangle_count = nt;
-            if (bvh.node_count) {
-                memcpy(h->bounds, bvh.nodes[0].bmin, 12);
-                memcpy(h->bounds + 3, bvh.nodes[0].bmax, 12);
-            }
-            h->sah_cost = (float)rtp_bvh_sah_cost(bvh.nodes, bvh.node_count);
-            h->builder = opt->builder;
-            stats->sah_cost[RTP_HIER_BVH2] = h->sah_cost;
-            stats->node_count[RTP_HIER_BVH2] = bvh.node_count;
-        }
+    rtp_build_options bo;
+    memset(&bo, 0, sizeof bo);
+    bo.builder = opt->builder;
+    bo.threads = opt->threads;
+    t0 = now_ms();
+    for (int k = RTP_HIER_BVH2; k <= RTP_HIER_SKD && !st; k++) {
+        if (!(accel & (k == RTP_HIER_BVH2 ? RTP_ACCEL_BVH : RTP_ACCEL_SKD))) continue;
+        uint32_t first = nkf;
+        st = keyframes_for((rtp_hier_kind)k, view, tris, K, animated, &bo, &kf, &nkf, &stats->build_ms[k], err);
+        if (st) break;
+        stats->keyframes[k] = nkf - first;
+        stats->sah_cost[k] = kf[first].t.cost;
+        stats->node_count[k] = kf[first].t.node_count;
+        for (uint32_t i = first; i < nkf; i++) stats->worst_ratio[k] = fmax(stats->worst_ratio[k], kf[i].worst);
     }
+    stats->keyframe_ms = now_ms() - t0;
+
     if (!st) {
-        rtp_pack_input in;
-        memset(&in, 0, sizeof in);
-        in.scene = scene;
-        in.tolerance = tol;
-        in.options = opt->options_string ? opt->options_string : "";
-        in.hierarchy_count = hcount;
-        in.hierarchies = hier;
-        st = rtp_pack_write(out_path, &in, &stats->max_error, &stats->file_bytes, err);
+        rtp_pack_hier_in *hier = calloc(nkf ? nkf : 1, sizeof *hier);
+        if (!hier) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+        for (uint32_t i = 0; i < nkf && !st; i++) {
+            rtp_pack_hier_in *h = &hier[i];
+            h->kind = kf[i].t.kind;
+            h->start_frame = kf[i].start;
+            h->nodes = kf[i].t.nodes;
+            h->node_count = kf[i].t.node_count;
+            h->triangles = kf[i].t.leaf_tris;
+            h->triangle_count = nt;
+            memcpy(h->bounds, kf[i].t.bounds, sizeof h->bounds);
+            h->sah_cost = (float)kf[i].t.cost;
+            h->builder = h->kind == RTP_HIER_BVH2 ? opt->builder : 0;
+            h->worst_ratio = (float)kf[i].worst;
+            h->worst_frame = kf[i].worst_frame;
+            h->worst_refit_cost = (float)kf[i].worst_cost;
+        }
+        if (!st) st = rtp_pack_write_prepared(out_path, pp, nkf, hier, &stats->file_bytes, err);
+        free(hier);
+    }
+    if (view) {
+        const rtp_meta *m = rtp_pack_meta(view);
+        stats->max_error = m->max_error;
+        stats->frame_encoding = m->frame_encoding;
+        stats->deforming_vertices = m->deforming_vertex_count;
+        stats->frame_data_bytes = rtp_pack_frame_data_size(view);
+        if (m->deforming_vertex_count)
+            stats->frame_bytes_per_vertex_frame =
+                (double)stats->frame_data_bytes / ((double)m->deforming_vertex_count * m->frame_count);
+        for (uint32_t f = 0; f < m->frame_count; f++) {
+            const rtp_frame_rec *fr = rtp_pack_frame(view, f);
+            stats->intra_frames += fr->type == RTP_FRAME_INTRA;
+            stats->delta_frames += fr->type == RTP_FRAME_DELTA;
+            stats->repeat_frames += fr->type == RTP_FRAME_REPEAT;
+            stats->zstd_frames += (fr->flags & RTP_FRAME_ZSTD) != 0;
+        }
     }
     stats->objects = scene->object_count;
     stats->frames = scene->frame_count;
@@ -116,9 +312,9 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     stats->triangles = nt;
     for (uint32_t i = 0; i < scene->object_count; i++) stats->class_count[scene->objects[i].cls]++;
     if (nv && scene->frame_count) stats->bytes_per_vertex_frame = (double)stats->file_bytes / ((double)nv * scene->frame_count);
-    rtp_bvh_free(&bvh);
-    free(leaf_tris);
-    free(pos);
+    for (uint32_t i = 0; i < nkf; i++) tree_free(&kf[i].t);
+    free(kf);
+    rtp_pack_prepared_free(pp);
     free(tris);
     return st;
 }

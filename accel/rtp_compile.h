@@ -21,7 +21,24 @@ typedef struct rtp_compile_options {
     uint32_t accel;            /* RTP_ACCEL_* bits; 0 = BVH */
     int threads;               /* 0 = all */
     const char *options_string;/* provenance, stored verbatim */
+    /* Per-frame data (rtpack.h rtp_pack_input). Zero = defaults. */
+    rtp_frame_mode frame_mode;
+    uint32_t gop;              /* 0 = RTP_DEFAULT_GOP */
+    int no_zstd;
+    /* Keyframe hierarchies: a rebuilt hierarchy is stored wherever the
+     * refitted SAH cost would exceed rebuild_threshold x the freshly built
+     * cost. 0 = RTP_DEFAULT_REBUILD_THRESHOLD; INFINITY (or < 0) = never. */
+    double rebuild_threshold;
 } rtp_compile_options;
+
+/* Default K: see FORMAT.md "Choosing K" for the measurement on the cloth
+ * and twist samples (tests/bench/bench_format.c). */
+#define RTP_DEFAULT_REBUILD_THRESHOLD 1.25
+/* Refit-vs-fresh ratios are measured with a fresh build every s-th frame,
+ * s chosen so that triangles x checked frames stays within this budget
+ * (s = 1 for small scenes), and at every frame where the refitted cost
+ * exceeds K x the last measured fresh cost (the estimate in between). */
+#define RTP_EXACT_KEYFRAME_BUDGET 1000000.0
 
 /* Default error bound: 1e-4 of the scene's bounding diagonal (one part in
  * ten thousand: below a pixel for any view of the whole scene up to 4K). */
@@ -34,9 +51,21 @@ typedef struct rtp_compile_stats {
     double max_error;
     uint64_t file_bytes;
     double bytes_per_vertex_frame;
-    double build_ms[3];        /* by rtp_hier_kind */
+    double build_ms[3];        /* by rtp_hier_kind: the frame-0 build */
     double sah_cost[3];
     uint32_t node_count[3];
+    /* Per-frame data. */
+    uint32_t frame_encoding;   /* rtp_frame_encoding chosen */
+    uint32_t deforming_vertices;
+    uint64_t frame_data_bytes; /* FRAME_DATA section */
+    double frame_bytes_per_vertex_frame; /* FRAME_DATA / (deforming vertices x frames) */
+    uint32_t intra_frames, delta_frames, repeat_frames, zstd_frames;
+    double encode_ms;          /* encode + decode-back + error measurement */
+    /* Keyframe hierarchies, by rtp_hier_kind. */
+    uint32_t keyframes[3];
+    double worst_ratio[3];     /* largest refit / fresh SAH cost left between keyframes */
+    double keyframe_ms;        /* refit/rebuild search through the sequence */
+    double rebuild_threshold;  /* K applied */
 } rtp_compile_stats;
 
 /* Parses "0.001", "0.1%" or "1e-4rel" into value and relative flag. */

@@ -38,7 +38,7 @@ static void print_help(void)
            "  --gop G                 an intra frame at least every G stored frames: seeking\n"
            "                          decodes at most G blocks (default 32)\n"
            "  --rebuild-threshold K   store a rebuilt hierarchy wherever the refitted SAH cost\n"
-           "                          would exceed K x a fresh build's; 'never' (default 1.5)\n"
+           "                          would exceed K x a fresh build's; 'never' (default 1.25)\n"
            "  --encoding auto|quantized|lossless|raw   per-frame vertex data (default auto:\n"
            "                          quantized, lossless at --tolerance 0)\n"
            "  --no-zstd               never wrap frame blocks in zstd\n"

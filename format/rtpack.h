@@ -7,8 +7,12 @@
  * Reader contract: rtp_pack_open maps the file and validates everything a
  * later access depends on (header, directory, checksums, section sizes,
  * every node child and triangle range, every vertex index, frame table
- * entries). After it returns RTP_OK, accessors do no checks and never read
- * outside the mapping. A handle is immutable and may be shared by threads.
+ * entries: type, chain, sizes and ranges). After it returns RTP_OK,
+ * accessors do no checks and never read outside the mapping; they return
+ * pointers into it (no copies of nodes, indices or base positions). Frame
+ * blocks are decoded on demand by decoders that check their input (zstd,
+ * meshopt), so a hostile block fails that frame's decode cleanly. A handle
+ * is immutable and may be shared by threads.
  */
 #ifndef RTPACK_H
 #define RTPACK_H
@@ -83,8 +87,8 @@ typedef struct rtp_meta {
     uint32_t vertex_count;        /* all fixed-topology objects */
     uint32_t triangle_count;      /* all fixed-topology objects */
     double seconds_per_frame;
-    double tolerance;             /* requested bound, scene units */
-    double max_error;             /* achieved: largest vertex error of any frame */
+    double tolerance;             /* requested bound, scene units, per coordinate */
+    double max_error;             /* achieved: largest per-coordinate error of any decoded vertex */
     uint32_t rigid_count;
     uint32_t deforming_vertex_count; /* vertices stored per frame in FRAME_DATA */
     uint32_t camera_count;
@@ -93,9 +97,16 @@ typedef struct rtp_meta {
     uint32_t source_string;       /* offset in STRINGS */
     uint32_t options_string;
     uint32_t tool_string;
-    uint32_t reserved[5];         /* zero */
+    uint32_t frame_encoding;      /* rtp_frame_encoding of every FRAME_DATA block */
+    float grid_origin[3];         /* QUANTIZED: the scene-wide grid; else zero */
+    float grid_step;              /* QUANTIZED: > 0; else zero */
+    uint32_t gop;                 /* >= 1: longest decode chain (intra + deltas) */
+    float rebuild_threshold;      /* K the keyframe hierarchies were chosen with; 0 = none searched */
+    uint32_t reserved[10];        /* zero */
 } rtp_meta;
-RTP_STATIC_ASSERT(sizeof(rtp_meta) == 112, "meta is 112 bytes");
+RTP_STATIC_ASSERT(sizeof(rtp_meta) == 160, "meta is 160 bytes");
+RTP_STATIC_ASSERT(offsetof(rtp_meta, frame_encoding) == 92, "layout");
+RTP_STATIC_ASSERT(offsetof(rtp_meta, gop) == 112, "layout");
 
 typedef struct rtp_object_rec {
     uint32_t cls;             /* rtp_class */
@@ -125,19 +136,39 @@ typedef struct rtp_hierarchy_rec {
     float bounds[6];          /* root box at start_frame */
     float sah_cost;           /* at start_frame, as built */
     uint32_t builder;         /* rtp_builder used */
+    uint32_t end_frame;       /* one past the last frame it serves (next keyframe or frame_count) */
+    float worst_ratio;        /* largest refit / fresh-build SAH cost over [start, end); 0 = not measured */
+    uint32_t worst_frame;     /* where worst_ratio was reached */
+    float worst_refit_cost;   /* SAH cost of the refitted tree at worst_frame */
+    uint32_t reserved[12];    /* zero */
 } rtp_hierarchy_rec;
-RTP_STATIC_ASSERT(sizeof(rtp_hierarchy_rec) == 64, "hierarchy head is 64 bytes");
+RTP_STATIC_ASSERT(sizeof(rtp_hierarchy_rec) == 128, "hierarchy head is 128 bytes");
+RTP_STATIC_ASSERT(offsetof(rtp_hierarchy_rec, end_frame) == 64, "layout");
 
 typedef enum rtp_frame_encoding {
-    RTP_FRAME_RAW = 0,        /* float32 xyz of every deforming vertex */
+    RTP_FRAME_RAW = 0,        /* float32 xyz of every deforming vertex, every frame intra */
+    RTP_FRAME_QUANTIZED = 1,  /* scene grid integers, meshopt vertex codec, optional zstd */
+    RTP_FRAME_LOSSLESS = 2,   /* float bit patterns, meshopt vertex codec, optional zstd */
 } rtp_frame_encoding;
 
+typedef enum rtp_frame_type {
+    RTP_FRAME_INTRA = 0,      /* decodable alone */
+    RTP_FRAME_DELTA = 1,      /* zigzag(value - previous decoded value) per coordinate */
+    RTP_FRAME_REPEAT = 2,     /* no data: same as frame `ref` (a held pose) */
+} rtp_frame_type;
+
+#define RTP_FRAME_ZSTD 1u     /* rtp_frame_rec.flags: block is a zstd frame of usize bytes */
+
 typedef struct rtp_frame_rec {
-    uint64_t offset;          /* in FRAME_DATA */
-    uint32_t size;
-    uint32_t encoding;        /* rtp_frame_encoding */
+    uint64_t offset;          /* in FRAME_DATA, multiple of 4 */
+    uint32_t size;            /* stored bytes */
+    uint32_t usize;           /* bytes after zstd (== size without RTP_FRAME_ZSTD) */
+    uint32_t type;            /* rtp_frame_type */
+    uint32_t ref;             /* INTRA: itself; DELTA: its intra frame; REPEAT: the frame repeated */
+    uint32_t flags;           /* RTP_FRAME_ZSTD */
+    uint32_t reserved;        /* zero */
 } rtp_frame_rec;
-RTP_STATIC_ASSERT(sizeof(rtp_frame_rec) == 16, "frame record is 16 bytes");
+RTP_STATIC_ASSERT(sizeof(rtp_frame_rec) == 32, "frame record is 32 bytes");
 
 typedef struct rtp_camera_rec {
     uint32_t name_string;
@@ -148,6 +179,8 @@ typedef struct rtp_camera_rec {
 RTP_STATIC_ASSERT(sizeof(rtp_camera_rec) == 16, "camera record is 16 bytes");
 
 /* ---- writer ----------------------------------------------------------- */
+
+typedef struct rtp_pack rtp_pack;
 
 /* One hierarchy to store. nodes/triangles are borrowed. */
 typedef struct rtp_pack_hierarchy {
@@ -160,22 +193,61 @@ typedef struct rtp_pack_hierarchy {
     float bounds[6];
     float sah_cost;
     uint32_t builder;
+    /* Measured by the compiler over the frames it serves (0 = not measured);
+     * end_frame is derived by the writer from the next start_frame. */
+    float worst_ratio;
+    uint32_t worst_frame;
+    float worst_refit_cost;
 } rtp_pack_hier_in;
+
+/* How per-frame vertex data is stored (rtp_pack_input.frame_mode). */
+typedef enum rtp_frame_mode {
+    RTP_FRAMES_AUTO = 0,      /* QUANTIZED when tolerance > 0, else LOSSLESS */
+    RTP_FRAMES_RAW = 1,       /* float32, uncompressed (benchmarks, debugging) */
+    RTP_FRAMES_QUANTIZED = 2,
+    RTP_FRAMES_LOSSLESS = 3,
+} rtp_frame_mode;
+
+/* Default distance between intra frames (rtpack compile --gop); see
+ * FORMAT.md "Choosing G" for the measurement behind it. */
+#define RTP_DEFAULT_GOP 32u
 
 typedef struct rtp_pack_input {
     const rtp_scene *scene;   /* classified (rtp_scene_classify) */
-    double tolerance;
+    double tolerance;         /* absolute, per coordinate; 0 = lossless */
     const char *options;      /* provenance: the options as given */
     uint32_t hierarchy_count;
     const rtp_pack_hier_in *hierarchies;
+    /* Frame coding; zero means defaults. */
+    rtp_frame_mode frame_mode;
+    uint32_t gop;             /* 0 = RTP_DEFAULT_GOP */
+    int no_zstd;              /* never wrap blocks in zstd */
+    float rebuild_threshold;  /* recorded in META (0: none) */
 } rtp_pack_input;
 
 /* Writes the file atomically (temporary file, then rename). The global vertex
  * array is the fixed-topology objects' vertices in object order (see
  * rtp_scene_flatten); hierarchies index into it. Byte-identical output for
- * identical input: no timestamps, zeroed padding. */
+ * identical input: no timestamps, zeroed padding. max_error: the largest
+ * per-coordinate error of the decoded file against the scene, measured by
+ * decoding the written frames with the reader's own decoder.
+ * Equivalent to rtp_pack_prepare + rtp_pack_write_prepared. */
 rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *max_error, uint64_t *file_bytes,
                           rtp_error *err);
+
+/* Two-step writing for compilers that need the decoded frames (what the
+ * player will see) to build hierarchies: rtp_pack_prepare encodes every
+ * section except the hierarchies (in->hierarchies is ignored) and measures
+ * max_error; rtp_pack_prepared_view is a reader handle over those in-memory
+ * sections (rtp_pack_meta, rtp_pack_decode_frame, rtp_frame_decoder work on
+ * it; it has no hierarchies) valid until rtp_pack_prepared_free. The scene
+ * must outlive the prepared data. */
+typedef struct rtp_pack_prepared rtp_pack_prepared;
+rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, rtp_error *err);
+const rtp_pack *rtp_pack_prepared_view(const rtp_pack_prepared *prep);
+rtp_status rtp_pack_write_prepared(const char *path, const rtp_pack_prepared *prep, uint32_t hierarchy_count,
+                                   const rtp_pack_hier_in *hierarchies, uint64_t *file_bytes, rtp_error *err);
+void rtp_pack_prepared_free(rtp_pack_prepared *prep);
 
 /* The global vertex and triangle layout shared by compiler and reader:
  * fixed-topology objects (classes other than TOPOLOGY) in order. Counts. */
@@ -185,8 +257,6 @@ void rtp_scene_flat_counts(const rtp_scene *s, uint32_t *vertex_count, uint32_t 
 void rtp_scene_flatten(const rtp_scene *s, uint32_t frame, float *out, uint32_t *tris);
 
 /* ---- reader ----------------------------------------------------------- */
-
-typedef struct rtp_pack rtp_pack;
 
 typedef struct rtp_hierarchy_view {
     const rtp_hierarchy_rec *rec;
@@ -219,8 +289,29 @@ uint32_t rtp_pack_camera_count(const rtp_pack *p);
 
 /* Decodes frame f: world-space positions of every global vertex into out
  * (meta->vertex_count * 3 floats). Reentrant: threads may decode different
- * frames into different buffers. */
+ * frames into different buffers. Random access: decodes from the intra
+ * frame at or before f (at most META.gop blocks); players that step through
+ * frames should use an rtp_frame_decoder, which costs one block per frame.
+ * Fails with RTP_ERR_INVALID when a block does not decode (the checksums
+ * make that a hostile file, not damage). */
 rtp_status rtp_pack_decode_frame(const rtp_pack *p, uint32_t frame, float *out, rtp_error *err);
+
+/* Sequential decoder: keeps the last decoded frame's integers, so decoding
+ * frame f after f - 1 (or any later frame of the same chain) costs only the
+ * blocks in between; any other frame restarts from its intra frame. One per
+ * thread; the pack must outlive it. */
+typedef struct rtp_frame_decoder rtp_frame_decoder;
+rtp_status rtp_frame_decoder_create(const rtp_pack *p, rtp_frame_decoder **out, rtp_error *err);
+rtp_status rtp_frame_decoder_decode(rtp_frame_decoder *d, uint32_t frame, float *out, rtp_error *err);
+/* Blocks decoded by the last rtp_frame_decoder_decode call (0 for a repeat
+ * of the current state): the cost model players and benchmarks report. */
+uint32_t rtp_frame_decoder_last_blocks(const rtp_frame_decoder *d);
+void rtp_frame_decoder_free(rtp_frame_decoder *d);
+
+/* The frame table record of frame f (f < frame_count). */
+const rtp_frame_rec *rtp_pack_frame(const rtp_pack *p, uint32_t frame);
+/* Bytes of FRAME_DATA (all frames). */
+uint64_t rtp_pack_frame_data_size(const rtp_pack *p);
 
 /* Topology-changing objects at frame f: vertex/triangle counts and pointers
  * into the mapping (positions world space, triangles local). */
@@ -230,6 +321,8 @@ void rtp_pack_topology_frame(const rtp_pack *p, uint32_t object, uint32_t frame,
 
 /* Name of a section type for messages and `rtpack info`. */
 const char *rtp_section_name(uint32_t type);
+/* "raw", "quantized", "lossless" (or "unknown"). */
+const char *rtp_frame_encoding_name(uint32_t encoding);
 
 #ifdef __cplusplus
 }

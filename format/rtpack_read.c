@@ -3,7 +3,7 @@
  * Every number read from the file is checked before it is used as a size, an
  * offset or an index; checks on ranges use subtraction form (rtp_range_ok).
  * After rtp_pack_open succeeds, the accessors below trust the file. */
-#include "rtpack.h"
+#include "rtpack_internal.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -14,29 +14,6 @@
 #include <sys/stat.h>
 #include <unistd.h>
 #include <xxhash.h>
-
-struct rtp_pack {
-    const uint8_t *data;
-    size_t size;
-    int mapped;
-    const rtp_header *hdr;
-    const rtp_section *dir;
-    const rtp_meta *meta;
-    const char *strings;
-    uint64_t strings_size;
-    const rtp_object_rec *objects;
-    const float *base;
-    const float *frame_bounds;
-    const float *transforms;
-    const rtp_frame_rec *frames;
-    const uint8_t *frame_data;
-    const uint8_t *cameras;
-    uint32_t camera_count;
-    const uint8_t *topo;
-    uint32_t topo_count;
-    uint32_t hier_count;
-    rtp_hierarchy_view *hier;
-};
 
 const char *rtp_section_name(uint32_t type)
 {
@@ -57,6 +34,14 @@ const char *rtp_section_name(uint32_t type)
 }
 
 #define BAD(...) rtp_fail(err, RTP_ERR_INVALID, __VA_ARGS__)
+
+/* Fuzzing builds (the libFuzzer convention, tests/fuzz/run.sh) accept wrong
+ * checksums so mutations reach the structural checks behind them. */
+#ifdef FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION
+#define CHECKSUM_BAD(got, want) ((void)(got), (void)(want), 0)
+#else
+#define CHECKSUM_BAD(got, want) ((got) != (want))
+#endif
 
 static int cmp_sec_offset(const void *a, const void *b)
 {
@@ -158,6 +143,71 @@ static rtp_status validate_skd(const char *name, uint32_t h, const rtp_skd_node 
     return RTP_OK;
 }
 
+/* META frame fields and FRAME_TABLE: every record's type, chain, range and
+ * sizes (FORMAT.md "FRAME_TABLE"). Afterwards the decoder follows `ref`
+ * without checks and sizes its scratch from max_usize. */
+static rtp_status validate_frames(rtp_pack *p, const char *name, rtp_error *err)
+{
+    const rtp_meta *m = p->meta;
+    const uint32_t enc = m->frame_encoding, nf = m->frame_count, dv = m->deforming_vertex_count;
+    if (enc > RTP_FRAME_LOSSLESS)
+        return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: META: frame_encoding %u is not supported", name, enc);
+    if (enc == RTP_FRAME_QUANTIZED) {
+        if (!(m->grid_step > 0) || !isfinite(m->grid_step))
+            return BAD("%s: META: grid_step not a positive number", name);
+        for (int k = 0; k < 3; k++)
+            if (!isfinite(m->grid_origin[k])) return BAD("%s: META: grid_origin not finite", name);
+    } else if (m->grid_step != 0 || m->grid_origin[0] != 0 || m->grid_origin[1] != 0 || m->grid_origin[2] != 0) {
+        return BAD("%s: META: grid fields set for frame_encoding %s", name, rtp_frame_encoding_name(enc));
+    }
+    if (m->gop == 0 || (enc == RTP_FRAME_RAW && m->gop != 1))
+        return BAD("%s: META: gop %u invalid for frame_encoding %s", name, m->gop, rtp_frame_encoding_name(enc));
+    if (!(m->rebuild_threshold >= 0) || !isfinite(m->rebuild_threshold))
+        return BAD("%s: META: rebuild_threshold not a non-negative number", name);
+    const uint64_t bound = dv ? (uint64_t)rtp_frame_block_bound(dv) : 0, raw = (uint64_t)dv * 12;
+    uint32_t last_intra = 0, last_stored = 0, chain = 0, max_usize = 0;
+    for (uint32_t f = 0; f < nf; f++) {
+        const rtp_frame_rec *fr = &p->frames[f];
+        if (fr->reserved || (fr->flags & ~RTP_FRAME_ZSTD))
+            return BAD("%s: FRAME_TABLE: frame %u: reserved bits set", name, f);
+        if (fr->type > RTP_FRAME_REPEAT) return BAD("%s: FRAME_TABLE: frame %u: type %u invalid", name, f, fr->type);
+        if (f == 0 && fr->type != RTP_FRAME_INTRA) return BAD("%s: FRAME_TABLE: frame 0 is not intra", name);
+        if (fr->type == RTP_FRAME_REPEAT) {
+            if (fr->ref != last_stored || fr->offset || fr->size || fr->usize || fr->flags)
+                return BAD("%s: FRAME_TABLE: frame %u: repeat of frame %u, expected %u with no data", name, f, fr->ref,
+                           last_stored);
+            continue;
+        }
+        if (fr->type == RTP_FRAME_INTRA) {
+            if (fr->ref != f) return BAD("%s: FRAME_TABLE: frame %u: intra frame with ref %u", name, f, fr->ref);
+            last_intra = f;
+            chain = 1;
+        } else {
+            if (enc == RTP_FRAME_RAW) return BAD("%s: FRAME_TABLE: frame %u: delta frame in raw encoding", name, f);
+            if (fr->ref != last_intra)
+                return BAD("%s: FRAME_TABLE: frame %u: delta ref %u, its intra frame is %u", name, f, fr->ref,
+                           last_intra);
+            if (++chain > m->gop)
+                return BAD("%s: FRAME_TABLE: frame %u: chain of %u blocks exceeds META.gop %u", name, f, chain, m->gop);
+        }
+        last_stored = f;
+        int ok;
+        if (enc == RTP_FRAME_RAW) ok = !fr->flags && fr->size == raw && fr->usize == fr->size;
+        else if (dv == 0) ok = !fr->flags && fr->size == 0 && fr->usize == 0;
+        else if (fr->flags & RTP_FRAME_ZSTD) ok = fr->size > 0 && fr->usize > 0 && fr->usize <= bound;
+        else ok = fr->size > 0 && fr->usize == fr->size && fr->size <= bound;
+        if (!ok)
+            return BAD("%s: FRAME_TABLE: frame %u: size %u / usize %u invalid for %u vertices", name, f, fr->size,
+                       fr->usize, dv);
+        if (fr->offset % 4 || !rtp_range_ok(fr->offset, fr->size, p->frame_data_size))
+            return BAD("%s: FRAME_TABLE: frame %u: data [%llu, +%u) outside FRAME_DATA", name, f,
+                       (unsigned long long)fr->offset, fr->size);
+        if (fr->usize > max_usize) max_usize = fr->usize;
+    }
+    p->max_usize = max_usize;
+    return RTP_OK;
+}
+
 static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
 {
     const uint64_t size = p->size;
@@ -169,7 +219,7 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
     if (memcmp(h, zeros, sizeof zeros) == 0)
         return BAD("%s: byte 0: incomplete file (the header is written last and is missing)", name);
     if (memcmp(h->magic, RTP_MAGIC, 8) != 0) return BAD("%s: byte 0: not an .rtpack file (bad magic)", name);
-    if (h->header_checksum != XXH3_64bits(h, offsetof(rtp_header, header_checksum)))
+    if (CHECKSUM_BAD(h->header_checksum, XXH3_64bits(h, offsetof(rtp_header, header_checksum))))
         return BAD("%s: byte 56: header checksum mismatch", name);
     if (h->version_major != RTP_VERSION_MAJOR)
         return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: byte 8: format version %u.%u is not supported (this reader: %d.x)",
@@ -188,7 +238,7 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
         !rtp_range_ok(h->directory_offset, dir_bytes, size) || h->directory_offset % 8)
         return BAD("%s: byte 32: directory (%u entries at %llu) outside the file", name, h->section_count,
                    (unsigned long long)h->directory_offset);
-    if (XXH3_64bits(p->data + h->directory_offset, dir_bytes) != h->directory_checksum)
+    if (CHECKSUM_BAD(XXH3_64bits(p->data + h->directory_offset, dir_bytes), h->directory_checksum))
         return BAD("%s: byte %llu: directory checksum mismatch", name, (unsigned long long)h->directory_offset);
     p->dir = (const rtp_section *)(p->data + h->directory_offset);
 
@@ -211,7 +261,7 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
         else if (s->usize != s->size || s->reserved)
             st = BAD("%s: byte %llu: section %u (%s): size fields inconsistent", name, (unsigned long long)at, i,
                      rtp_section_name(s->type));
-        else if (XXH3_64bits(p->data + s->offset, s->size) != s->checksum)
+        else if (CHECKSUM_BAD(XXH3_64bits(p->data + s->offset, s->size), s->checksum))
             st = BAD("%s: byte %llu: section %u (%s): checksum mismatch", name, (unsigned long long)s->offset, i,
                      rtp_section_name(s->type));
         else if (s->type == RTP_SEC_HIERARCHY)
@@ -228,9 +278,13 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
         for (uint32_t i = 0; i + 1 < h->section_count && !st; i++)
             if (sorted[i]->size > sorted[i + 1]->offset - sorted[i]->offset)
                 st = BAD("%s: byte %llu: sections overlap", name, (unsigned long long)sorted[i + 1]->offset);
-        const rtp_section *last = sorted[h->section_count - 1];
-        if (!st && last->offset + last->size > h->directory_offset && last->offset < h->directory_offset + dir_bytes)
-            st = BAD("%s: byte %llu: a section overlaps the directory", name, (unsigned long long)last->offset);
+        /* Sections must not overlap the directory either (it may lie
+         * anywhere after the header). All ranges are inside the file, so
+         * these sums do not overflow. */
+        const uint64_t dir_end = h->directory_offset + dir_bytes;
+        for (uint32_t i = 0; i < h->section_count && !st; i++)
+            if (sorted[i]->size && sorted[i]->offset < dir_end && h->directory_offset < sorted[i]->offset + sorted[i]->size)
+                st = BAD("%s: byte %llu: a section overlaps the directory", name, (unsigned long long)sorted[i]->offset);
     }
     free(sorted);
     if (st) return st;
@@ -247,7 +301,7 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
                                                               (unsigned long long)SECSIZE(RTP_SEC_META), sizeof(rtp_meta));
     const rtp_meta *m = (const rtp_meta *)SEC(RTP_SEC_META);
     p->meta = m;
-    for (int i = 0; i < 5; i++)
+    for (int i = 0; i < 10; i++)
         if (m->reserved[i]) return BAD("%s: META: reserved field not zero", name);
     if (m->frame_count == 0) return BAD("%s: META: frame_count is 0", name);
     if (!(m->seconds_per_frame > 0) || !isfinite(m->seconds_per_frame))
@@ -309,15 +363,8 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
         return BAD("%s: FRAME_TABLE: size does not match %llu frames", name, (unsigned long long)nf);
     p->frames = (const rtp_frame_rec *)SEC(RTP_SEC_FRAME_TABLE);
     p->frame_data = SEC(RTP_SEC_FRAME_DATA);
-    for (uint32_t f = 0; f < nf; f++) {
-        const rtp_frame_rec *fr = &p->frames[f];
-        if (fr->encoding != RTP_FRAME_RAW)
-            return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: FRAME_TABLE: frame %u: unknown encoding %u", name, f,
-                            fr->encoding);
-        if (fr->size != dv * 12 || fr->offset % 4 || !rtp_range_ok(fr->offset, fr->size, SECSIZE(RTP_SEC_FRAME_DATA)))
-            return BAD("%s: FRAME_TABLE: frame %u: data [%llu, +%u) invalid", name, f, (unsigned long long)fr->offset,
-                       fr->size);
-    }
+    p->frame_data_size = SECSIZE(RTP_SEC_FRAME_DATA);
+    if ((st = validate_frames(p, name, err))) return st;
 
     /* Cameras (optional section). */
     if (one[RTP_SEC_CAMERAS]) {
@@ -381,6 +428,12 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
         if ((int64_t)r->start_frame <= last_start[r->kind] || (last_start[r->kind] < 0 && r->start_frame != 0))
             return BAD("%s: hierarchy %u: start frames of one kind must begin at 0 and increase", name, hk);
         last_start[r->kind] = r->start_frame;
+        for (int q = 0; q < 12; q++)
+            if (r->reserved[q]) return BAD("%s: hierarchy %u: reserved field not zero", name, hk);
+        if (r->end_frame <= r->start_frame || r->end_frame > nf)
+            return BAD("%s: hierarchy %u: end_frame %u not in (start_frame, frame_count]", name, hk, r->end_frame);
+        if (!(r->worst_ratio >= 0) || !isfinite(r->worst_ratio))
+            return BAD("%s: hierarchy %u: worst_ratio not a non-negative number", name, hk);
         size_t node_size = r->kind == RTP_HIER_SKD ? sizeof(rtp_skd_node) : sizeof(rtp_bvh_node);
         uint64_t nb, tb;
         if (r->node_offset % RTP_ALIGN || r->triangle_offset % RTP_ALIGN ||
@@ -405,6 +458,18 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
         hk++;
     }
     p->hier_count = hk;
+    /* end_frame: the next start_frame of the same kind, or frame_count. */
+    for (uint32_t i = 0; i < hk; i++) {
+        uint32_t want = (uint32_t)nf;
+        for (uint32_t j = i + 1; j < hk; j++)
+            if (p->hier[j].rec->kind == p->hier[i].rec->kind) {
+                want = p->hier[j].rec->start_frame;
+                break;
+            }
+        if (p->hier[i].rec->end_frame != want)
+            return BAD("%s: hierarchy %u: end_frame %u, the next keyframe of its kind is %u", name, i,
+                       p->hier[i].rec->end_frame, want);
+    }
     return RTP_OK;
 #undef SEC
 #undef SECSIZE
@@ -469,7 +534,7 @@ const float *rtp_pack_base_positions(const rtp_pack *p) { return p->base; }
 const float *rtp_pack_frame_bounds(const rtp_pack *p, uint32_t f) { return p->frame_bounds + (size_t)f * 6; }
 uint32_t rtp_pack_hierarchy_count(const rtp_pack *p) { return p->hier_count; }
 rtp_hierarchy_view rtp_pack_hierarchy(const rtp_pack *p, uint32_t i) { return p->hier[i]; }
-uint32_t rtp_pack_section_count(const rtp_pack *p) { return p->hdr->section_count; }
+uint32_t rtp_pack_section_count(const rtp_pack *p) { return p->hdr ? p->hdr->section_count : 0; }
 const rtp_section *rtp_pack_section(const rtp_pack *p, uint32_t i) { return &p->dir[i]; }
 uint64_t rtp_pack_file_size(const rtp_pack *p) { return p->size; }
 uint32_t rtp_pack_camera_count(const rtp_pack *p) { return p->camera_count; }
@@ -504,32 +569,5 @@ void rtp_pack_topology_frame(const rtp_pack *p, uint32_t object, uint32_t frame,
     *triangles = (const uint32_t *)(p->topo + off + (size_t)*vertex_count * 12);
 }
 
-rtp_status rtp_pack_decode_frame(const rtp_pack *p, uint32_t frame, float *out, rtp_error *err)
-{
-    const rtp_meta *m = p->meta;
-    if (frame >= m->frame_count)
-        return rtp_fail(err, RTP_ERR_USAGE, "frame %u out of range (%u frames)", frame, m->frame_count);
-    const rtp_frame_rec *fr = &p->frames[frame];
-    const float *deform = (const float *)(p->frame_data + fr->offset);
-    for (uint32_t i = 0; i < m->object_count; i++) {
-        const rtp_object_rec *o = &p->objects[i];
-        float *dst = out + (size_t)o->first_vertex * 3;
-        const float *src = p->base + (size_t)o->first_vertex * 3;
-        switch (o->cls) {
-        case RTP_CLASS_STATIC:
-            memcpy(dst, src, (size_t)o->vertex_count * 12);
-            break;
-        case RTP_CLASS_RIGID: {
-            const float *x = p->transforms + ((size_t)frame * m->rigid_count + o->slot) * 12;
-            for (uint32_t v = 0; v < o->vertex_count; v++) rtp_xform_point(x, src + (size_t)v * 3, dst + (size_t)v * 3);
-            break;
-        }
-        case RTP_CLASS_DEFORMING:
-            memcpy(dst, deform + (size_t)o->slot * 3, (size_t)o->vertex_count * 12);
-            break;
-        default:
-            break;
-        }
-    }
-    return RTP_OK;
-}
+const rtp_frame_rec *rtp_pack_frame(const rtp_pack *p, uint32_t f) { return &p->frames[f]; }
+uint64_t rtp_pack_frame_data_size(const rtp_pack *p) { return p->frame_data_size; }

@@ -1,5 +1,5 @@
 /* rtpack_write.c - serialises a classified scene and its hierarchies. */
-#include "rtpack.h"
+#include "rtpack_internal.h"
 #include "rtp_file.h"
 
 #include <math.h>
@@ -20,6 +20,7 @@ typedef struct buf {
 static void *buf_grow(buf *b, size_t n)
 {
     if (b->failed) return NULL;
+    if (n == 0) return b->data ? b->data + b->size : NULL; /* nothing to add (not a failure) */
     if (n > SIZE_MAX - b->size) {
         b->failed = 1;
         return NULL;
@@ -92,30 +93,122 @@ typedef struct sec {
     buf b;
 } sec;
 
-rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *max_error_out, uint64_t *file_bytes,
-                          rtp_error *err)
+/* Singleton sections, in file order. */
+enum { S_META, S_STRINGS, S_OBJECTS, S_BASE, S_BOUNDS, S_XFORMS, S_FTABLE, S_FDATA, S_CAMERAS, S_TOPO, N_SEC };
+
+struct rtp_pack_prepared {
+    sec secs[N_SEC];
+    rtp_pack view;
+    const rtp_scene *scene;
+};
+
+/* Deforming vertices of frame f, in slot order (FRAME_DATA order). */
+static void get_deforming(void *ctx, uint32_t f, float *out)
 {
+    const rtp_scene *s = ctx;
+    for (uint32_t i = 0; i < s->object_count; i++) {
+        const rtp_object *o = &s->objects[i];
+        if (o->cls != RTP_CLASS_DEFORMING) continue;
+        memcpy(out, rtp_object_frame(s, o, f), (size_t)o->vertex_count * 12);
+        out += (size_t)o->vertex_count * 3;
+    }
+}
+
+/* ulp of the largest float magnitude the grid can decode to. */
+static double grid_ulp(const float b[6], double tol)
+{
+    double m = 0;
+    for (int k = 0; k < 6; k++) m = fmax(m, fabs((double)b[k]));
+    m += 2 * tol;
+    if (m < 1.1754943508222875e-38) return 1.401298464324817e-45;
+    return ldexp(1.0, ilogb(m) - 23);
+}
+
+/* Chooses the frame encoding and, for QUANTIZED, the scene-wide grid:
+ * origin = the scene's bounds minimum, step the largest float32 <=
+ * 2 (tolerance - ulp), so |decoded - source| <= step/2 + ulp/2 < tolerance
+ * per coordinate (FORMAT.md, "QUANTIZED"). Falls back to LOSSLESS when the
+ * tolerance is at or below float resolution or the grid would need more
+ * than RTP_GRID_MAX steps. */
+static void choose_encoding(const rtp_pack_input *in, const float bounds[6], rtp_meta *meta, rtp_frame_params *prm)
+{
+    memset(prm, 0, sizeof *prm);
+    uint32_t enc = RTP_FRAME_LOSSLESS;
+    if (in->frame_mode == RTP_FRAMES_RAW) enc = RTP_FRAME_RAW;
+    else if (in->frame_mode != RTP_FRAMES_LOSSLESS && in->tolerance > 0) enc = RTP_FRAME_QUANTIZED;
+    if (enc == RTP_FRAME_QUANTIZED) {
+        double step = 2 * (in->tolerance - grid_ulp(bounds, in->tolerance));
+        double ext = 0;
+        for (int k = 0; k < 3; k++) ext = fmax(ext, (double)bounds[k + 3] - bounds[k]);
+        float fs = (float)step;
+        if (fs > step) fs = nextafterf(fs, 0);
+        if (!(step > 0) || !(fs > 0) || !isfinite(fs) || ext / fs >= (double)(RTP_GRID_MAX - 2)) {
+            enc = RTP_FRAME_LOSSLESS;
+        } else {
+            for (int k = 0; k < 3; k++) {
+                meta->grid_origin[k] = bounds[k];
+                prm->origin[k] = bounds[k];
+            }
+            meta->grid_step = fs;
+            prm->step = fs;
+        }
+    }
+    meta->frame_encoding = enc;
+    prm->encoding = enc;
+    prm->gop = in->gop ? in->gop : RTP_DEFAULT_GOP;
+    prm->no_zstd = in->no_zstd;
+    meta->gop = enc == RTP_FRAME_RAW ? 1 : prm->gop;
+}
+
+static void set_view(rtp_pack_prepared *pp, uint32_t max_usize)
+{
+    rtp_pack *v = &pp->view;
+    sec *x = pp->secs;
+    v->meta = (const rtp_meta *)x[S_META].b.data;
+    v->strings = (const char *)x[S_STRINGS].b.data;
+    v->strings_size = x[S_STRINGS].b.size;
+    v->objects = (const rtp_object_rec *)x[S_OBJECTS].b.data;
+    v->base = (const float *)x[S_BASE].b.data;
+    v->frame_bounds = (const float *)x[S_BOUNDS].b.data;
+    v->transforms = (const float *)x[S_XFORMS].b.data;
+    v->frames = (const rtp_frame_rec *)x[S_FTABLE].b.data;
+    v->frame_data = x[S_FDATA].b.data;
+    v->frame_data_size = x[S_FDATA].b.size;
+    v->cameras = x[S_CAMERAS].b.data;
+    v->camera_count = v->meta->camera_count;
+    v->topo = x[S_TOPO].b.data;
+    v->max_usize = max_usize;
+}
+
+void rtp_pack_prepared_free(rtp_pack_prepared *pp)
+{
+    if (!pp) return;
+    for (int i = 0; i < N_SEC; i++) free(pp->secs[i].b.data);
+    free(pp);
+}
+
+const rtp_pack *rtp_pack_prepared_view(const rtp_pack_prepared *pp) { return &pp->view; }
+
+rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, rtp_error *err)
+{
+    *out = NULL;
     const rtp_scene *s = in->scene;
     uint32_t nv, nt;
     rtp_scene_flat_counts(s, &nv, &nt);
     const uint32_t nf = s->frame_count;
-
-    enum { N_SEC = 11 };
-    sec secs[N_SEC];
-    memset(secs, 0, sizeof secs);
-    buf *strings = &secs[1].b;
-    secs[0].type = RTP_SEC_META;
-    secs[1].type = RTP_SEC_STRINGS;
-    secs[2].type = RTP_SEC_OBJECTS;
-    secs[3].type = RTP_SEC_BASE_POSITIONS;
-    secs[4].type = RTP_SEC_FRAME_BOUNDS;
-    secs[5].type = RTP_SEC_TRANSFORMS;
-    secs[6].type = RTP_SEC_FRAME_TABLE;
-    secs[7].type = RTP_SEC_FRAME_DATA;
-    secs[8].type = RTP_SEC_CAMERAS;
-    secs[9].type = RTP_SEC_TOPOLOGY_FRAMES;
-    for (int i = 0; i < N_SEC; i++) secs[i].flags = RTP_SECTION_REQUIRED;
-    secs[8].flags = 0; /* cameras are optional: a reader may skip them */
+    rtp_pack_prepared *pp = calloc(1, sizeof *pp);
+    if (!pp) return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    pp->scene = s;
+    sec *secs = pp->secs;
+    static const uint32_t types[N_SEC] = {RTP_SEC_META,       RTP_SEC_STRINGS,     RTP_SEC_OBJECTS, RTP_SEC_BASE_POSITIONS,
+                                          RTP_SEC_FRAME_BOUNDS, RTP_SEC_TRANSFORMS, RTP_SEC_FRAME_TABLE,
+                                          RTP_SEC_FRAME_DATA, RTP_SEC_CAMERAS,     RTP_SEC_TOPOLOGY_FRAMES};
+    for (int i = 0; i < N_SEC; i++) {
+        secs[i].type = types[i];
+        secs[i].flags = RTP_SECTION_REQUIRED;
+    }
+    secs[S_CAMERAS].flags = 0; /* cameras are optional: a reader may skip them */
+    buf *strings = &secs[S_STRINGS].b;
 
     rtp_meta meta;
     memset(&meta, 0, sizeof meta);
@@ -126,14 +219,13 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
     meta.seconds_per_frame = s->seconds_per_frame;
     meta.tolerance = in->tolerance;
     meta.camera_count = s->camera_count;
-    meta.hierarchy_count = in->hierarchy_count;
+    meta.rebuild_threshold = in->rebuild_threshold;
     meta.source_string = str_add(strings, s->source);
     meta.options_string = str_add(strings, in->options);
     meta.tool_string = str_add(strings, "rtpack " RTPACK_VERSION_STRING);
 
     /* Objects, and the per-frame streams they need. */
     uint32_t vbase = 0, rigid = 0, deform_verts = 0, topo = 0;
-    double max_error = 0;
     for (uint32_t i = 0; i < s->object_count; i++) {
         const rtp_object *o = &s->objects[i];
         rtp_object_rec r;
@@ -153,17 +245,15 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
                 r.slot = deform_verts;
                 deform_verts += o->vertex_count;
             }
-            if (o->cls == RTP_CLASS_STATIC || o->cls == RTP_CLASS_RIGID)
-                if (o->fit_error > max_error) max_error = o->fit_error;
         }
-        buf_put(&secs[2].b, &r, sizeof r);
+        buf_put(&secs[S_OBJECTS].b, &r, sizeof r);
     }
     meta.rigid_count = rigid;
     meta.deforming_vertex_count = deform_verts;
-    meta.max_error = max_error;
 
-    /* Base positions: frame 0 of every fixed-topology vertex. */
-    float *base = buf_grow(&secs[3].b, (size_t)nv * 3 * sizeof(float));
+    /* Base positions: frame 0 of every fixed-topology vertex (deforming ones
+     * are replaced by decoded frame 0 below). */
+    float *base = buf_grow(&secs[S_BASE].b, (size_t)nv * 3 * sizeof(float));
     if (base) rtp_scene_flatten(s, 0, base, NULL);
 
     /* Per-frame bounds, and the whole animation's. */
@@ -176,7 +266,7 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
             all[k] = fminf(all[k], b[k]);
             all[k + 3] = fmaxf(all[k + 3], b[k + 3]);
         }
-        buf_put(&secs[4].b, b, sizeof b);
+        buf_put(&secs[S_BOUNDS].b, b, sizeof b);
     }
     if (!(all[0] <= all[3]))
         for (int k = 0; k < 6; k++) all[k] = 0;
@@ -186,26 +276,30 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
     for (uint32_t f = 0; f < nf && rigid; f++)
         for (uint32_t i = 0; i < s->object_count; i++)
             if (s->objects[i].cls == RTP_CLASS_RIGID)
-                buf_put(&secs[5].b, s->objects[i].transforms + (size_t)f * 12, 12 * sizeof(float));
+                buf_put(&secs[S_XFORMS].b, s->objects[i].transforms + (size_t)f * 12, 12 * sizeof(float));
 
-    /* Deforming vertices, raw float32 per frame (this version). */
-    for (uint32_t f = 0; f < nf; f++) {
-        rtp_frame_rec fr;
-        memset(&fr, 0, sizeof fr);
-        fr.offset = secs[7].b.size;
-        fr.size = deform_verts * 3 * (uint32_t)sizeof(float);
-        fr.encoding = RTP_FRAME_RAW;
-        for (uint32_t i = 0; i < s->object_count; i++) {
-            const rtp_object *o = &s->objects[i];
-            if (o->cls == RTP_CLASS_DEFORMING)
-                buf_put(&secs[7].b, rtp_object_frame(s, o, f), (size_t)o->vertex_count * 3 * sizeof(float));
+    /* Deforming vertices: frame table and blocks (frame_codec.c). */
+    rtp_frame_params prm;
+    choose_encoding(in, all, &meta, &prm);
+    uint32_t max_usize = 0;
+    rtp_status st = RTP_OK;
+    {
+        rtp_frame_rec *table = buf_grow(&secs[S_FTABLE].b, (size_t)nf * sizeof(rtp_frame_rec));
+        uint8_t *fdata = NULL;
+        uint64_t fsize = 0;
+        if (!table) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+        if (!st)
+            st = rtp_frames_encode(&prm, nf, deform_verts, get_deforming, (void *)s, table, &fdata, &fsize, &max_usize,
+                                   err);
+        if (!st) {
+            secs[S_FDATA].b.data = fdata;
+            secs[S_FDATA].b.size = secs[S_FDATA].b.cap = (size_t)fsize;
         }
-        buf_put(&secs[6].b, &fr, sizeof fr);
     }
 
     /* Cameras: records, then float[frame][10] per camera. */
-    {
-        buf *cb = &secs[8].b;
+    if (s->camera_count) {
+        buf *cb = &secs[S_CAMERAS].b;
         size_t recs = (size_t)s->camera_count * sizeof(rtp_camera_rec);
         buf_grow(cb, recs);
         for (uint32_t c = 0; c < s->camera_count && !cb->failed; c++) {
@@ -230,7 +324,7 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
      * records {u64 offset, u32 vertices, u32 triangles} object-major, then
      * data (positions, then triangles) at 4-byte alignment. */
     {
-        buf *tb = &secs[9].b;
+        buf *tb = &secs[S_TOPO].b;
         uint32_t head[2] = {topo, nf};
         buf_put(tb, head, sizeof head);
         size_t rec0 = tb->size;
@@ -253,13 +347,65 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
             k++;
         }
     }
-    buf_put(&secs[0].b, &meta, sizeof meta);
+    buf_put(&secs[S_META].b, &meta, sizeof meta);
+    for (int i = 0; i < N_SEC && !st; i++)
+        if (secs[i].b.failed) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory while serialising");
+    if (st) {
+        rtp_pack_prepared_free(pp);
+        return st;
+    }
+    set_view(pp, max_usize);
+    pp->view.topo_count = topo;
 
-    /* Hierarchies: one section each. */
-    sec *hs = calloc(in->hierarchy_count ? in->hierarchy_count : 1, sizeof *hs);
+    /* Decode every frame exactly as a reader will: BASE_POSITIONS of
+     * deforming objects become decoded frame 0, and max_error is measured
+     * per coordinate against the source. */
+    float *dec = malloc((size_t)nv * 12 + 16), *ref = malloc((size_t)nv * 12 + 16);
+    rtp_frame_decoder *d = NULL;
+    if (!dec || !ref) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    if (!st) st = rtp_frame_decoder_create(&pp->view, &d, err);
+    double max_error = 0;
+    for (uint32_t f = 0; f < nf && !st; f++) {
+        st = rtp_frame_decoder_decode(d, f, dec, err);
+        if (st) break;
+        rtp_scene_flatten(s, f, ref, NULL);
+        for (size_t k = 0; k < (size_t)nv * 3; k++) {
+            double e = fabs((double)dec[k] - ref[k]);
+            if (!(e <= max_error)) max_error = e == e ? e : INFINITY;
+        }
+        if (f == 0)
+            for (uint32_t i = 0; i < s->object_count; i++) {
+                const rtp_object_rec *o = &pp->view.objects[i];
+                if (o->cls == RTP_CLASS_DEFORMING && o->vertex_count && base)
+                    memcpy(base + (size_t)o->first_vertex * 3, dec + (size_t)o->first_vertex * 3,
+                           (size_t)o->vertex_count * 12);
+            }
+    }
+    rtp_frame_decoder_free(d);
+    free(dec);
+    free(ref);
+    if (st) {
+        rtp_pack_prepared_free(pp);
+        return st;
+    }
+    ((rtp_meta *)secs[S_META].b.data)->max_error = max_error;
+    *out = pp;
+    return RTP_OK;
+}
+
+rtp_status rtp_pack_write_prepared(const char *path, const rtp_pack_prepared *pp, uint32_t hierarchy_count,
+                                   const rtp_pack_hier_in *hierarchies, uint64_t *file_bytes, rtp_error *err)
+{
+    const sec *secs = pp->secs;
+    const uint32_t nf = pp->view.meta->frame_count;
+    rtp_meta meta = *pp->view.meta;
+    meta.hierarchy_count = hierarchy_count;
+
+    /* Hierarchies: one section each; end_frame from the next of its kind. */
+    sec *hs = calloc(hierarchy_count ? hierarchy_count : 1, sizeof *hs);
     if (!hs) return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory", path);
-    for (uint32_t h = 0; h < in->hierarchy_count; h++) {
-        const rtp_pack_hier_in *src = &in->hierarchies[h];
+    for (uint32_t h = 0; h < hierarchy_count; h++) {
+        const rtp_pack_hier_in *src = &hierarchies[h];
         rtp_hierarchy_rec r;
         memset(&r, 0, sizeof r);
         size_t node_size = src->kind == RTP_HIER_SKD ? sizeof(rtp_skd_node) : sizeof(rtp_bvh_node);
@@ -272,6 +418,15 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
         memcpy(r.bounds, src->bounds, sizeof r.bounds);
         r.sah_cost = src->sah_cost;
         r.builder = src->builder;
+        r.end_frame = nf;
+        for (uint32_t g = h + 1; g < hierarchy_count; g++)
+            if (hierarchies[g].kind == src->kind) {
+                r.end_frame = hierarchies[g].start_frame;
+                break;
+            }
+        r.worst_ratio = src->worst_ratio;
+        r.worst_frame = src->worst_frame;
+        r.worst_refit_cost = src->worst_refit_cost;
         hs[h].type = RTP_SEC_HIERARCHY;
         hs[h].flags = RTP_SECTION_REQUIRED;
         buf_put(&hs[h].b, &r, sizeof r);
@@ -280,13 +435,17 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
         buf_put(&hs[h].b, src->triangles, (size_t)src->triangle_count * 3 * sizeof(uint32_t));
     }
 
-    /* Lay out: header, sections (64-aligned), directory. */
+    /* Lay out: header, sections (64-aligned), directory. Absent optional
+     * sections (no cameras) are not written. */
+    const sec *order[N_SEC];
+    uint32_t nsing = 0;
+    for (int i = 0; i < N_SEC; i++)
+        if (i != S_CAMERAS || meta.camera_count) order[nsing++] = &secs[i];
     rtp_status st = RTP_OK;
-    uint32_t count = N_SEC - 1 + in->hierarchy_count;
+    uint32_t count = nsing + hierarchy_count;
     rtp_section *dir = calloc(count, sizeof *dir);
     int failed = !dir;
-    for (int i = 0; i < N_SEC; i++) failed |= secs[i].b.failed;
-    for (uint32_t h = 0; h < in->hierarchy_count; h++) failed |= hs[h].b.failed;
+    for (uint32_t h = 0; h < hierarchy_count; h++) failed |= hs[h].b.failed;
     rtp_atomic_file af;
     memset(&af, 0, sizeof af);
     if (failed) st = rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory while serialising", path);
@@ -297,14 +456,16 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
         fwrite(zeros, 1, sizeof(rtp_header), af.fp); /* header is written last */
         pos = sizeof(rtp_header);
         for (uint32_t i = 0; i < count; i++) {
-            sec *x = i < N_SEC - 1 ? &secs[i] : &hs[i - (N_SEC - 1)];
+            const sec *x = i < nsing ? order[i] : &hs[i - nsing];
+            const uint8_t *data = x->b.data ? x->b.data : zeros;
+            if (x->type == RTP_SEC_META) data = (const uint8_t *)&meta;
             dir[i].type = x->type;
             dir[i].flags = x->flags;
             dir[i].offset = pos;
             dir[i].size = x->b.size;
             dir[i].usize = x->b.size;
-            dir[i].checksum = XXH3_64bits(x->b.data ? x->b.data : zeros, x->b.size);
-            if (x->b.size) fwrite(x->b.data, 1, x->b.size, af.fp);
+            dir[i].checksum = XXH3_64bits(data, x->b.size);
+            if (x->b.size) fwrite(data, 1, x->b.size, af.fp);
             pos += x->b.size;
             size_t pad = (RTP_ALIGN - pos % RTP_ALIGN) % RTP_ALIGN;
             fwrite(zeros, 1, pad, af.fp);
@@ -332,10 +493,20 @@ rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *ma
         else rtp_atomic_abort(&af);
         if (!st && file_bytes) *file_bytes = pos;
     }
-    if (max_error_out) *max_error_out = max_error;
     free(dir);
-    for (int i = 0; i < N_SEC; i++) free(secs[i].b.data);
-    for (uint32_t h = 0; h < in->hierarchy_count; h++) free(hs[h].b.data);
+    for (uint32_t h = 0; h < hierarchy_count; h++) free(hs[h].b.data);
     free(hs);
+    return st;
+}
+
+rtp_status rtp_pack_write(const char *path, const rtp_pack_input *in, double *max_error_out, uint64_t *file_bytes,
+                          rtp_error *err)
+{
+    rtp_pack_prepared *pp;
+    rtp_status st = rtp_pack_prepare(in, &pp, err);
+    if (st) return st;
+    if (max_error_out) *max_error_out = pp->view.meta->max_error;
+    st = rtp_pack_write_prepared(path, pp, in->hierarchy_count, in->hierarchies, file_bytes, err);
+    rtp_pack_prepared_free(pp);
     return st;
 }

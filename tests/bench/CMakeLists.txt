@@ -36,3 +36,13 @@ if(RTPACK_WITH_EMBREE)
   target_link_libraries(bench_first_frame PRIVATE embree)
   target_compile_definitions(bench_first_frame PRIVATE RTPACK_WITH_EMBREE=1)
 endif()
+
+# bench_format (the .rtpack frame codec and keyframe hierarchies; owned by
+# the format work): bytes per vertex per frame and decode GB/s of raw,
+# lossless and quantized frames at several tolerances against Draco per
+# frame at the same maximum error, decode vs refit time per frame, size vs
+# seek time for G in {1, 8, 32, 128}, keyframe count and SAH ratios per K,
+# and open-to-ready time for the cloth sample and a 1M-triangle static
+# terrain. Run by hand: ./build/tests/bench/bench_format [--quick]
+add_executable(bench_format bench_format.c bench_draco.cc)
+target_link_libraries(bench_format PRIVATE rtpack_accel rtpack_samples rtpack_format draco::draco m)

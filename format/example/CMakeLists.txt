@@ -1,0 +1,5 @@
+cmake_minimum_required(VERSION 3.16)
+project(read_rtpack C)
+find_package(rtpack 0.1 REQUIRED)
+add_executable(read_rtpack read_rtpack.c)
+target_link_libraries(read_rtpack PRIVATE rtpack::format)

@@ -1,0 +1,67 @@
+/* rtpack_internal.h - the reader handle's layout, shared by the reader
+ * (rtpack_read.c, which fills it from a validated mapping), the writer
+ * (rtpack_write.c, which fills it over its in-memory sections so the compiler
+ * decodes exactly what a player will) and the frame codec (frame_codec.c).
+ * Not installed; not part of the API. */
+#ifndef RTPACK_INTERNAL_H
+#define RTPACK_INTERNAL_H
+
+#include "rtpack.h"
+
+struct rtp_pack {
+    const uint8_t *data;
+    size_t size;
+    int mapped;
+    const rtp_header *hdr;
+    const rtp_section *dir;
+    const rtp_meta *meta;
+    const char *strings;
+    uint64_t strings_size;
+    const rtp_object_rec *objects;
+    const float *base;
+    const float *frame_bounds;
+    const float *transforms;
+    const rtp_frame_rec *frames;
+    const uint8_t *frame_data;
+    uint64_t frame_data_size;
+    const uint8_t *cameras;
+    uint32_t camera_count;
+    const uint8_t *topo;
+    uint32_t topo_count;
+    uint32_t hier_count;
+    rtp_hierarchy_view *hier;
+    uint32_t max_usize;       /* largest frame block usize: decoder scratch size */
+};
+
+/* The meshopt vertex codec stream's first byte: tag 0xA, version 0. A reader
+ * refuses other versions (RTP_ERR_UNSUPPORTED) rather than misdecode. */
+#define RTP_MESHOPT_HEADER 0xA0u
+/* Largest grid coordinate of QUANTIZED frames: |q| < 2^29 keeps
+ * step * q exact in binary64 (24 + 29 bits), so decoding is bit-identical
+ * with or without FMA contraction, on every IEEE-754 machine. */
+#define RTP_GRID_MAX 0x1FFFFFFFu
+
+/* Decoding of a grid coordinate: part of the format, never change. */
+static inline float rtp_grid_decode(float origin, float step, uint32_t q)
+{
+    return (float)((double)origin + (double)step * (double)(int32_t)q);
+}
+
+/* Upper bound of a frame block's meshopt stream (deforming_vertex_count
+ * vertices of 12 bytes); frame records claiming more are refused at open. */
+size_t rtp_frame_block_bound(uint32_t vertex_count);
+
+/* Writer side of frame_codec.c: encodes frame_count frames of dv deforming
+ * vertices (get() fills dv * 3 floats of frame f) into table (frame_count
+ * records) and a malloc'd FRAME_DATA buffer. Deterministic. */
+typedef struct rtp_frame_params {
+    uint32_t encoding;        /* rtp_frame_encoding */
+    double origin[3], step;   /* QUANTIZED: the float32 grid values, widened */
+    uint32_t gop;             /* >= 1 */
+    int no_zstd;
+} rtp_frame_params;
+rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, uint32_t dv,
+                             void (*get)(void *ctx, uint32_t frame, float *out), void *ctx, rtp_frame_rec *table,
+                             uint8_t **data, uint64_t *data_size, uint32_t *max_usize, rtp_error *err);
+
+#endif

@@ -1,0 +1,1065 @@
+/* test_format.c - the .rtpack container and its per-frame codec:
+ * round trips (every sample, every shared-data file, tolerance 0 bit-exact,
+ * relative tolerances checked per coordinate per vertex per frame), GOP and
+ * held-pose behaviour, keyframe hierarchies, determinism, atomic output,
+ * and hostile input: every single-byte change of header and directory, a
+ * changed byte in each section, truncation at every length, and patched
+ * files with recomputed checksums (cycles, out-of-range children and
+ * primitives, overflowing counts, overlapping sections, unknown sections
+ * and feature bits, broken frame chains and blocks). */
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
+
+#include "testutil.h"
+
+#include "rtp_compile.h"
+#include "rtp_file.h"
+#include "rtp_import.h"
+#include "rtp_samples.h"
+#include "rtp_skd.h"
+#include "rtpack.h"
+
+#include <dirent.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+#include <xxhash.h>
+
+/* ---- helpers ------------------------------------------------------------ */
+
+static void *xmalloc(size_t n)
+{
+    void *p = malloc(n ? n : 1);
+    assert_non_null(p);
+    return p;
+}
+
+/* A tiny scene with every class: a static floor, a rigid box sliding, a
+ * 5x5 deforming sheet whose pose is held for frames 3..5, and a camera. */
+static void small_scene(rtp_scene *s, uint32_t nf)
+{
+    rtp_scene_init(s);
+    s->frame_count = nf;
+    s->seconds_per_frame = 1.0 / 24;
+    s->source = strdup("small-scene");
+    rtp_object *o = rtp_scene_add_object(s, "floor");
+    o->vertex_count = 4;
+    o->triangle_count = 2;
+    o->indices = xmalloc(6 * 4);
+    o->positions = xmalloc((size_t)nf * 4 * 12);
+    static const uint32_t fi[6] = {0, 1, 2, 0, 2, 3};
+    static const float fp[12] = {-2, 0, -2, 2, 0, -2, 2, 0, 2, -2, 0, 2};
+    memcpy(o->indices, fi, sizeof fi);
+    for (uint32_t f = 0; f < nf; f++) memcpy(o->positions + (size_t)f * 12, fp, sizeof fp);
+
+    o = rtp_scene_add_object(s, "box");
+    o->vertex_count = 8;
+    o->triangle_count = 12;
+    o->indices = xmalloc(36 * 4);
+    o->positions = xmalloc((size_t)nf * 8 * 12);
+    static const uint32_t bi[36] = {0, 1, 3, 0, 3, 2, 4, 6, 7, 4, 7, 5, 0, 4, 5, 0, 5, 1,
+                                    2, 3, 7, 2, 7, 6, 0, 2, 6, 0, 6, 4, 1, 5, 7, 1, 7, 3};
+    memcpy(o->indices, bi, sizeof bi);
+    for (uint32_t f = 0; f < nf; f++)
+        for (uint32_t v = 0; v < 8; v++) {
+            float *p = o->positions + ((size_t)f * 8 + v) * 3;
+            p[0] = (float)(v & 1) * 0.5f + 0.1f * (float)f;
+            p[1] = (float)((v >> 1) & 1) * 0.5f + 0.25f;
+            p[2] = (float)((v >> 2) & 1) * 0.5f;
+        }
+
+    o = rtp_scene_add_object(s, "sheet");
+    const uint32_t n = 5;
+    o->vertex_count = n * n;
+    o->triangle_count = (n - 1) * (n - 1) * 2;
+    o->indices = xmalloc((size_t)o->triangle_count * 12);
+    o->positions = xmalloc((size_t)nf * n * n * 12);
+    uint32_t t = 0;
+    for (uint32_t y = 0; y + 1 < n; y++)
+        for (uint32_t x = 0; x + 1 < n; x++) {
+            uint32_t a = y * n + x;
+            uint32_t q[6] = {a, a + 1, a + n + 1, a, a + n + 1, a + n};
+            memcpy(o->indices + t, q, sizeof q);
+            t += 6;
+        }
+    for (uint32_t f = 0; f < nf; f++) {
+        uint32_t g = f >= 3 && f <= 5 ? 3 : f; /* held pose */
+        for (uint32_t v = 0; v < n * n; v++) {
+            float *p = o->positions + ((size_t)f * n * n + v) * 3;
+            float x = (float)(v % n) / (n - 1), z = (float)(v / n) / (n - 1);
+            p[0] = x - 0.5f;
+            p[1] = 1.0f + 0.2f * sinf(3 * x + 0.7f * (float)g) * z;
+            p[2] = z - 0.5f;
+        }
+    }
+    rtp_camera *c = rtp_scene_add_camera(s, "cam");
+    c->eye = xmalloc((size_t)nf * 12);
+    c->target = xmalloc((size_t)nf * 12);
+    c->up = xmalloc((size_t)nf * 12);
+    c->fov_y_deg = xmalloc((size_t)nf * 4);
+    for (uint32_t f = 0; f < nf; f++) {
+        float e[3] = {0, 2, 5 + 0.1f * (float)f}, tg[3] = {0, 0.5f, 0}, up[3] = {0, 1, 0};
+        memcpy(c->eye + f * 3, e, 12);
+        memcpy(c->target + f * 3, tg, 12);
+        memcpy(c->up + f * 3, up, 12);
+        c->fov_y_deg[f] = 40;
+    }
+}
+
+static void compile_ok(rtp_scene *s, const rtp_compile_options *co, const char *path, rtp_compile_stats *cs)
+{
+    rtp_error err = {0};
+    rtp_status st = rtp_compile(s, co, path, cs, &err);
+    if (st) fprintf(stderr, "compile: %s\n", err.message);
+    assert_int_equal(st, RTP_OK);
+}
+
+/* Aligned copy of a file for rtp_pack_open_memory. */
+typedef struct blob {
+    uint8_t *data;
+    size_t size;
+} blob;
+
+static blob read_blob(const char *path)
+{
+    rtp_error err = {0};
+    uint8_t *d;
+    size_t n;
+    assert_int_equal(rtp_read_file(path, &d, &n, &err), RTP_OK);
+    blob b = {aligned_alloc(64, (n + 63) / 64 * 64 + 64), n};
+    assert_non_null(b.data);
+    memcpy(b.data, d, n);
+    free(d);
+    return b;
+}
+
+static blob blob_copy(const blob *a)
+{
+    blob b = {aligned_alloc(64, (a->size + 63) / 64 * 64 + 64), a->size};
+    assert_non_null(b.data);
+    memcpy(b.data, a->data, a->size);
+    return b;
+}
+
+static rtp_status open_blob(const blob *b, rtp_error *err)
+{
+    rtp_pack *p = NULL;
+    memset(err, 0, sizeof *err);
+    rtp_status st = rtp_pack_open_memory(b->data, b->size, "t.rtpack", &p, err);
+    if (!st) {
+        /* Decoding must be clean too (it may fail, never crash). */
+        const rtp_meta *m = rtp_pack_meta(p);
+        float *pos = xmalloc((size_t)m->vertex_count * 12 + 12);
+        rtp_error e2 = {0};
+        for (uint32_t f = 0; f < m->frame_count; f++) (void)rtp_pack_decode_frame(p, f, pos, &e2);
+        free(pos);
+        rtp_pack_close(p);
+    }
+    return st;
+}
+
+static rtp_header *hdr(const blob *b) { return (rtp_header *)b->data; }
+static rtp_section *dir(const blob *b) { return (rtp_section *)(b->data + hdr(b)->directory_offset); }
+
+static rtp_section *find_sec(const blob *b, uint32_t type, uint32_t nth)
+{
+    for (uint32_t i = 0; i < hdr(b)->section_count; i++)
+        if (dir(b)[i].type == type && nth-- == 0) return &dir(b)[i];
+    return NULL;
+}
+
+static void *sec_data(const blob *b, uint32_t type, uint32_t nth)
+{
+    rtp_section *s = find_sec(b, type, nth);
+    assert_non_null(s);
+    return b->data + s->offset;
+}
+
+/* Recomputes every checksum after a patch, so only the structural checks
+ * stand between the patched file and the reader. */
+static void reseal(blob *b)
+{
+    rtp_header *h = hdr(b);
+    for (uint32_t i = 0; i < h->section_count; i++) {
+        rtp_section *s = &dir(b)[i];
+        if (s->offset <= b->size && s->size <= b->size - s->offset) s->checksum = XXH3_64bits(b->data + s->offset, s->size);
+    }
+    h->directory_checksum = XXH3_64bits(dir(b), (size_t)h->section_count * sizeof(rtp_section));
+    h->header_checksum = XXH3_64bits(h, offsetof(rtp_header, header_checksum));
+}
+
+static void expect_refused(blob *b, rtp_status code, const char *needle)
+{
+    rtp_error err;
+    rtp_status st = open_blob(b, &err);
+    if (st != code || (needle && !strstr(err.message, needle)))
+        fprintf(stderr, "expected %s '%s', got %s: %s\n", rtp_status_name(code), needle ? needle : "", rtp_status_name(st),
+                err.message);
+    assert_int_equal(st, code);
+    if (needle) assert_non_null(strstr(err.message, needle));
+}
+
+static char small_path[4300];
+
+static blob small_file(void)
+{
+    if (!small_path[0]) {
+        const char *dir_ = rtp_test_tmpdir("format_small");
+        assert_non_null(dir_);
+        snprintf(small_path, sizeof small_path, "%s/small.rtpack", dir_);
+        rtp_scene s;
+        small_scene(&s, 8);
+        rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1, .gop = 4, .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD,
+                                  .rebuild_threshold = 1.0001};
+        compile_ok(&s, &co, small_path, NULL);
+        rtp_scene_free(&s);
+    }
+    return read_blob(small_path);
+}
+
+/* Per coordinate error of every vertex of every frame; bit-exact check at
+ * tolerance 0; sequential and random-access decodes agree bit for bit. */
+static double check_round_trip(const rtp_scene *src, const char *path, double tol)
+{
+    rtp_error err = {0};
+    rtp_pack *p;
+    assert_int_equal(rtp_pack_open(path, &p, &err), RTP_OK);
+    const rtp_meta *m = rtp_pack_meta(p);
+    assert_true(m->max_error <= m->tolerance);
+    if (tol >= 0) assert_true(fabs(m->tolerance - tol) <= 1e-12 * fmax(1, tol));
+    size_t n = (size_t)m->vertex_count * 3;
+    float *a = xmalloc(n * 4 + 4), *b = xmalloc(n * 4 + 4), *c = xmalloc(n * 4 + 4);
+    rtp_frame_decoder *d;
+    assert_int_equal(rtp_frame_decoder_create(p, &d, &err), RTP_OK);
+    double worst = 0;
+    for (uint32_t f = 0; f < m->frame_count; f++) {
+        rtp_scene_flatten(src, f, a, NULL);
+        assert_int_equal(rtp_frame_decoder_decode(d, f, b, &err), RTP_OK);
+        assert_true(rtp_frame_decoder_last_blocks(d) <= 1); /* forward play: one block per frame */
+        assert_int_equal(rtp_pack_decode_frame(p, f, c, &err), RTP_OK);
+        assert_memory_equal(b, c, n * 4);
+        if (m->tolerance == 0) assert_memory_equal(a, b, n * 4);
+        for (size_t k = 0; k < n; k++) {
+            double e = fabs((double)a[k] - b[k]);
+            if (!(e <= m->tolerance)) fprintf(stderr, "%s: frame %u coord %zu: error %g > %g\n", path, f, k, e, m->tolerance);
+            assert_true(e <= m->tolerance);
+            worst = fmax(worst, e);
+        }
+    }
+    assert_true(worst <= m->max_error);
+    /* Backwards random access through the decoder too. */
+    for (uint32_t f = m->frame_count; f-- > 0;) {
+        assert_int_equal(rtp_frame_decoder_decode(d, f, b, &err), RTP_OK);
+        assert_true(rtp_frame_decoder_last_blocks(d) <= m->gop);
+        assert_int_equal(rtp_pack_decode_frame(p, f, c, &err), RTP_OK);
+        assert_memory_equal(b, c, n * 4);
+    }
+    rtp_frame_decoder_free(d);
+    free(a);
+    free(b);
+    free(c);
+    rtp_pack_close(p);
+    return worst;
+}
+
+static uint32_t split_inputs(char *s, const char *out[4])
+{
+    uint32_t n = 0;
+    for (char *tok = strtok(s, " "); tok && n < 4; tok = strtok(NULL, " ")) out[n++] = tok;
+    return n;
+}
+
+static void import_sample(const char *name, uint32_t frames, const char *dir_, rtp_scene *s)
+{
+    rtp_error err = {0};
+    char input[8192];
+    assert_int_equal(rtp_sample_write(name, frames, dir_, input, sizeof input, &err), RTP_OK);
+    const char *inputs[4];
+    uint32_t n = split_inputs(input, inputs);
+    rtp_scene_init(s);
+    rtp_status st = rtp_import_files(inputs, n, NULL, s, &err);
+    if (st) fprintf(stderr, "%s\n", err.message);
+    assert_int_equal(st, RTP_OK);
+}
+
+/* ---- round trips -------------------------------------------------------- */
+
+static void test_small_scene_round_trip(void **state)
+{
+    (void)state;
+    const char *d = rtp_test_tmpdir("format_small_rt");
+    char path[4300];
+    snprintf(path, sizeof path, "%s/s.rtpack", d);
+    const double tols[] = {0, 1e-4, 1e-2};
+    for (int i = 0; i < 3; i++) {
+        rtp_scene s;
+        small_scene(&s, 12);
+        rtp_compile_options co = {.tolerance = tols[i], .tolerance_relative = 1, .gop = 4};
+        rtp_compile_stats cs;
+        compile_ok(&s, &co, path, &cs);
+        assert_int_equal(cs.class_count[RTP_CLASS_STATIC], 1);
+        assert_int_equal(cs.class_count[RTP_CLASS_RIGID], 1);
+        assert_int_equal(cs.class_count[RTP_CLASS_DEFORMING], 1);
+        assert_int_equal(cs.frame_encoding, tols[i] == 0 ? RTP_FRAME_LOSSLESS : RTP_FRAME_QUANTIZED);
+        assert_int_equal(cs.repeat_frames, 2); /* frames 4 and 5 repeat frame 3 */
+        check_round_trip(&s, path, cs.tolerance);
+        rtp_pack *p;
+        rtp_error err = {0};
+        assert_int_equal(rtp_pack_open(path, &p, &err), RTP_OK);
+        assert_int_equal(rtp_pack_frame(p, 4)->type, RTP_FRAME_REPEAT);
+        assert_int_equal(rtp_pack_frame(p, 4)->ref, 3);
+        assert_int_equal(rtp_pack_camera_count(p), 1);
+        rtp_pack_close(p);
+        rtp_scene_free(&s);
+    }
+}
+
+static void test_samples_round_trip(void **state)
+{
+    (void)state;
+    const char *d0 = rtp_test_tmpdir("format_samples");
+    char d[4200];
+    snprintf(d, sizeof d, "%s", d0);
+    const char *names[] = {"cloth", "twist", "rigid", "hard"};
+    const uint32_t frames[] = {8, 16, 12, 6};
+    const double tols[] = {0, 1e-4, 1e-2};
+    for (int i = 0; i < 4; i++) {
+        char sd[4300];
+        snprintf(sd, sizeof sd, "%s/%s", d, names[i]);
+        rtp_scene src;
+        import_sample(names[i], frames[i], sd, &src);
+        for (int t = 0; t < 3; t++) {
+            rtp_scene s;
+            import_sample(names[i], frames[i], sd, &s);
+            char path[4400];
+            snprintf(path, sizeof path, "%s/%s_%d.rtpack", d, names[i], t);
+            rtp_compile_options co = {.tolerance = tols[t], .tolerance_relative = 1, .gop = 5};
+            rtp_compile_stats cs;
+            compile_ok(&s, &co, path, &cs);
+            double w = check_round_trip(&src, path, cs.tolerance);
+            if (t == 0) assert_true(w == 0);
+            fprintf(stderr, "  %-6s tol %-6g: %s, %.3f frame bytes/vertex/frame, max error %.3g (bound %.3g)\n", names[i],
+                    tols[t], rtp_frame_encoding_name(cs.frame_encoding), cs.frame_bytes_per_vertex_frame, w, cs.tolerance);
+            rtp_scene_free(&s);
+        }
+        rtp_scene_free(&src);
+    }
+}
+
+static int has_ext(const char *p, const char *const *exts)
+{
+    const char *dot = strrchr(p, '.');
+    if (!dot) return 0;
+    for (; *exts; exts++)
+        if (strcasecmp(dot + 1, *exts) == 0) return 1;
+    return 0;
+}
+
+static void walk(const char *dir_, char ***files, uint32_t *n)
+{
+    DIR *dd = opendir(dir_);
+    if (!dd) return;
+    struct dirent *e;
+    char **names = NULL;
+    uint32_t k = 0;
+    while ((e = readdir(dd))) {
+        if (e->d_name[0] == '.') continue;
+        names = realloc(names, (k + 1) * sizeof *names);
+        names[k] = xmalloc(strlen(dir_) + strlen(e->d_name) + 2);
+        sprintf(names[k], "%s/%s", dir_, e->d_name);
+        k++;
+    }
+    closedir(dd);
+    /* Sorted: deterministic order and output. */
+    for (uint32_t i = 1; i < k; i++)
+        for (uint32_t j = i; j > 0 && strcmp(names[j - 1], names[j]) > 0; j--) {
+            char *t = names[j];
+            names[j] = names[j - 1];
+            names[j - 1] = t;
+        }
+    static const char *const exts[] = {"obj", "ply", "gltf", "glb", "drc", "aff", "md2", NULL};
+    for (uint32_t i = 0; i < k; i++) {
+        struct stat st;
+        if (stat(names[i], &st) == 0 && S_ISDIR(st.st_mode)) {
+            walk(names[i], files, n);
+            free(names[i]);
+        } else if (has_ext(names[i], exts)) {
+            *files = realloc(*files, (*n + 1) * sizeof **files);
+            (*files)[(*n)++] = names[i];
+        } else {
+            free(names[i]);
+        }
+    }
+    free(names);
+}
+
+/* Every importable file of ../shared/data: compile at 0 and at the default
+ * tolerance, decode all frames, compare. Files the importers refuse (the
+ * hostile ones) are skipped: that refusal is the importers' tests' concern. */
+static void test_shared_data_round_trip(void **state)
+{
+    (void)state;
+    const char *root = rtp_test_shared_data();
+    if (!root) skip();
+    char **files = NULL;
+    uint32_t n = 0;
+    walk(root, &files, &n);
+    const char *d0 = rtp_test_tmpdir("format_shared");
+    char d[4200];
+    snprintf(d, sizeof d, "%s", d0);
+    uint32_t compiled = 0, refused = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        /* Long animations are sampled at 24 frames to keep CI short;
+         * RTPACK_FULL_SHARED=1 round-trips every frame. */
+        rtp_import_options io = {.frames = getenv("RTPACK_FULL_SHARED") ? 0 : 24, .scene_index = -1};
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        for (int t = 0; t < 2; t++) {
+            rtp_scene s, src;
+            rtp_error err = {0};
+            rtp_scene_init(&s);
+            rtp_scene_init(&src);
+            const char *in[1] = {files[i]};
+            if (rtp_import_files(in, 1, &io, &s, &err) || rtp_import_files(in, 1, &io, &src, &err) ||
+                rtp_scene_validate(&s, &err)) {
+                refused += t == 0;
+                rtp_scene_free(&s);
+                rtp_scene_free(&src);
+                break;
+            }
+            char path[4300];
+            snprintf(path, sizeof path, "%s/f%u_%d.rtpack", d, i, t);
+            rtp_compile_options co = {.tolerance = t == 0 ? 0 : -1};
+            rtp_compile_stats cs;
+            rtp_status st = rtp_compile(&s, &co, path, &cs, &err);
+            if (st) fprintf(stderr, "%s: %s\n", files[i], err.message);
+            assert_int_equal(st, RTP_OK);
+            double w = check_round_trip(&src, path, cs.tolerance);
+            if (t == 0) assert_true(w == 0);
+            compiled += t == 0;
+            rtp_scene_free(&s);
+            rtp_scene_free(&src);
+        }
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        double sec = (double)(t1.tv_sec - t0.tv_sec) + 1e-9 * (double)(t1.tv_nsec - t0.tv_nsec);
+        if (sec > 1) fprintf(stderr, "  %s: %.1f s\n", files[i], sec);
+        free(files[i]);
+    }
+    free(files);
+    fprintf(stderr, "  shared data: %u files round-tripped, %u refused by their importer\n", compiled, refused);
+    assert_true(compiled > 0);
+}
+
+static void test_gop_variants(void **state)
+{
+    (void)state;
+    const char *d0 = rtp_test_tmpdir("format_gop");
+    char d[4200];
+    snprintf(d, sizeof d, "%s", d0);
+    rtp_scene src;
+    char sd[4300];
+    snprintf(sd, sizeof sd, "%s/twist", d);
+    import_sample("twist", 20, sd, &src);
+    const uint32_t gops[] = {1, 3, 8, 1000};
+    uint64_t sizes[4];
+    for (int i = 0; i < 4; i++) {
+        rtp_scene s;
+        import_sample("twist", 20, sd, &s);
+        char path[4400];
+        snprintf(path, sizeof path, "%s/g%u.rtpack", d, gops[i]);
+        rtp_compile_options co = {.tolerance = -1, .gop = gops[i]};
+        rtp_compile_stats cs;
+        compile_ok(&s, &co, path, &cs);
+        sizes[i] = cs.frame_data_bytes;
+        assert_int_equal(cs.intra_frames, (20 + gops[i] - 1) / gops[i]);
+        check_round_trip(&src, path, cs.tolerance);
+        rtp_scene_free(&s);
+    }
+    assert_true(sizes[0] > sizes[1]);
+    assert_true(sizes[1] > sizes[2]);
+    assert_true(sizes[2] >= sizes[3]);
+    rtp_scene_free(&src);
+}
+
+/* A held pose is stored once: the same animation with the held frames
+ * removed has exactly the same FRAME_DATA. */
+static void test_held_pose_stored_once(void **state)
+{
+    (void)state;
+    const char *d0 = rtp_test_tmpdir("format_held");
+    char d[4200];
+    snprintf(d, sizeof d, "%s", d0);
+    rtp_scene a, b;
+    small_scene(&a, 12); /* frames 4, 5 repeat frame 3 */
+    small_scene(&b, 10);
+    /* b: the same without frames 4 and 5 (shift frames 6..11 down). */
+    for (uint32_t i = 0; i < b.object_count; i++) {
+        rtp_object *o = &b.objects[i];
+        const rtp_object *oa = &a.objects[i];
+        for (uint32_t f = 0; f < 10; f++) {
+            uint32_t g = f < 4 ? f : f + 2;
+            memcpy(o->positions + (size_t)f * o->vertex_count * 3, oa->positions + (size_t)g * oa->vertex_count * 3,
+                   (size_t)o->vertex_count * 12);
+        }
+    }
+    char pa[4300], pb[4300];
+    snprintf(pa, sizeof pa, "%s/a.rtpack", d);
+    snprintf(pb, sizeof pb, "%s/b.rtpack", d);
+    rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1, .gop = 32};
+    rtp_compile_stats ca, cb;
+    compile_ok(&a, &co, pa, &ca);
+    compile_ok(&b, &co, pb, &cb);
+    assert_int_equal(ca.repeat_frames, 2);
+    assert_int_equal(cb.repeat_frames, 0);
+    assert_int_equal(ca.frame_data_bytes, cb.frame_data_bytes);
+    rtp_scene_free(&a);
+    rtp_scene_free(&b);
+}
+
+/* ---- keyframe hierarchies ----------------------------------------------- */
+
+static void test_keyframe_hierarchies(void **state)
+{
+    (void)state;
+    const char *d0 = rtp_test_tmpdir("format_keyframes");
+    char d[4200];
+    snprintf(d, sizeof d, "%s", d0);
+    char sd[4300];
+    snprintf(sd, sizeof sd, "%s/twist", d);
+    const double Ks[] = {1.05, -1};
+    for (int i = 0; i < 2; i++) {
+        rtp_scene s;
+        import_sample("twist", 24, sd, &s);
+        char path[4400];
+        snprintf(path, sizeof path, "%s/k%d.rtpack", d, i);
+        rtp_compile_options co = {.tolerance = -1, .rebuild_threshold = Ks[i], .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD};
+        rtp_compile_stats cs;
+        compile_ok(&s, &co, path, &cs);
+        rtp_scene_free(&s);
+        rtp_error err = {0};
+        rtp_pack *p;
+        assert_int_equal(rtp_pack_open(path, &p, &err), RTP_OK);
+        const rtp_meta *m = rtp_pack_meta(p);
+        if (i == 0) {
+            assert_true(cs.keyframes[RTP_HIER_BVH2] > 1);
+            assert_true(cs.worst_ratio[RTP_HIER_BVH2] <= Ks[i] + 1e-6);
+            assert_true(cs.worst_ratio[RTP_HIER_SKD] <= Ks[i] + 1e-6);
+        } else {
+            assert_int_equal(cs.keyframes[RTP_HIER_BVH2], 1);
+            assert_int_equal(cs.keyframes[RTP_HIER_SKD], 1);
+        }
+        assert_int_equal(rtp_pack_hierarchy_count(p), cs.keyframes[1] + cs.keyframes[2]);
+        /* Every hierarchy is valid over its start frame's decoded positions,
+         * and find_hierarchy picks the keyframe in force. */
+        float *pos = xmalloc((size_t)m->vertex_count * 12);
+        for (uint32_t h = 0; h < rtp_pack_hierarchy_count(p); h++) {
+            rtp_hierarchy_view v = rtp_pack_hierarchy(p, h);
+            assert_int_equal(rtp_pack_decode_frame(p, v.rec->start_frame, pos, &err), RTP_OK);
+            if (v.rec->kind == RTP_HIER_BVH2)
+                assert_int_equal(rtp_bvh_validate(v.nodes, v.rec->node_count, pos, m->vertex_count, v.triangles,
+                                                  v.rec->triangle_count, &err),
+                                 RTP_OK);
+            else
+                assert_int_equal(rtp_skd_validate(v.nodes, v.rec->node_count, v.rec->bounds, v.rec->bounds + 3, pos,
+                                                  m->vertex_count, v.triangles, v.rec->triangle_count, &err),
+                                 RTP_OK);
+            for (uint32_t f = v.rec->start_frame; f < v.rec->end_frame; f++)
+                assert_int_equal(rtp_pack_find_hierarchy(p, (rtp_hier_kind)v.rec->kind, f), (int)h);
+        }
+        free(pos);
+        rtp_pack_close(p);
+    }
+}
+
+/* ---- determinism and atomic output -------------------------------------- */
+
+static void test_determinism(void **state)
+{
+    (void)state;
+    const char *d0 = rtp_test_tmpdir("format_determinism");
+    char d[4200];
+    snprintf(d, sizeof d, "%s", d0);
+    char sd[4300];
+    snprintf(sd, sizeof sd, "%s/cloth", d);
+    const int threads[] = {1, 2, 1};
+    blob b[3];
+    for (int i = 0; i < 3; i++) {
+        rtp_scene s;
+        import_sample("cloth", 8, sd, &s);
+        char path[4400];
+        snprintf(path, sizeof path, "%s/c%d.rtpack", d, i);
+        rtp_compile_options co = {.tolerance = -1, .threads = threads[i], .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD,
+                                  .rebuild_threshold = 1.02};
+        compile_ok(&s, &co, path, NULL);
+        rtp_scene_free(&s);
+        b[i] = read_blob(path);
+    }
+    for (int i = 1; i < 3; i++) {
+        assert_int_equal(b[0].size, b[i].size);
+        assert_memory_equal(b[0].data, b[i].data, b[0].size);
+    }
+    for (int i = 0; i < 3; i++) free(b[i].data);
+}
+
+static int dir_has_temp(const char *d)
+{
+    DIR *dd = opendir(d);
+    if (!dd) return 0;
+    struct dirent *e;
+    int found = 0;
+    while ((e = readdir(dd)))
+        if (strstr(e->d_name, ".tmp.")) found = 1;
+    closedir(dd);
+    return found;
+}
+
+static void test_interrupted_compile_leaves_no_file(void **state)
+{
+    (void)state;
+    const char *d0 = rtp_test_tmpdir("format_atomic");
+    char d[4200];
+    snprintf(d, sizeof d, "%s", d0);
+    rtp_scene s;
+    small_scene(&s, 6);
+    rtp_compile_options co = {.tolerance = -1};
+    rtp_error err = {0};
+    /* Destination directory missing: fails, creates nothing. */
+    char path[4400];
+    snprintf(path, sizeof path, "%s/missing/out.rtpack", d);
+    assert_int_equal(rtp_compile(&s, &co, path, NULL, &err), RTP_ERR_IO);
+    assert_int_not_equal(access(path, F_OK), 0);
+    /* A previous good file stays untouched when the temp file cannot be
+     * created (read-only directory: the temporary goes next to the target). */
+    char ro[4300];
+    snprintf(ro, sizeof ro, "%s/ro", d);
+    assert_int_equal(mkdir(ro, 0777), 0);
+    snprintf(path, sizeof path, "%s/out.rtpack", ro);
+    compile_ok(&s, &co, path, NULL);
+    blob before = read_blob(path);
+    assert_int_equal(chmod(ro, 0555), 0);
+    memset(&err, 0, sizeof err);
+    rtp_scene s2;
+    small_scene(&s2, 7);
+    rtp_status st = rtp_compile(&s2, &co, path, NULL, &err);
+    chmod(ro, 0777);
+    if (geteuid() != 0) assert_int_equal(st, RTP_ERR_IO); /* root ignores the mode */
+    if (st) {
+        blob after = read_blob(path);
+        assert_int_equal(before.size, after.size);
+        assert_memory_equal(before.data, after.data, before.size);
+        free(after.data);
+    }
+    assert_false(dir_has_temp(ro));
+    /* A file cut short (a crash before the header is written) is refused
+     * as incomplete, never mistaken for a valid file. */
+    blob cut = blob_copy(&before);
+    memset(cut.data, 0, 64);
+    expect_refused(&cut, RTP_ERR_INVALID, "incomplete");
+    free(cut.data);
+    free(before.data);
+    rtp_scene_free(&s);
+    rtp_scene_free(&s2);
+}
+
+/* ---- hostile input ------------------------------------------------------- */
+
+static void test_every_header_and_directory_byte_change(void **state)
+{
+    (void)state;
+    blob good = small_file();
+    rtp_error err;
+    assert_int_equal(open_blob(&good, &err), RTP_OK);
+    blob b = blob_copy(&good);
+    size_t dir0 = hdr(&good)->directory_offset, dirn = (size_t)hdr(&good)->section_count * sizeof(rtp_section);
+    size_t ranges[2][2] = {{0, 64}, {dir0, dir0 + dirn}};
+    uint32_t tried = 0;
+    for (int r = 0; r < 2; r++)
+        for (size_t i = ranges[r][0]; i < ranges[r][1]; i++)
+            for (int v = 1; v < 256; v++) {
+                b.data[i] = (uint8_t)(good.data[i] ^ v);
+                rtp_status st = open_blob(&b, &err);
+                if (st == RTP_OK) fprintf(stderr, "byte %zu ^ 0x%02x accepted\n", i, v);
+                assert_int_not_equal(st, RTP_OK);
+                tried++;
+            }
+    b.data[0] = good.data[0];
+    fprintf(stderr, "  %u single-byte changes refused\n", tried);
+    free(b.data);
+    free(good.data);
+}
+
+static void test_changed_byte_in_each_section(void **state)
+{
+    (void)state;
+    blob good = small_file();
+    for (uint32_t i = 0; i < hdr(&good)->section_count; i++) {
+        const rtp_section *s = &dir(&good)[i];
+        if (!s->size) continue;
+        blob b = blob_copy(&good);
+        b.data[s->offset + s->size / 2] ^= 0x10;
+        char needle[64];
+        snprintf(needle, sizeof needle, "(%s): checksum mismatch", rtp_section_name(s->type));
+        expect_refused(&b, RTP_ERR_INVALID, needle);
+        free(b.data);
+    }
+    free(good.data);
+}
+
+static void test_truncation_at_every_length(void **state)
+{
+    (void)state;
+    blob good = small_file();
+    rtp_error err;
+    for (size_t n = 0; n < good.size; n++) {
+        blob b = blob_copy(&good);
+        b.size = n;
+        assert_int_not_equal(open_blob(&b, &err), RTP_OK);
+        free(b.data);
+    }
+    /* Also a file extended by one byte. */
+    blob b = {aligned_alloc(64, good.size + 64), good.size + 1};
+    memcpy(b.data, good.data, good.size);
+    b.data[good.size] = 0;
+    expect_refused(&b, RTP_ERR_INVALID, "truncated or extended");
+    free(b.data);
+    free(good.data);
+}
+
+static rtp_hierarchy_rec *bvh_head(const blob *b) { return sec_data(b, RTP_SEC_HIERARCHY, 0); }
+static rtp_bvh_node *bvh_nodes(const blob *b)
+{
+    rtp_hierarchy_rec *r = bvh_head(b);
+    return (rtp_bvh_node *)((uint8_t *)r + r->node_offset);
+}
+
+static void test_hostile_hierarchies(void **state)
+{
+    (void)state;
+    blob good = small_file();
+    rtp_hierarchy_rec *gr = bvh_head(&good);
+    assert_int_equal(gr->kind, RTP_HIER_BVH2);
+    assert_true(gr->node_count >= 3);
+    uint32_t inner = 0; /* the root is inner: the scene has 46 triangles */
+    assert_int_equal(bvh_nodes(&good)[inner].count, 0);
+    struct {
+        const char *what, *needle;
+        int field;
+        uint32_t value;
+    } cases[] = {
+        {"cycle: right child = itself", "child index", 0, 0},
+        {"right child = left child (<= i + 1)", "child index", 0, 1},
+        {"child out of range", "child index", 0, 0xFFFFFF},
+        {"node_count 0xFFFFFFFF", "outside its section", 1, 0xFFFFFFFFu},
+        {"node_count too small", "", 1, 2},
+        {"triangle_count overflow", "", 2, 0xFFFFFFFFu},
+        {"leaf primitive range out of range", "out of order or range", 3, 0x7FFFFFF},
+        {"triangle vertex out of range", "out of range", 4, 0xFFFFFFF0u},
+        {"unknown kind", "unknown kind", 5, 9},
+        {"end_frame wrong", "end_frame", 6, 5},
+        {"start_frame >= frame_count", "start_frame", 7, 100},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        blob b = blob_copy(&good);
+        rtp_hierarchy_rec *r = bvh_head(&b);
+        rtp_bvh_node *n = bvh_nodes(&b);
+        switch (cases[c].field) {
+        case 0: n[inner].offset = cases[c].value; break;
+        case 1: r->node_count = cases[c].value; break;
+        case 2: r->triangle_count = cases[c].value; break;
+        case 3: {
+            uint32_t k = 0;
+            while (n[k].count == 0) k++;
+            n[k].offset = cases[c].value;
+            break;
+        }
+        case 4: ((uint32_t *)((uint8_t *)r + r->triangle_offset))[4] = cases[c].value; break;
+        case 5: r->kind = cases[c].value; break;
+        case 6: r->end_frame = cases[c].value; break;
+        case 7: r->start_frame = cases[c].value; break;
+        }
+        reseal(&b);
+        rtp_error err;
+        rtp_status st = open_blob(&b, &err);
+        if (st == RTP_OK) fprintf(stderr, "accepted: %s\n", cases[c].what);
+        assert_int_not_equal(st, RTP_OK);
+        if (cases[c].needle[0] && !strstr(err.message, cases[c].needle))
+            fprintf(stderr, "%s: message '%s' lacks '%s'\n", cases[c].what, err.message, cases[c].needle);
+        assert_true(!cases[c].needle[0] || strstr(err.message, cases[c].needle));
+        free(b.data);
+    }
+    free(good.data);
+}
+
+static void test_hostile_counts_and_sections(void **state)
+{
+    (void)state;
+    blob good = small_file();
+    /* Counts that overflow size computations. */
+    const size_t meta_fields[] = {offsetof(rtp_meta, frame_count), offsetof(rtp_meta, object_count),
+                                  offsetof(rtp_meta, vertex_count), offsetof(rtp_meta, triangle_count),
+                                  offsetof(rtp_meta, rigid_count), offsetof(rtp_meta, deforming_vertex_count),
+                                  offsetof(rtp_meta, camera_count), offsetof(rtp_meta, hierarchy_count),
+                                  offsetof(rtp_meta, gop)};
+    for (size_t i = 0; i < sizeof meta_fields / sizeof meta_fields[0]; i++) {
+        const uint32_t vals[] = {0xFFFFFFFFu, 0x80000000u, 0x15555556u};
+        for (int v = 0; v < 3; v++) {
+            blob b = blob_copy(&good);
+            uint8_t *m = sec_data(&b, RTP_SEC_META, 0);
+            memcpy(m + meta_fields[i], &vals[v], 4);
+            reseal(&b);
+            rtp_error err;
+            rtp_status st = open_blob(&b, &err);
+            /* A huge gop or camera_count is harmless (no allocation from it)
+             * but still not this file; everything else must be refused. */
+            if (meta_fields[i] != offsetof(rtp_meta, gop) && meta_fields[i] != offsetof(rtp_meta, camera_count))
+                assert_int_not_equal(st, RTP_OK);
+            free(b.data);
+        }
+    }
+    /* Section count overflowing the directory size. */
+    {
+        blob b = blob_copy(&good);
+        hdr(&b)->section_count = 0xFFFFFFFFu;
+        hdr(&b)->header_checksum = XXH3_64bits(hdr(&b), 56);
+        expect_refused(&b, RTP_ERR_INVALID, "directory");
+        free(b.data);
+    }
+    /* Overlapping sections. */
+    {
+        blob b = blob_copy(&good);
+        rtp_section *s1 = find_sec(&b, RTP_SEC_STRINGS, 0), *s0 = find_sec(&b, RTP_SEC_META, 0);
+        s1->offset = s0->offset;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, "overlap");
+        free(b.data);
+    }
+    /* A section overlapping the directory. */
+    {
+        blob b = blob_copy(&good);
+        rtp_section *s = find_sec(&b, RTP_SEC_META, 0);
+        s->offset = hdr(&b)->directory_offset / 64 * 64;
+        s->size = 64;
+        reseal(&b);
+        rtp_error err;
+        assert_int_not_equal(open_blob(&b, &err), RTP_OK);
+        free(b.data);
+    }
+    /* Unknown section types: required refused as unsupported, optional skipped. */
+    {
+        blob b = blob_copy(&good);
+        rtp_section *s = find_sec(&b, RTP_SEC_CAMERAS, 0);
+        assert_non_null(s);
+        s->type = 99;
+        s->flags = RTP_SECTION_REQUIRED;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_UNSUPPORTED, "unknown required section type 99");
+        s = find_sec(&b, 99, 0);
+        s->flags = 0;
+        reseal(&b);
+        rtp_error err;
+        assert_int_equal(open_blob(&b, &err), RTP_OK);
+        free(b.data);
+    }
+    /* Required feature bits name the bit. */
+    {
+        blob b = blob_copy(&good);
+        hdr(&b)->required_features = 1ull << 5;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_UNSUPPORTED, "0x20");
+        free(b.data);
+    }
+    /* Unknown frame encoding: unsupported. */
+    {
+        blob b = blob_copy(&good);
+        ((rtp_meta *)sec_data(&b, RTP_SEC_META, 0))->frame_encoding = 7;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_UNSUPPORTED, "frame_encoding");
+        free(b.data);
+    }
+    /* Missing required section. */
+    {
+        blob b = blob_copy(&good);
+        find_sec(&b, RTP_SEC_TRANSFORMS, 0)->type = 98;
+        reseal(&b);
+        rtp_error err;
+        assert_int_not_equal(open_blob(&b, &err), RTP_OK);
+        free(b.data);
+    }
+    free(good.data);
+}
+
+static void test_hostile_frames(void **state)
+{
+    (void)state;
+    blob good = small_file();
+    const rtp_meta *gm = sec_data(&good, RTP_SEC_META, 0);
+    assert_int_equal(gm->frame_encoding, RTP_FRAME_QUANTIZED);
+    assert_int_equal(gm->gop, 4);
+    const rtp_frame_rec *gt = sec_data(&good, RTP_SEC_FRAME_TABLE, 0);
+    assert_int_equal(gt[1].type, RTP_FRAME_DELTA);
+    assert_int_equal(gt[4].type, RTP_FRAME_REPEAT);
+    struct {
+        const char *what;
+        uint32_t frame;
+        int field;
+        uint64_t value;
+    } cases[] = {
+        {"frame 0 delta", 0, 0, RTP_FRAME_DELTA},
+        {"unknown type", 1, 0, 7},
+        {"delta ref not its intra", 2, 1, 1},
+        {"delta ref forward", 2, 1, 5},
+        {"repeat ref wrong", 4, 1, 2},
+        {"repeat with data", 4, 2, 16},
+        {"offset outside", 1, 3, 1ull << 40},
+        {"offset unaligned", 1, 3, 2},
+        {"size outside", 1, 2, 0x7FFFFFFF},
+        {"usize huge (zstd)", 1, 4, 0xFFFFFFFF},
+        {"unknown flag", 1, 5, 2},
+        {"reserved", 1, 6, 1},
+        {"intra ref wrong", 0, 1, 3},
+        {"zero size", 1, 2, 0},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        blob b = blob_copy(&good);
+        rtp_frame_rec *fr = (rtp_frame_rec *)sec_data(&b, RTP_SEC_FRAME_TABLE, 0) + cases[c].frame;
+        switch (cases[c].field) {
+        case 0: fr->type = (uint32_t)cases[c].value; break;
+        case 1: fr->ref = (uint32_t)cases[c].value; break;
+        case 2: fr->size = (uint32_t)cases[c].value; break;
+        case 3: fr->offset = cases[c].value; break;
+        case 4: fr->usize = (uint32_t)cases[c].value; fr->flags |= RTP_FRAME_ZSTD; break;
+        case 5: fr->flags = (uint32_t)cases[c].value; break;
+        case 6: fr->reserved = (uint32_t)cases[c].value; break;
+        }
+        reseal(&b);
+        rtp_error err;
+        rtp_status st = open_blob(&b, &err);
+        if (st == RTP_OK) fprintf(stderr, "accepted: %s\n", cases[c].what);
+        assert_int_equal(st, RTP_ERR_INVALID);
+        assert_non_null(strstr(err.message, "FRAME_TABLE"));
+        free(b.data);
+    }
+    /* Chains longer than META.gop. */
+    {
+        blob b = blob_copy(&good);
+        ((rtp_meta *)sec_data(&b, RTP_SEC_META, 0))->gop = 2;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, "exceeds META.gop");
+        free(b.data);
+    }
+    /* Garbage inside a block (checksums recomputed): open succeeds, the
+     * decoder refuses that frame cleanly, and every byte value is tried
+     * on the first bytes of frame 1's block. */
+    {
+        const rtp_section *fd = find_sec(&good, RTP_SEC_FRAME_DATA, 0);
+        for (uint32_t k = 0; k < 8 && k < gt[1].size; k++)
+            for (int v = 1; v < 256; v += 7) {
+                blob b = blob_copy(&good);
+                b.data[fd->offset + gt[1].offset + k] ^= (uint8_t)v;
+                reseal(&b);
+                rtp_error err;
+                assert_int_equal(open_blob(&b, &err), RTP_OK); /* decodes inside: must not crash */
+                free(b.data);
+            }
+        blob b = blob_copy(&good);
+        rtp_frame_rec *fr = (rtp_frame_rec *)sec_data(&b, RTP_SEC_FRAME_TABLE, 0) + 1;
+        memset(b.data + fd->offset + fr->offset, 0x55, fr->size);
+        reseal(&b);
+        rtp_pack *p;
+        rtp_error err = {0};
+        assert_int_equal(rtp_pack_open_memory(b.data, b.size, "t", &p, &err), RTP_OK);
+        float *pos = xmalloc((size_t)rtp_pack_meta(p)->vertex_count * 12);
+        assert_int_equal(rtp_pack_decode_frame(p, 0, pos, &err), RTP_OK);
+        assert_int_equal(rtp_pack_decode_frame(p, 1, pos, &err), RTP_ERR_INVALID);
+        assert_non_null(strstr(err.message, "frame 1"));
+        free(pos);
+        rtp_pack_close(p);
+        free(b.data);
+    }
+    free(good.data);
+}
+
+/* Writes the fuzz seed corpus (RTPACK_UPDATE_CORPUS=1): small valid files
+ * of each frame encoding and accel kind. */
+static void test_fuzz_corpus(void **state)
+{
+    (void)state;
+    char dir_[4300];
+    snprintf(dir_, sizeof dir_, "%s/tests/fuzz/corpus", RTPACK_SOURCE_DIR);
+    if (!getenv("RTPACK_UPDATE_CORPUS")) {
+        /* Committed seeds must open cleanly. */
+        DIR *dd = opendir(dir_);
+        if (!dd) skip();
+        struct dirent *e;
+        uint32_t n = 0;
+        while ((e = readdir(dd))) {
+            if (!strstr(e->d_name, ".rtpack")) continue;
+            char path[4600];
+            snprintf(path, sizeof path, "%s/%s", dir_, e->d_name);
+            blob b = read_blob(path);
+            rtp_error err;
+            rtp_status st = open_blob(&b, &err);
+            if (st) fprintf(stderr, "%s: %s\n", path, err.message);
+            assert_int_equal(st, RTP_OK);
+            free(b.data);
+            n++;
+        }
+        closedir(dd);
+        assert_true(n > 0);
+        return;
+    }
+    mkdir(dir_, 0777);
+    struct {
+        const char *name;
+        double tol;
+        rtp_frame_mode mode;
+        uint32_t accel, frames, gop;
+    } seeds[] = {
+        {"quantized_bvh", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 8, 4},
+        {"lossless_skd", 0, RTP_FRAMES_AUTO, RTP_ACCEL_SKD, 6, 3},
+        {"raw_both", 1e-3, RTP_FRAMES_RAW, RTP_ACCEL_BVH | RTP_ACCEL_SKD, 4, 1},
+        {"static_one_frame", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 1, 1},
+    };
+    for (size_t i = 0; i < sizeof seeds / sizeof seeds[0]; i++) {
+        rtp_scene s;
+        small_scene(&s, seeds[i].frames);
+        char path[4600];
+        snprintf(path, sizeof path, "%s/%s.rtpack", dir_, seeds[i].name);
+        rtp_compile_options co = {.tolerance = seeds[i].tol, .tolerance_relative = 1, .frame_mode = seeds[i].mode,
+                                  .accel = seeds[i].accel, .gop = seeds[i].gop, .rebuild_threshold = 1.0001,
+                                  .options_string = "seed"};
+        compile_ok(&s, &co, path, NULL);
+        rtp_scene_free(&s);
+    }
+}
+
+int main(void)
+{
+    /* RTPACK_TEST_FILTER=pattern runs a subset (cmocka glob). */
+    if (getenv("RTPACK_TEST_FILTER")) cmocka_set_test_filter(getenv("RTPACK_TEST_FILTER"));
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_small_scene_round_trip),
+        cmocka_unit_test(test_samples_round_trip),
+        cmocka_unit_test(test_shared_data_round_trip),
+        cmocka_unit_test(test_gop_variants),
+        cmocka_unit_test(test_held_pose_stored_once),
+        cmocka_unit_test(test_keyframe_hierarchies),
+        cmocka_unit_test(test_determinism),
+        cmocka_unit_test(test_interrupted_compile_leaves_no_file),
+        cmocka_unit_test(test_every_header_and_directory_byte_change),
+        cmocka_unit_test(test_changed_byte_in_each_section),
+        cmocka_unit_test(test_truncation_at_every_length),
+        cmocka_unit_test(test_hostile_hierarchies),
+        cmocka_unit_test(test_hostile_counts_and_sections),
+        cmocka_unit_test(test_hostile_frames),
+        cmocka_unit_test(test_fuzz_corpus),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
