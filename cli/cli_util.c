@@ -105,6 +105,30 @@ int cli_make_parent_dirs(const char *path)
     return rtp_make_dirs(buf, &err) == RTP_OK ? 0 : -1;
 }
 
+void cli_recorded_import_options(const char *recorded, rtp_import_options *io, char *anim_buf, size_t anim_size)
+{
+    char buf[4096];
+    snprintf(buf, sizeof buf, "%s", recorded ? recorded : "");
+    char *tok[256];
+    int n = 0;
+    for (char *t = strtok(buf, " "); t && n < 256; t = strtok(NULL, " ")) tok[n++] = t;
+    for (int i = 0; i < n; i++) {
+        char *key = tok[i], *val = NULL, *eq = strchr(key, '=');
+        if (eq) *eq = 0, val = eq + 1;
+        else if (i + 1 < n) val = tok[i + 1];
+        if (!val) continue;
+        uint32_t u;
+        double d;
+        if (strcmp(key, "--fps") == 0 && io->fps == 0 && cli_parse_double(val, &d) && d > 0) io->fps = d;
+        else if (strcmp(key, "--frames") == 0 && io->frames == 0 && cli_parse_u32(val, &u)) io->frames = u;
+        else if (strcmp(key, "--scene") == 0 && io->scene_index < 0 && cli_parse_u32(val, &u)) io->scene_index = (int)u;
+        else if (strcmp(key, "--animation") == 0 && !io->animation) {
+            snprintf(anim_buf, anim_size, "%s", val);
+            io->animation = anim_buf;
+        }
+    }
+}
+
 static void cj_sep(cli_json *j, const char *key)
 {
     if (j->need_comma[j->depth]) fputc(',', j->fp);

@@ -3,7 +3,7 @@
 #ifndef RTP_CLI_UTIL_H
 #define RTP_CLI_UTIL_H
 
-#include "rtp_base.h"
+#include "rtp_scene.h"
 
 #include <stdio.h>
 
@@ -26,6 +26,12 @@ int cli_parse_double(const char *s, double *out);
 void cli_set_threads(int threads);
 /* mkdir -p of the directory part of path. */
 int cli_make_parent_dirs(const char *path);
+
+/* Fills the import options that io leaves at their defaults (fps, frames,
+ * animation, scene) from options recorded at compile time (META's
+ * options_string, e.g. "--frames 8 --accel bvh,skd"), so a source is
+ * re-sampled as it was compiled. anim_buf keeps the animation name. */
+void cli_recorded_import_options(const char *recorded, rtp_import_options *io, char *anim_buf, size_t anim_size);
 
 /* Tiny JSON emitter: objects and arrays nest; commas handled. */
 typedef struct cli_json {

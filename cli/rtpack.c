@@ -504,6 +504,10 @@ static int cmd_verify(args *a)
         }
         rtp_scene s;
         rtp_scene_init(&s);
+        /* Sample the source as it was compiled (options recorded in META),
+         * unless the command line says otherwise. */
+        char anim[256];
+        cli_recorded_import_options(rtp_pack_string(p, m->options_string), &a->imp, anim, sizeof anim);
         rtp_status st = rtp_import_files((const char *const *)a->inputs + 1, (uint32_t)a->input_count - 1, &a->imp, &s, &err);
         uint32_t nv = 0;
         if (!st) {
@@ -520,13 +524,14 @@ static int cmd_verify(args *a)
             st = ref && dec ? rtp_frame_decoder_create(p, &d, &err) : rtp_fail(&err, RTP_ERR_NOMEM, "out of memory");
         }
         /* The bound is per coordinate (FORMAT.md, META.max_error). */
-        double worst = 0;
+        double worst = 0, sum_sq = 0;
         uint32_t worst_frame = 0, worst_vertex = 0;
         for (uint32_t f = 0; f < m->frame_count && !st; f++) {
             rtp_scene_flatten(&s, f, ref, NULL);
             if ((st = rtp_frame_decoder_decode(d, f, dec, &err))) break;
             for (size_t k = 0; k < (size_t)nv * 3; k++) {
                 double e = fabs((double)ref[k] - dec[k]);
+                sum_sq += e * e;
                 if (!(e <= worst)) {
                     worst = e == e ? e : INFINITY;
                     worst_frame = f;
@@ -542,9 +547,26 @@ static int cmd_verify(args *a)
             rtp_pack_close(p);
             return cli_report(TOOL, &err);
         }
-        printf("%s: ok: structure, checksums, %u frames decoded; worst vertex error %.3g (vertex %u, frame %u), "
-               "bound %.3g, recorded max_error %.3g\n",
-               a->inputs[0], m->frame_count, worst, worst_vertex, worst_frame, m->tolerance, m->max_error);
+        double rms = nv ? sqrt(sum_sq / ((double)nv * 3 * m->frame_count)) : 0;
+        if (a->json) {
+            cli_json j;
+            cj_begin(&j, stdout);
+            cj_obj(&j, NULL);
+            cj_str(&j, "file", a->inputs[0]);
+            cj_int(&j, "frames", m->frame_count);
+            cj_num(&j, "max_error", worst);
+            cj_num(&j, "rms_error", rms);
+            cj_int(&j, "worst_frame", worst_frame);
+            cj_int(&j, "worst_vertex", worst_vertex);
+            cj_num(&j, "tolerance", m->tolerance);
+            cj_num(&j, "recorded_max_error", m->max_error);
+            cj_str(&j, "result", worst <= m->tolerance && worst <= m->max_error ? "ok" : "bound broken");
+            cj_end_obj(&j);
+            cj_finish(&j);
+        } else
+            printf("%s: ok: structure, checksums, %u frames decoded; worst vertex error %.3g (vertex %u, frame %u), "
+                   "RMS %.3g, bound %.3g, recorded max_error %.3g\n",
+                   a->inputs[0], m->frame_count, worst, worst_vertex, worst_frame, rms, m->tolerance, m->max_error);
         if (!(worst <= m->tolerance)) {
             fprintf(stderr, "%s: error: %s: frame %u vertex %u: error %.3g exceeds the file's bound %.3g\n", TOOL,
                     a->inputs[0], worst_frame, worst_vertex, worst, m->tolerance);

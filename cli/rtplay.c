@@ -269,7 +269,9 @@ int main(int argc, char **argv)
         rtp_import_options io;
         memset(&io, 0, sizeof io);
         io.scene_index = -1;
-        io.frames = m->frame_count;
+        char anim[256];
+        cli_recorded_import_options(rtp_pack_string(p, m->options_string), &io, anim, sizeof anim);
+        if (!io.frames) io.frames = m->frame_count;
         rtp_status st = rtp_import_files((const char *const *)argv + optind + 1, (uint32_t)(argc - optind - 1), &io,
                                          &src, &err);
         if (!st) {

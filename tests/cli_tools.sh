@@ -111,5 +111,13 @@ expect 0 "rtplay --reference" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/ref-%04d.pn
 check 'python3 -c "import json; s=json.load(open(\"$T/out\"))[\"summary\"]; v=s[\"psnr_db_min\"]; assert v is None or v > 40, s"' "reference PSNR above 40 dB at the default tolerance"
 expect 1 "rtplay --reference without sources" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --reference
 
+# verify and --reference re-sample a source with the options recorded at compile time.
+expect 0 "sample skinned" "$RTPACK" sample skinned -o "$T/sk"
+sk=$(cat "$T/out")
+expect 0 "compile skinned --frames 5" "$RTPACK" compile "$sk" --frames 5 -o "$T/sk.rtpack" -q
+expect 0 "verify uses the recorded --frames" "$RTPACK" verify "$T/sk.rtpack" --json --source "$sk"
+check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"frames\"]==5 and d[\"result\"]==\"ok\" and d[\"rms_error\"]<=d[\"max_error\"]"' "verify --json: 5 frames, ok, rms <= max"
+expect 0 "reference uses the recorded --frames" "$RTPLAY" "$T/sk.rtpack" -o "$T/img/sk-%04d.png" --size 32x24 --frames 0-1 --reference "$sk"
+
 echo "$pass passed, $fail failed"
 [ "$fail" = 0 ]
