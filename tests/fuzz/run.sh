@@ -19,4 +19,12 @@ xx_libs=$(pkg-config --libs libxxhash 2>/dev/null || echo -lxxhash)
   "$root/format/rtp_base.c" -o "$build/fuzz_reader" -lmeshoptimizer -lzstd $xx_libs -lm
 cd "$build"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
-./fuzz_reader -max_total_time="$secs" -max_len=65536 -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 corpus
+# libFuzzer logs every new input; keep the log and show only its end.
+if ./fuzz_reader -max_total_time="$secs" -max_len=65536 -timeout=10 -rss_limit_mb=2048 -print_final_stats=1 corpus \
+    > fuzz.log 2>&1; then
+  tail -n 12 fuzz.log
+else
+  rc=$?
+  tail -n 60 fuzz.log
+  exit $rc
+fi
