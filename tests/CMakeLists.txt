@@ -1,7 +1,7 @@
 find_package(cmocka REQUIRED)
 # Every tests/test_*.c is one cmocka executable and one ctest test.
 file(GLOB TEST_SRC CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/test_*.c)
-add_library(rtpack_testutil STATIC testutil.c)
+add_library(rtpack_testutil STATIC testutil.c testmesh.c)
 target_include_directories(rtpack_testutil PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(rtpack_testutil PUBLIC rtpack_render rtpack_accel rtpack_samples rtpack_import rtpack_format ${CMOCKA_LIBRARIES})
 target_compile_definitions(rtpack_testutil PUBLIC

@@ -7,6 +7,7 @@
 #include <cmocka.h>
 
 #include "testutil.h"
+#include "testmesh.h"
 
 #include "rtp_accel.h"
 
@@ -15,173 +16,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-typedef struct mesh {
-    float *pos;
-    uint32_t *idx;
-    uint32_t nv, nt;
-} mesh;
+/* Mesh generators: tests/testmesh.c. */
 
-static void mesh_free(mesh *m)
-{
-    free(m->pos);
-    free(m->idx);
-    memset(m, 0, sizeof *m);
-}
-
-static uint64_t rng_state;
-static double rnd(void)
-{
-    rng_state = rng_state * 6364136223846793005ull + 1442695040888963407ull;
-    return (double)(rng_state >> 11) * (1.0 / 9007199254740992.0);
-}
-
-static void mesh_alloc(mesh *m, uint32_t nv, uint32_t nt)
-{
-    m->nv = nv;
-    m->nt = nt;
-    m->pos = calloc((size_t)nv * 3 + 3, sizeof(float));
-    m->idx = calloc((size_t)nt * 3 + 3, sizeof(uint32_t));
-    assert_non_null(m->pos);
-    assert_non_null(m->idx);
-}
-
-/* Random small triangles in a cube of side `size` at `org`. */
-static mesh soup(uint32_t nt, double org, double size, double tri, uint64_t seed)
-{
-    mesh m;
-    rng_state = seed;
-    mesh_alloc(&m, 3 * nt, nt);
-    for (uint32_t t = 0; t < nt; t++) {
-        double c[3] = {org + rnd() * size, org + rnd() * size, org + rnd() * size};
-        for (int v = 0; v < 3; v++) {
-            for (int a = 0; a < 3; a++) m.pos[9 * (size_t)t + 3 * v + a] = (float)(c[a] + (rnd() - 0.5) * tri);
-            m.idx[3 * (size_t)t + v] = 3 * t + v;
-        }
-    }
-    return m;
-}
-
-/* UV sphere of radius r with n x 2n quads. */
-static mesh sphere(uint32_t n, double r)
-{
-    mesh m;
-    uint32_t cols = 2 * n;
-    mesh_alloc(&m, (n + 1) * cols, 2 * n * cols);
-    for (uint32_t i = 0; i <= n; i++)
-        for (uint32_t j = 0; j < cols; j++) {
-            double th = M_PI * i / n, ph = 2 * M_PI * j / cols;
-            float *p = m.pos + 3 * ((size_t)i * cols + j);
-            p[0] = (float)(r * sin(th) * cos(ph));
-            p[1] = (float)(r * sin(th) * sin(ph));
-            p[2] = (float)(r * cos(th));
-        }
-    uint32_t t = 0;
-    for (uint32_t i = 0; i < n; i++)
-        for (uint32_t j = 0; j < cols; j++) {
-            uint32_t a = i * cols + j, b = i * cols + (j + 1) % cols, c = a + cols, d = b + cols;
-            uint32_t *q = m.idx + 3 * (size_t)t;
-            q[0] = a, q[1] = c, q[2] = b, q[3] = b, q[4] = c, q[5] = d;
-            t += 2;
-        }
-    return m;
-}
-
-/* Hard cases --------------------------------------------------------- */
-
-/* (c + d, c - d, c): vertex mean and box centre both equal c. */
-static mesh same_centroid(uint32_t nt)
-{
-    mesh m;
-    rng_state = 11;
-    mesh_alloc(&m, 3 * nt, nt);
-    for (uint32_t t = 0; t < nt; t++) {
-        float *p = m.pos + 9 * (size_t)t;
-        for (int a = 0; a < 3; a++) {
-            float d = (float)(rnd() - 0.5);
-            p[a] = 0.25f + d, p[3 + a] = 0.25f - d, p[6 + a] = 0.25f;
-        }
-        for (int v = 0; v < 3; v++) m.idx[3 * (size_t)t + v] = 3 * t + v;
-    }
-    return m;
-}
-
-/* Zero-area (collinear, or all three vertices equal) and needle triangles. */
-static mesh degenerate(uint32_t nt)
-{
-    mesh m;
-    rng_state = 5;
-    mesh_alloc(&m, 3 * nt, nt);
-    for (uint32_t t = 0; t < nt; t++) {
-        float *p = m.pos + 9 * (size_t)t;
-        float c[3] = {(float)rnd(), (float)rnd(), (float)rnd()};
-        float d[3] = {(float)(rnd() - 0.5), (float)(rnd() - 0.5), (float)(rnd() - 0.5)};
-        for (int a = 0; a < 3; a++) {
-            switch (t % 3) {
-            case 0: p[a] = c[a], p[3 + a] = c[a] + d[a], p[6 + a] = c[a] + 2 * d[a]; break; /* collinear */
-            case 1: p[a] = p[3 + a] = p[6 + a] = c[a]; break;                          /* a point */
-            default: /* needle: long along d, 1e-7 wide */
-                p[a] = c[a], p[3 + a] = c[a] + d[a], p[6 + a] = c[a] + d[a] + (a == 0 ? 1e-7f : 0.0f);
-            }
-        }
-        for (int v = 0; v < 3; v++) m.idx[3 * (size_t)t + v] = 3 * t + v;
-    }
-    return m;
-}
-
-/* One triangle repeated (shared vertices), plus a few others. */
-static mesh duplicates(uint32_t nt)
-{
-    mesh m;
-    mesh_alloc(&m, 6, nt);
-    float v[18] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 5, 5, 5, 6, 5, 5, 5, 6, 5};
-    memcpy(m.pos, v, sizeof v);
-    for (uint32_t t = 0; t < nt; t++) {
-        uint32_t b = (t % 97 == 0) ? 3 : 0;
-        m.idx[3 * (size_t)t] = b, m.idx[3 * (size_t)t + 1] = b + 1, m.idx[3 * (size_t)t + 2] = b + 2;
-    }
-    return m;
-}
-
-/* Triangles at x = 1.25^k: SAH would peel one off per level. */
-static mesh geometric(uint32_t nt)
-{
-    mesh m;
-    mesh_alloc(&m, 3 * nt, nt);
-    double x = 1e-30;
-    for (uint32_t t = 0; t < nt; t++, x *= 1.25) {
-        float *p = m.pos + 9 * (size_t)t;
-        float fx = (float)x, w = (float)(x * 0.1);
-        float q[9] = {fx, 0, 0, fx + w, 0, 0, fx, w, w};
-        memcpy(p, q, sizeof q);
-        for (int v = 0; v < 3; v++) m.idx[3 * (size_t)t + v] = 3 * t + v;
-    }
-    return m;
-}
-
-/* Triangle sizes and positions spanning 1e-6 .. 1e6 in one mesh. */
-static mesh wide_range(uint32_t nt)
-{
-    mesh m;
-    rng_state = 99;
-    mesh_alloc(&m, 3 * nt, nt);
-    for (uint32_t t = 0; t < nt; t++) {
-        double scale = pow(10.0, -6.0 + 12.0 * rnd());
-        double c[3] = {(rnd() - 0.5) * scale, (rnd() - 0.5) * scale, (rnd() - 0.5) * scale};
-        double sz = scale * 1e-3 > 1e-6 ? scale * 1e-3 : 1e-6;
-        float *p = m.pos + 9 * (size_t)t;
-        for (int v = 0; v < 3; v++)
-            for (int a = 0; a < 3; a++) p[3 * v + a] = (float)(c[a] + (rnd() - 0.5) * sz);
-        for (int v = 0; v < 3; v++) m.idx[3 * (size_t)t + v] = 3 * t + v;
-    }
-    return m;
-}
-
-static void offset_mesh(mesh *m, float off)
-{
-    for (size_t i = 0; i < (size_t)m->nv * 3; i++) m->pos[i] += off;
-}
-
-static uint32_t *permute(const mesh *m, const rtp_bvh *b)
+static uint32_t *permute(const tm_mesh *m, const rtp_bvh *b)
 {
     uint32_t *o = malloc((size_t)m->nt * 3 * sizeof *o + 4);
     assert_non_null(o);
@@ -199,7 +36,7 @@ static uint32_t max_depth(const rtp_bvh_node *n, uint32_t i, uint32_t d)
 
 /* Builds, checks prim_order is a permutation, validates; returns the tree
  * and the leaf-ordered indices in *li. */
-static rtp_bvh build_ok(const mesh *m, rtp_builder builder, int threads, uint32_t **li)
+static rtp_bvh build_ok(const tm_mesh *m, rtp_builder builder, int threads, uint32_t **li)
 {
     rtp_bvh b;
     rtp_error err = {0};
@@ -227,7 +64,7 @@ static rtp_bvh build_ok(const mesh *m, rtp_builder builder, int threads, uint32_
 
 #define N_BUILDERS 2
 
-static void check_mesh(const mesh *m)
+static void check_mesh(const tm_mesh *m)
 {
     for (int bi = 0; bi < N_BUILDERS; bi++) {
         rtp_bvh b = build_ok(m, (rtp_builder)bi, 0, NULL);
@@ -241,7 +78,7 @@ static void check_mesh(const mesh *m)
 
 static void test_empty(void **state)
 {
-    mesh m = {0};
+    tm_mesh m = {0};
     rtp_bvh b;
     rtp_error err = {0};
     assert_int_equal(rtp_bvh_build(NULL, 0, NULL, 0, NULL, &b, &err), RTP_OK);
@@ -256,7 +93,7 @@ static void test_empty(void **state)
 
 static void test_one(void **state)
 {
-    mesh m = soup(1, 0, 1, 0.1, 1);
+    tm_mesh m = tm_soup(1, 0, 1, 0.1, 1);
     for (int bi = 0; bi < N_BUILDERS; bi++) {
         rtp_bvh b = build_ok(&m, (rtp_builder)bi, 0, NULL);
         assert_int_equal(b.node_count, 1);
@@ -264,7 +101,7 @@ static void test_one(void **state)
         assert_true(fabs(rtp_bvh_sah_cost(b.nodes, b.node_count) - 1.0) < 1e-12);
         rtp_bvh_free(&b);
     }
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 /* Two unit squares far apart: SAH must separate them; cost by hand. */
@@ -282,41 +119,41 @@ static void test_sah_cost_by_hand(void **state)
 
 static void test_soup_and_sphere(void **state)
 {
-    mesh m = soup(20000, -1, 2, 0.02, 7);
+    tm_mesh m = tm_soup(20000, -1, 2, 0.02, 7);
     check_mesh(&m);
-    mesh_free(&m);
-    m = sphere(100, 1.0);
+    tm_mesh_free(&m);
+    m = tm_sphere(100, 1.0);
     check_mesh(&m);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 static void test_hard_cases(void **state)
 {
-    mesh m = same_centroid(5000);
+    tm_mesh m = tm_same_centroid(5000);
     check_mesh(&m);
-    mesh_free(&m);
-    m = degenerate(6000);
+    tm_mesh_free(&m);
+    m = tm_degenerate(6000);
     check_mesh(&m);
-    mesh_free(&m);
-    m = duplicates(20000);
+    tm_mesh_free(&m);
+    m = tm_duplicates(20000);
     check_mesh(&m);
-    mesh_free(&m);
-    m = geometric(600);
+    tm_mesh_free(&m);
+    m = tm_geometric(600);
     check_mesh(&m);
-    mesh_free(&m);
-    m = wide_range(50000);
+    tm_mesh_free(&m);
+    m = tm_wide_range(50000);
     check_mesh(&m);
-    mesh_free(&m);
-    m = sphere(60, 1.0);
-    offset_mesh(&m, 1e7f);
+    tm_mesh_free(&m);
+    m = tm_sphere(60, 1.0);
+    tm_offset_mesh(&m, 1e7f);
     check_mesh(&m);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 /* Leaf size: the cap holds even on duplicate clusters; option respected. */
 static void test_leaf_sizes(void **state)
 {
-    mesh m = duplicates(3000);
+    tm_mesh m = tm_duplicates(3000);
     for (uint32_t ml = 1; ml <= 300; ml = ml * 3 + 1) {
         rtp_bvh b;
         rtp_error err = {0};
@@ -329,26 +166,26 @@ static void test_leaf_sizes(void **state)
         free(li);
         rtp_bvh_free(&b);
     }
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 /* Depth bound even where SAH alone would make a chain. */
 static void test_depth_bound(void **state)
 {
-    mesh m = geometric(700);
+    tm_mesh m = tm_geometric(700);
     for (int bi = 0; bi < N_BUILDERS; bi++) {
         rtp_bvh b = build_ok(&m, (rtp_builder)bi, 1, NULL);
         assert_true(max_depth(b.nodes, 0, 0) <= RTP_BVH_MAX_DEPTH);
         rtp_bvh_free(&b);
     }
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
-/* Byte-identical trees for 1 and 2 threads, on a mesh big enough for the
+/* Byte-identical trees for 1 and 2 threads, on a tm_mesh big enough for the
  * parallel top phase (several partition chunks and tasks). */
 static void test_thread_independence(void **state)
 {
-    mesh ms[2] = {soup(300000, -1, 2, 0.01, 3), same_centroid(40000)}; /* > LBVH_PAR_MIN, > PAR_MIN */
+    tm_mesh ms[2] = {tm_soup(300000, -1, 2, 0.01, 3), tm_same_centroid(40000)}; /* > LBVH_PAR_MIN, > PAR_MIN */
     for (int k = 0; k < 2; k++)
         for (int bi = 0; bi < N_BUILDERS; bi++) {
             uint32_t *li;
@@ -364,16 +201,16 @@ static void test_thread_independence(void **state)
             rtp_bvh_free(&a);
             rtp_bvh_free(&b);
         }
-    mesh_free(&ms[0]);
-    mesh_free(&ms[1]);
+    tm_mesh_free(&ms[0]);
+    tm_mesh_free(&ms[1]);
 }
 
 /* Refit: on unchanged positions it reproduces the build bit for bit; after a
  * deformation the tree validates and the cost is a finite number; moving the
- * mesh back restores the original cost exactly. */
+ * tm_mesh back restores the original cost exactly. */
 static void test_refit(void **state)
 {
-    mesh m = sphere(150, 1.0);
+    tm_mesh m = tm_sphere(150, 1.0);
     for (int bi = 0; bi < N_BUILDERS; bi++) {
         uint32_t *li;
         rtp_bvh b = build_ok(&m, (rtp_builder)bi, 0, &li);
@@ -408,13 +245,13 @@ static void test_refit(void **state)
         free(li);
         rtp_bvh_free(&b);
     }
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 /* The validator rejects each kind of corruption, naming the node. */
 static void test_validator_rejects(void **state)
 {
-    mesh m = soup(500, 0, 1, 0.05, 21);
+    tm_mesh m = tm_soup(500, 0, 1, 0.05, 21);
     uint32_t *li;
     rtp_bvh b = build_ok(&m, RTP_BUILDER_SAH, 1, &li);
     size_t bytes = (size_t)b.node_count * sizeof *b.nodes;
@@ -451,12 +288,12 @@ static void test_validator_rejects(void **state)
     free(n);
     free(li);
     rtp_bvh_free(&b);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 static void test_bad_input(void **state)
 {
-    mesh m = soup(10, 0, 1, 0.1, 2);
+    tm_mesh m = tm_soup(10, 0, 1, 0.1, 2);
     rtp_bvh b;
     for (int bi = 0; bi < N_BUILDERS; bi++) {
         rtp_build_options opt = {(rtp_builder)bi, 0, 0};
@@ -476,7 +313,7 @@ static void test_bad_input(void **state)
     rtp_build_options bad = {(rtp_builder)7, 0, 0};
     rtp_error err = {0};
     assert_int_equal(rtp_bvh_build(m.pos, m.nv, m.idx, m.nt, &bad, &b, &err), RTP_ERR_USAGE);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 /* The 4M-triangle stress tests run by default (about 4 s in a release
@@ -501,10 +338,10 @@ static int stress_enabled(void)
 static void test_stress_4m(void **state)
 {
     if (!stress_enabled()) skip();
-    mesh m = sphere(1000, 1.0); /* 4M triangles */
+    tm_mesh m = tm_sphere(1000, 1.0); /* 4M triangles */
     assert_int_equal(m.nt, 4000000);
     check_mesh(&m);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 /* ---- rebuild policy ---- */
@@ -564,8 +401,8 @@ static void test_rebuild_policy(void **state)
     assert_int_equal(rtp_rebuild_parse("auto:12", &p, &err), RTP_OK);
     assert_true(p.factor == 12.0);
 
-    /* auto:K on a real refit: a tree refitted to a scrambled mesh degrades. */
-    mesh m = sphere(80, 1.0);
+    /* auto:K on a real refit: a tree refitted to a scrambled tm_mesh degrades. */
+    tm_mesh m = tm_sphere(80, 1.0);
     uint32_t *li;
     rtp_bvh b = build_ok(&m, RTP_BUILDER_SAH, 0, &li);
     assert_int_equal(rtp_rebuild_parse("auto:2", &p, &err), RTP_OK);
@@ -573,14 +410,14 @@ static void test_rebuild_policy(void **state)
     rtp_rebuild_note_built(&p, 0, rtp_bvh_sah_cost(b.nodes, b.node_count));
     rtp_bvh_refit(b.nodes, b.node_count, m.pos, li);
     assert_false(rtp_rebuild_should(&p, 1, rtp_bvh_sah_cost(b.nodes, b.node_count)));
-    rng_state = 4;
+    tm_rng_state = 4;
     for (uint32_t v = 0; v < m.nv; v++) /* vertices swap places at random */
-        for (int a = 0; a < 3; a++) m.pos[3 * (size_t)v + a] = (float)(rnd() * 2 - 1);
+        for (int a = 0; a < 3; a++) m.pos[3 * (size_t)v + a] = (float)(tm_rnd() * 2 - 1);
     rtp_bvh_refit(b.nodes, b.node_count, m.pos, li);
     assert_true(rtp_rebuild_should(&p, 2, rtp_bvh_sah_cost(b.nodes, b.node_count)));
     free(li);
     rtp_bvh_free(&b);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 int main(void)

@@ -7,6 +7,7 @@
 #include <cmocka.h>
 
 #include "testutil.h"
+#include "testmesh.h"
 
 #include "rtp_skd.h"
 
@@ -15,174 +16,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Mesh generators: the same as test_bvh.c. */
-typedef struct mesh {
-    float *pos;
-    uint32_t *idx;
-    uint32_t nv, nt;
-} mesh;
+/* Mesh generators: tests/testmesh.c. */
 
-static void mesh_free(mesh *m)
-{
-    free(m->pos);
-    free(m->idx);
-    memset(m, 0, sizeof *m);
-}
-
-static uint64_t rng_state;
-static double rnd(void)
-{
-    rng_state = rng_state * 6364136223846793005ull + 1442695040888963407ull;
-    return (double)(rng_state >> 11) * (1.0 / 9007199254740992.0);
-}
-
-static void mesh_alloc(mesh *m, uint32_t nv, uint32_t nt)
-{
-    m->nv = nv;
-    m->nt = nt;
-    m->pos = calloc((size_t)nv * 3 + 3, sizeof(float));
-    m->idx = calloc((size_t)nt * 3 + 3, sizeof(uint32_t));
-    assert_non_null(m->pos);
-    assert_non_null(m->idx);
-}
-
-/* Random small triangles in a cube of side `size` at `org`. */
-static mesh soup(uint32_t nt, double org, double size, double tri, uint64_t seed)
-{
-    mesh m;
-    rng_state = seed;
-    mesh_alloc(&m, 3 * nt, nt);
-    for (uint32_t t = 0; t < nt; t++) {
-        double c[3] = {org + rnd() * size, org + rnd() * size, org + rnd() * size};
-        for (int v = 0; v < 3; v++) {
-            for (int a = 0; a < 3; a++) m.pos[9 * (size_t)t + 3 * v + a] = (float)(c[a] + (rnd() - 0.5) * tri);
-            m.idx[3 * (size_t)t + v] = 3 * t + v;
-        }
-    }
-    return m;
-}
-
-/* UV sphere of radius r with n x 2n quads. */
-static mesh sphere(uint32_t n, double r)
-{
-    mesh m;
-    uint32_t cols = 2 * n;
-    mesh_alloc(&m, (n + 1) * cols, 2 * n * cols);
-    for (uint32_t i = 0; i <= n; i++)
-        for (uint32_t j = 0; j < cols; j++) {
-            double th = M_PI * i / n, ph = 2 * M_PI * j / cols;
-            float *p = m.pos + 3 * ((size_t)i * cols + j);
-            p[0] = (float)(r * sin(th) * cos(ph));
-            p[1] = (float)(r * sin(th) * sin(ph));
-            p[2] = (float)(r * cos(th));
-        }
-    uint32_t t = 0;
-    for (uint32_t i = 0; i < n; i++)
-        for (uint32_t j = 0; j < cols; j++) {
-            uint32_t a = i * cols + j, b = i * cols + (j + 1) % cols, c = a + cols, d = b + cols;
-            uint32_t *q = m.idx + 3 * (size_t)t;
-            q[0] = a, q[1] = c, q[2] = b, q[3] = b, q[4] = c, q[5] = d;
-            t += 2;
-        }
-    return m;
-}
-
-/* Hard cases --------------------------------------------------------- */
-
-/* (c + d, c - d, c): vertex mean and box centre both equal c. */
-static mesh same_centroid(uint32_t nt)
-{
-    mesh m;
-    rng_state = 11;
-    mesh_alloc(&m, 3 * nt, nt);
-    for (uint32_t t = 0; t < nt; t++) {
-        float *p = m.pos + 9 * (size_t)t;
-        for (int a = 0; a < 3; a++) {
-            float d = (float)(rnd() - 0.5);
-            p[a] = 0.25f + d, p[3 + a] = 0.25f - d, p[6 + a] = 0.25f;
-        }
-        for (int v = 0; v < 3; v++) m.idx[3 * (size_t)t + v] = 3 * t + v;
-    }
-    return m;
-}
-
-/* Zero-area (collinear, or all three vertices equal) and needle triangles. */
-static mesh degenerate(uint32_t nt)
-{
-    mesh m;
-    rng_state = 5;
-    mesh_alloc(&m, 3 * nt, nt);
-    for (uint32_t t = 0; t < nt; t++) {
-        float *p = m.pos + 9 * (size_t)t;
-        float c[3] = {(float)rnd(), (float)rnd(), (float)rnd()};
-        float d[3] = {(float)(rnd() - 0.5), (float)(rnd() - 0.5), (float)(rnd() - 0.5)};
-        for (int a = 0; a < 3; a++) {
-            switch (t % 3) {
-            case 0: p[a] = c[a], p[3 + a] = c[a] + d[a], p[6 + a] = c[a] + 2 * d[a]; break; /* collinear */
-            case 1: p[a] = p[3 + a] = p[6 + a] = c[a]; break;                          /* a point */
-            default: /* needle: long along d, 1e-7 wide */
-                p[a] = c[a], p[3 + a] = c[a] + d[a], p[6 + a] = c[a] + d[a] + (a == 0 ? 1e-7f : 0.0f);
-            }
-        }
-        for (int v = 0; v < 3; v++) m.idx[3 * (size_t)t + v] = 3 * t + v;
-    }
-    return m;
-}
-
-/* One triangle repeated (shared vertices), plus a few others. */
-static mesh duplicates(uint32_t nt)
-{
-    mesh m;
-    mesh_alloc(&m, 6, nt);
-    float v[18] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 5, 5, 5, 6, 5, 5, 5, 6, 5};
-    memcpy(m.pos, v, sizeof v);
-    for (uint32_t t = 0; t < nt; t++) {
-        uint32_t b = (t % 97 == 0) ? 3 : 0;
-        m.idx[3 * (size_t)t] = b, m.idx[3 * (size_t)t + 1] = b + 1, m.idx[3 * (size_t)t + 2] = b + 2;
-    }
-    return m;
-}
-
-/* Triangles at x = 1.25^k: SAH would peel one off per level. */
-static mesh geometric(uint32_t nt)
-{
-    mesh m;
-    mesh_alloc(&m, 3 * nt, nt);
-    double x = 1e-30;
-    for (uint32_t t = 0; t < nt; t++, x *= 1.25) {
-        float *p = m.pos + 9 * (size_t)t;
-        float fx = (float)x, w = (float)(x * 0.1);
-        float q[9] = {fx, 0, 0, fx + w, 0, 0, fx, w, w};
-        memcpy(p, q, sizeof q);
-        for (int v = 0; v < 3; v++) m.idx[3 * (size_t)t + v] = 3 * t + v;
-    }
-    return m;
-}
-
-/* Triangle sizes and positions spanning 1e-6 .. 1e6 in one mesh. */
-static mesh wide_range(uint32_t nt)
-{
-    mesh m;
-    rng_state = 99;
-    mesh_alloc(&m, 3 * nt, nt);
-    for (uint32_t t = 0; t < nt; t++) {
-        double scale = pow(10.0, -6.0 + 12.0 * rnd());
-        double c[3] = {(rnd() - 0.5) * scale, (rnd() - 0.5) * scale, (rnd() - 0.5) * scale};
-        double sz = scale * 1e-3 > 1e-6 ? scale * 1e-3 : 1e-6;
-        float *p = m.pos + 9 * (size_t)t;
-        for (int v = 0; v < 3; v++)
-            for (int a = 0; a < 3; a++) p[3 * v + a] = (float)(c[a] + (rnd() - 0.5) * sz);
-        for (int v = 0; v < 3; v++) m.idx[3 * (size_t)t + v] = 3 * t + v;
-    }
-    return m;
-}
-
-static void offset_mesh(mesh *m, float off)
-{
-    for (size_t i = 0; i < (size_t)m->nv * 3; i++) m->pos[i] += off;
-}
-
-static uint32_t *permute(const mesh *m, const uint32_t *order)
+static uint32_t *permute(const tm_mesh *m, const uint32_t *order)
 {
     uint32_t *o = malloc((size_t)m->nt * 3 * sizeof *o + 4);
     assert_non_null(o);
@@ -203,7 +39,7 @@ static uint32_t skd_depth(const rtp_skd_node *n, uint32_t i, uint32_t d)
     return l;
 }
 
-static rtp_skd build_ok(const mesh *m, int threads, uint32_t **li)
+static rtp_skd build_ok(const tm_mesh *m, int threads, uint32_t **li)
 {
     rtp_skd s;
     rtp_error err = {0};
@@ -233,7 +69,7 @@ static rtp_skd build_ok(const mesh *m, int threads, uint32_t **li)
     return s;
 }
 
-static void check_mesh(const mesh *m)
+static void check_mesh(const tm_mesh *m)
 {
     rtp_skd s = build_ok(m, 0, NULL);
     rtp_skd_free(&s);
@@ -241,7 +77,7 @@ static void check_mesh(const mesh *m)
 
 static void test_empty_and_one(void **state)
 {
-    mesh m = {0};
+    tm_mesh m = {0};
     rtp_skd s;
     rtp_error err = {0};
     assert_int_equal(rtp_skd_build(NULL, 0, NULL, 0, NULL, &s, &err), RTP_OK);
@@ -252,31 +88,31 @@ static void test_empty_and_one(void **state)
     assert_true(rtp_skd_sah_cost(NULL, 0, lo, hi) == 0.0);
     rtp_skd_refit(NULL, 0, NULL, NULL, lo, hi);
     check_mesh(&m);
-    m = soup(1, 0, 1, 0.1, 1);
+    m = tm_soup(1, 0, 1, 0.1, 1);
     s = build_ok(&m, 0, NULL);
     assert_int_equal(s.node_count, 1);
     assert_int_equal(s.nodes[0].meta, RTP_SKD_LEAF | (1u << RTP_SKD_COUNT_SHIFT));
     assert_true(fabs(rtp_skd_sah_cost(s.nodes, s.node_count, s.bmin, s.bmax) - 1.0) < 1e-12);
     rtp_skd_free(&s);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 static void test_meshes_and_hard_cases(void **state)
 {
-    mesh ms[] = {soup(20000, -1, 2, 0.02, 7), sphere(100, 1.0), same_centroid(5000), degenerate(6000),
-                 duplicates(20000), geometric(700), wide_range(50000), sphere(60, 1.0)};
-    offset_mesh(&ms[7], 1e7f);
+    tm_mesh ms[] = {tm_soup(20000, -1, 2, 0.02, 7), tm_sphere(100, 1.0), tm_same_centroid(5000), tm_degenerate(6000),
+                 tm_duplicates(20000), tm_geometric(700), tm_wide_range(50000), tm_sphere(60, 1.0)};
+    tm_offset_mesh(&ms[7], 1e7f);
     for (size_t i = 0; i < sizeof ms / sizeof *ms; i++) {
         check_mesh(&ms[i]);
-        mesh_free(&ms[i]);
+        tm_mesh_free(&ms[i]);
     }
 }
 
-/* Cut-off nodes exist on a mesh with empty space, and skd keeps about twice
+/* Cut-off nodes exist on a tm_mesh with empty space, and skd keeps about twice
  * the BVH's node count in similar bytes (measured, loose bounds). */
 static void test_cutoffs_and_counts(void **state)
 {
-    mesh m = sphere(150, 1.0);
+    tm_mesh m = tm_sphere(150, 1.0);
     rtp_skd s = build_ok(&m, 0, NULL);
     uint32_t one_child = 0;
     for (uint32_t i = 0; i < s.node_count; i++) {
@@ -288,18 +124,18 @@ static void test_cutoffs_and_counts(void **state)
     rtp_bvh b;
     rtp_error err = {0};
     assert_int_equal(rtp_bvh_build(m.pos, m.nv, m.idx, m.nt, NULL, &b, &err), RTP_OK);
-    print_message("sphere %u tris: skd %u nodes (%u cut-offs) %zu bytes, bvh %u nodes %zu bytes\n",
+    print_message("tm_sphere %u tris: skd %u nodes (%u cut-offs) %zu bytes, bvh %u nodes %zu bytes\n",
                   (unsigned)m.nt, (unsigned)s.node_count, (unsigned)one_child, (size_t)s.node_count * 16,
                   (unsigned)b.node_count, (size_t)b.node_count * 32);
     assert_true(s.node_count > b.node_count && s.node_count < 4 * b.node_count);
     rtp_bvh_free(&b);
     rtp_skd_free(&s);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 static void test_thread_independence(void **state)
 {
-    mesh ms[2] = {soup(150000, -1, 2, 0.01, 3), same_centroid(40000)};
+    tm_mesh ms[2] = {tm_soup(150000, -1, 2, 0.01, 3), tm_same_centroid(40000)};
     for (int k = 0; k < 2; k++) {
         uint32_t *li;
         rtp_skd a = build_ok(&ms[k], 1, &li), b = build_ok(&ms[k], 2, NULL);
@@ -314,15 +150,15 @@ static void test_thread_independence(void **state)
         assert_memory_equal(a.bmax, b.bmax, 12);
         rtp_skd_free(&a);
         rtp_skd_free(&b);
-        mesh_free(&ms[k]);
+        tm_mesh_free(&ms[k]);
     }
 }
 
 /* Refit: identity on unchanged positions; after a deformation the planes are
- * consistent again (validator) and restoring the mesh restores the bytes. */
+ * consistent again (validator) and restoring the tm_mesh restores the bytes. */
 static void test_refit(void **state)
 {
-    mesh m = sphere(150, 1.0);
+    tm_mesh m = tm_sphere(150, 1.0);
     uint32_t *li;
     rtp_skd s = build_ok(&m, 0, &li);
     size_t bytes = (size_t)s.node_count * sizeof *s.nodes;
@@ -357,12 +193,12 @@ static void test_refit(void **state)
     free(copy);
     free(li);
     rtp_skd_free(&s);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 static void test_validator_rejects(void **state)
 {
-    mesh m = soup(2000, 0, 1, 0.05, 21);
+    tm_mesh m = tm_soup(2000, 0, 1, 0.05, 21);
     uint32_t *li;
     rtp_skd s = build_ok(&m, 1, &li);
     size_t bytes = (size_t)s.node_count * sizeof *s.nodes;
@@ -397,7 +233,7 @@ static void test_validator_rejects(void **state)
     free(n);
     free(li);
     rtp_skd_free(&s);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 /* The 4M-triangle stress tests run by default (about 4 s in a release
@@ -421,9 +257,9 @@ static int stress_enabled(void)
 static void test_stress_4m(void **state)
 {
     if (!stress_enabled()) skip();
-    mesh m = sphere(1000, 1.0);
+    tm_mesh m = tm_sphere(1000, 1.0);
     check_mesh(&m);
-    mesh_free(&m);
+    tm_mesh_free(&m);
 }
 
 int main(void)
