@@ -269,25 +269,6 @@ static double check_round_trip(const rtp_scene *src, const char *path, double to
     return worst;
 }
 
-static uint32_t split_inputs(char *s, const char *out[4])
-{
-    uint32_t n = 0;
-    for (char *tok = strtok(s, " "); tok && n < 4; tok = strtok(NULL, " ")) out[n++] = tok;
-    return n;
-}
-
-static void import_sample(const char *name, uint32_t frames, const char *dir_, rtp_scene *s)
-{
-    rtp_error err = {0};
-    char input[8192];
-    assert_int_equal(rtp_sample_write(name, frames, dir_, input, sizeof input, &err), RTP_OK);
-    const char *inputs[4];
-    uint32_t n = split_inputs(input, inputs);
-    rtp_scene_init(s);
-    rtp_status st = rtp_import_files(inputs, n, NULL, s, &err);
-    if (st) fprintf(stderr, "%s\n", err.message);
-    assert_int_equal(st, RTP_OK);
-}
 
 /* ---- round trips -------------------------------------------------------- */
 
@@ -334,10 +315,10 @@ static void test_samples_round_trip(void **state)
         char sd[4300];
         snprintf(sd, sizeof sd, "%s/%s", d, names[i]);
         rtp_scene src;
-        import_sample(names[i], frames[i], sd, &src);
+        rtp_test_import_sample(names[i], frames[i], sd, &src);
         for (int t = 0; t < 3; t++) {
             rtp_scene s;
-            import_sample(names[i], frames[i], sd, &s);
+            rtp_test_import_sample(names[i], frames[i], sd, &s);
             char path[4400];
             snprintf(path, sizeof path, "%s/%s_%d.rtpack", d, names[i], t);
             rtp_compile_options co = {.tolerance = tols[t], .tolerance_relative = 1, .gop = 5};
@@ -466,12 +447,12 @@ static void test_gop_variants(void **state)
     rtp_scene src;
     char sd[4300];
     snprintf(sd, sizeof sd, "%s/twist", d);
-    import_sample("twist", 20, sd, &src);
+    rtp_test_import_sample("twist", 20, sd, &src);
     const uint32_t gops[] = {1, 3, 8, 1000};
     uint64_t sizes[4];
     for (int i = 0; i < 4; i++) {
         rtp_scene s;
-        import_sample("twist", 20, sd, &s);
+        rtp_test_import_sample("twist", 20, sd, &s);
         char path[4400];
         snprintf(path, sizeof path, "%s/g%u.rtpack", d, gops[i]);
         rtp_compile_options co = {.tolerance = -1, .gop = gops[i]};
@@ -536,7 +517,7 @@ static void test_keyframe_hierarchies(void **state)
     const double Ks[] = {1.05, -1};
     for (int i = 0; i < 2; i++) {
         rtp_scene s;
-        import_sample("twist", 24, sd, &s);
+        rtp_test_import_sample("twist", 24, sd, &s);
         char path[4400];
         snprintf(path, sizeof path, "%s/k%d.rtpack", d, i);
         rtp_compile_options co = {.tolerance = -1, .rebuild_threshold = Ks[i], .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD};
@@ -592,7 +573,7 @@ static void test_determinism(void **state)
     blob b[3];
     for (int i = 0; i < 3; i++) {
         rtp_scene s;
-        import_sample("cloth", 8, sd, &s);
+        rtp_test_import_sample("cloth", 8, sd, &s);
         char path[4400];
         snprintf(path, sizeof path, "%s/c%d.rtpack", d, i);
         rtp_compile_options co = {.tolerance = -1, .threads = threads[i], .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD,

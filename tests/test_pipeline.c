@@ -21,26 +21,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Splits "a b" into argv-like pieces (sample inputs). */
-static uint32_t split_inputs(char *s, const char *out[4])
-{
-    uint32_t n = 0;
-    for (char *tok = strtok(s, " "); tok && n < 4; tok = strtok(NULL, " ")) out[n++] = tok;
-    return n;
-}
-
-static void import_sample(const char *name, uint32_t frames, const char *dir, rtp_scene *s)
-{
-    rtp_error err = {0};
-    char input[8192];
-    assert_int_equal(rtp_sample_write(name, frames, dir, input, sizeof input, &err), RTP_OK);
-    const char *inputs[4];
-    uint32_t n = split_inputs(input, inputs);
-    rtp_scene_init(s);
-    rtp_status st = rtp_import_files(inputs, n, NULL, s, &err);
-    if (st) fprintf(stderr, "%s\n", err.message);
-    assert_int_equal(st, RTP_OK);
-}
 
 /* Largest difference between the source's flattened frame f and decode. */
 static double frame_error(const rtp_scene *src, rtp_pack *p, uint32_t f, float *a, float *b)
@@ -60,7 +40,7 @@ static void test_rigid_sample_classes_and_round_trip(void **state)
     const char *dir = rtp_test_tmpdir("pipeline_rigid");
     assert_non_null(dir);
     rtp_scene s;
-    import_sample("rigid", 24, dir, &s);
+    rtp_test_import_sample("rigid", 24, dir, &s);
     assert_int_equal(s.frame_count, 24);
     assert_int_equal(s.object_count, 4);
 
@@ -96,7 +76,7 @@ static void test_deforming_is_exact_at_tolerance_zero(void **state)
     (void)state;
     const char *dir = rtp_test_tmpdir("pipeline_twist");
     rtp_scene s;
-    import_sample("twist", 12, dir, &s); /* base OBJ + PC2 */
+    rtp_test_import_sample("twist", 12, dir, &s); /* base OBJ + PC2 */
     assert_int_equal(s.frame_count, 12);
     char out[4200];
     snprintf(out, sizeof out, "%s/twist.rtpack", dir);
@@ -126,8 +106,8 @@ static void test_compile_is_deterministic(void **state)
     char d[4200], o1[4300], o2[4300];
     snprintf(d, sizeof d, "%s", dir);
     rtp_scene s1, s2;
-    import_sample("rigid", 8, d, &s1);
-    import_sample("rigid", 8, d, &s2);
+    rtp_test_import_sample("rigid", 8, d, &s1);
+    rtp_test_import_sample("rigid", 8, d, &s2);
     snprintf(o1, sizeof o1, "%s/a.rtpack", d);
     snprintf(o2, sizeof o2, "%s/b.rtpack", d);
     rtp_compile_options co = {.tolerance = -1, .threads = 1};
@@ -179,7 +159,7 @@ static void test_cloth_renders_like_golden(void **state)
     char d[4200];
     snprintf(d, sizeof d, "%s", dir);
     rtp_scene s;
-    import_sample("cloth", 10, d, &s);
+    rtp_test_import_sample("cloth", 10, d, &s);
     char out[4300];
     snprintf(out, sizeof out, "%s/cloth.rtpack", d);
     /* Lossless, so the golden image pins the renderer, not the codec (whose

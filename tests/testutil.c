@@ -1,4 +1,13 @@
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
+
 #include "testutil.h"
+
+#include "rtp_import.h"
+#include "rtp_samples.h"
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -54,4 +63,18 @@ int rtp_test_write(const char *path, const void *data, size_t size)
 int rtp_test_write_str(const char *path, const char *text)
 {
     return rtp_test_write(path, text, strlen(text));
+}
+
+void rtp_test_import_sample(const char *name, uint32_t frames, const char *dir, rtp_scene *s)
+{
+    rtp_error err = {0};
+    char input[8192];
+    assert_int_equal(rtp_sample_write(name, frames, dir, input, sizeof input, &err), RTP_OK);
+    const char *inputs[4];
+    uint32_t n = 0;
+    for (char *tok = strtok(input, " "); tok && n < 4; tok = strtok(NULL, " ")) inputs[n++] = tok;
+    rtp_scene_init(s);
+    rtp_status st = rtp_import_files(inputs, n, NULL, s, &err);
+    if (st) fprintf(stderr, "%s\n", err.message);
+    assert_int_equal(st, RTP_OK);
 }

@@ -19,4 +19,9 @@ int rtp_test_write(const char *path, const void *data, size_t size);
 /* Writes a NUL-terminated string to a file; returns 0 on success. */
 int rtp_test_write_str(const char *path, const char *text);
 
+struct rtp_scene;
+/* Writes sample `name` (rtp_sample_write) into dir and imports it back
+ * through rtp_import_files, as `rtpack compile` would; asserts success. */
+void rtp_test_import_sample(const char *name, uint32_t frames, const char *dir, struct rtp_scene *out);
+
 #endif
