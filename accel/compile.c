@@ -106,8 +106,6 @@ static double refit_cost(const tree *key, const float *pos, void *work)
     return rtp_skd_sah_cost(work, key->node_count, bmin, bmax);
 }
 
-#define RTP_KEYFRAME_MIN_GAP 8
-
 typedef struct keyframe {
     tree t;
     uint32_t start;
@@ -151,10 +149,7 @@ static rtp_status keyframes_for(rtp_hier_kind kind, const rtp_pack *view, const 
         if ((st = rtp_frame_decoder_decode(d, f, pos, err))) break;
         double c_ref = refit_cost(&cur.t, pos, work);
         double ratio = c_ref / c_fresh; /* estimate: fresh cost as last measured */
-        /* No keyframe closer than RTP_KEYFRAME_MIN_GAP frames to the last:
-         * each one stores a whole hierarchy, and on coarse grids the fresh
-         * builds' costs jitter enough to ask for one nearly every frame. */
-        if (isfinite(K) && f - cur.start >= RTP_KEYFRAME_MIN_GAP && ((f - cur.start) % stride == 0 || ratio > K)) {
+        if (isfinite(K) && ((f - cur.start) % stride == 0 || ratio > K)) {
             tree fresh;
             if ((st = tree_build(kind, pos, nv, tris, nt, bo, &fresh, err))) break;
             ratio = fresh.cost > 0 ? c_ref / fresh.cost : 1;
