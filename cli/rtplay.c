@@ -169,9 +169,9 @@ int main(int argc, char **argv)
     if (!pattern_ok(output)) return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
     cli_set_threads(threads);
     const char *path = argv[optind];
-    /* The image writer loads on a second thread while the first frame is
-     * traced; started once the hierarchy is ready, because dlopen holds the
-     * loader lock that thread creation (OpenMP's pool) also needs. */
+    /* The image writer loads on a second thread, started after the first
+     * frame's trace (see below); dlopen holds the loader lock that thread
+     * creation (OpenMP's pool) also needs. */
     pthread_t preload;
     int preloading = 0;
 
@@ -374,10 +374,7 @@ int main(int argc, char **argv)
             break;
         }
         rtp_geometry g = rtp_live_geometry(&live, fpos, normals);
-        if (ready_ms < 0) {
-            ready_ms = cli_since_start_ms();
-            preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
-        }
+        if (ready_ms < 0) ready_ms = cli_since_start_ms();
         if (stats || json) {
             double cost = rtp_live_cost(&live), ref_cost = live.built_cost;
             if (cost_vs_fresh && animated) {
@@ -404,6 +401,11 @@ int main(int argc, char **argv)
         ro.seed = f;
         rtp_render_stats rs;
         rtp_render(&g, &view, &ro, &img, &rs);
+        /* Load the image writer once the first frame is traced: loading it
+         * during the trace costs the same CPU and, on few cores, stalls the
+         * OpenMP team (the frame's trace time grew 8x in measurements). It
+         * still overlaps the reference render and the bookkeeping below. */
+        if (!preloading && f == first) preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
         char out[4096];
         snprintf(out, sizeof out, output, f);
         double t3 = cli_now_ms();
