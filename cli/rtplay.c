@@ -20,6 +20,57 @@
 
 static const char *TOOL = "rtplay";
 
+/* The topology-changing objects of one frame, concatenated. */
+typedef struct topo_mesh {
+    float *pos, *nrm;
+    uint32_t *tris, *leaf;
+    uint32_t nv, nt, cap_v, cap_t;
+} topo_mesh;
+
+static rtp_status build_topology(const rtp_pack *p, uint32_t f, uint32_t n, topo_mesh *t, rtp_bvh *bvh, int threads,
+                                 rtp_error *err)
+{
+    uint64_t nv = 0, nt = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        uint32_t v, tr;
+        const float *pp;
+        const uint32_t *ti;
+        rtp_pack_topology_frame(p, i, f, &v, &pp, &tr, &ti);
+        nv += v;
+        nt += tr;
+    }
+    if (nv > UINT32_MAX / 4 || nt > UINT32_MAX / 4) return rtp_fail(err, RTP_ERR_RUNTIME, "frame %u: topology too large", f);
+    if (nv > t->cap_v || nt > t->cap_t) {
+        free(t->pos), free(t->nrm), free(t->tris), free(t->leaf);
+        t->pos = malloc(nv * 12 + 16), t->nrm = malloc(nv * 12 + 16);
+        t->tris = malloc(nt * 12 + 16), t->leaf = malloc(nt * 12 + 16);
+        t->cap_v = (uint32_t)nv, t->cap_t = (uint32_t)nt;
+        if (!t->pos || !t->nrm || !t->tris || !t->leaf) {
+            t->cap_v = t->cap_t = 0;
+            return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for the topology-changing objects");
+        }
+    }
+    uint32_t vb = 0, tb = 0;
+    for (uint32_t i = 0; i < n; i++) {
+        uint32_t v, tr;
+        const float *pp;
+        const uint32_t *ti;
+        rtp_pack_topology_frame(p, i, f, &v, &pp, &tr, &ti);
+        memcpy(t->pos + (size_t)vb * 3, pp, (size_t)v * 12);
+        for (uint64_t k = 0; k < (uint64_t)tr * 3; k++) t->tris[(size_t)tb * 3 + k] = ti[k] + vb;
+        vb += v;
+        tb += tr;
+    }
+    t->nv = vb;
+    t->nt = tb;
+    rtp_build_options bo = {RTP_BUILDER_LBVH, 0, threads};
+    rtp_status st = rtp_bvh_build(t->pos, vb, t->tris, tb, &bo, bvh, err);
+    if (st) return st;
+    for (uint32_t k = 0; k < tb; k++) memcpy(t->leaf + (size_t)k * 3, t->tris + (size_t)bvh->prim_order[k] * 3, 12);
+    rtp_vertex_normals(t->pos, vb, t->leaf, tb, t->nrm);
+    return RTP_OK;
+}
+
 static void *preload_images(void *arg)
 {
     (void)arg;
@@ -257,9 +308,6 @@ int main(int argc, char **argv)
         rtp_pack_close(p);
         return 5;
     }
-    if (rtp_pack_topology_object_count(p) && !json)
-        fprintf(stderr, "%s: warning: %s: %u topology-changing objects are not rendered by this version\n", TOOL, path,
-                rtp_pack_topology_object_count(p));
 
     /* The reference: the exact source, imported once. */
     rtp_scene src;
@@ -332,10 +380,13 @@ int main(int argc, char **argv)
     rtp_live live;
     memset(&live, 0, sizeof live);
     live.want_wide = wide;
+    const uint32_t topo_n = rtp_pack_topology_object_count(p);
+    topo_mesh topo;
+    memset(&topo, 0, sizeof topo);
     for (uint32_t f = first; f <= last; f++) {
         double t0 = cli_now_ms(), t_dec = 0, t_ref = 0, cost_ratio = 1;
         int hf = rtp_pack_find_hierarchy(p, accel, f);
-        if (hf != cur_h && (use_keyframes || cur_h < 0)) {
+        if (hf >= 0 && hf != cur_h && (use_keyframes || cur_h < 0)) {
             /* A keyframe hierarchy starts here (or this is the first frame). */
             cur_h = hf;
             rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)hf);
@@ -390,6 +441,28 @@ int main(int argc, char **argv)
             if (cost_ratio > max_cost_ratio) max_cost_ratio = cost_ratio;
         }
         rtp_vertex_normals(g.positions, (uint32_t)nv, g.triangles, (uint32_t)nt, normals);
+        /* Topology-changing objects: their own meshes for this frame, a
+         * fresh LBVH every frame (refit cannot follow a changing topology),
+         * traced together with the main hierarchy. */
+        rtp_geometry tg;
+        rtp_bvh tbvh;
+        memset(&tbvh, 0, sizeof tbvh);
+        if (topo_n) {
+            double tt0 = cli_now_ms();
+            if (build_topology(p, f, topo_n, &topo, &tbvh, threads, &err)) {
+                rc = cli_report(TOOL, &err);
+                break;
+            }
+            memset(&tg, 0, sizeof tg);
+            tg.nodes = tbvh.nodes;
+            tg.node_count = tbvh.node_count;
+            tg.positions = topo.pos;
+            tg.triangles = topo.leaf;
+            tg.triangle_count = topo.nt;
+            tg.normals = topo.nrm;
+            g.next = &tg;
+            t_ref += cli_now_ms() - tt0;
+        }
         if (cam_index >= 0) {
             float cv[10];
             rtp_pack_camera(p, (uint32_t)cam_index, f, cv);
@@ -401,6 +474,7 @@ int main(int argc, char **argv)
         ro.seed = f;
         rtp_render_stats rs;
         rtp_render(&g, &view, &ro, &img, &rs);
+        rtp_bvh_free(&tbvh);
         /* Load the image writer once the first frame is traced: loading it
          * during the trace costs the same CPU and, on few cores, stalls the
          * OpenMP team (the frame's trace time grew 8x in measurements). It
@@ -516,6 +590,10 @@ int main(int argc, char **argv)
     rtp_image_free(&img);
     rtp_image_free(&ref_img);
     rtp_live_free(&live);
+    free(topo.pos);
+    free(topo.tris);
+    free(topo.leaf);
+    free(topo.nrm);
     free(pos);
     free(normals);
     free(ref_pos);

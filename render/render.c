@@ -142,7 +142,7 @@ static uint32_t hash32(uint32_t x)
     return x;
 }
 
-static int trace(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_hit *hit)
+static int trace_one(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_hit *hit)
 {
     if (g->skd_nodes) return rtp_skd_intersect1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r, hit);
     if (!g->node_count) return 0;
@@ -151,11 +151,42 @@ static int trace(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_hit *
     return rtp_bvh_intersect1(g->nodes, g->positions, g->triangles, r, hit);
 }
 
-static int occluded(const rtp_geometry *g, const rtp_ray *r)
+static int occluded_one(const rtp_geometry *g, const rtp_ray *r)
 {
     if (g->skd_nodes) return rtp_skd_occluded1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r);
     if (g->wide_nodes) return rtp_wide_occluded1(g->wide_nodes, g->positions, g->triangles, r);
     return g->node_count && rtp_bvh_occluded1(g->nodes, g->positions, g->triangles, r);
+}
+
+/* Closest hit over the geometry list; *hg is the geometry hit and *base the
+ * number of triangles before it (so image primitive ids are unique). */
+static int trace(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_hit *hit, const rtp_geometry **hg,
+                 uint32_t *base)
+{
+    int got = 0;
+    uint32_t b = 0;
+    rtp_ray rr = *r;
+    *hg = g;
+    *base = 0;
+    for (const rtp_geometry *x = g; x; b += x->triangle_count, x = x->next) {
+        rtp_hit h;
+        h.prim = RTP_NO_HIT;
+        if (trace_one(x, precise, &rr, &h)) {
+            *hit = h;
+            *hg = x;
+            *base = b;
+            rr.tmax = h.t;
+            got = 1;
+        }
+    }
+    return got;
+}
+
+static int occluded(const rtp_geometry *g, const rtp_ray *r)
+{
+    for (const rtp_geometry *x = g; x; x = x->next)
+        if (occluded_one(x, r)) return 1;
+    return 0;
 }
 
 typedef struct frame_ctx {
@@ -180,9 +211,10 @@ static void primary_ray(const frame_ctx *c, uint32_t x, uint32_t y, rtp_ray *r)
 }
 
 /* Shades pixel (x, y) from its primary ray and hit; returns secondary rays. */
-static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray *r, const rtp_hit *hit, int got)
+static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray *r, const rtp_hit *hit, int got,
+                      const rtp_geometry *hg, uint32_t prim_base)
 {
-    const rtp_geometry *g = c->g;
+    const rtp_geometry *g = hg;
     const rtp_render_options *opt = c->opt;
     rtp_image *img = c->img;
     const uint32_t w = img->width, h = img->height;
@@ -220,7 +252,7 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
     float dl = sqrtf(dot3(r->dir, r->dir));
     memcpy(nrm, n, 12);
     img->depth[px] = hit->t * dl;
-    img->prim[px] = hit->prim;
+    img->prim[px] = prim_base + hit->prim;
     float dirn[3] = {r->dir[0] / dl, r->dir[1] / dl, r->dir[2] / dl};
     float lam = fabsf(dot3(n, dirn));
     static const float base[3] = {0.80f, 0.74f, 0.62f};
@@ -249,7 +281,7 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
             sr.tmin = 0;
             sr.tmax = 0.25f * c->diag;
             if (dot3(sr.dir, ng) <= 0) continue; /* below the geometric surface: occluded */
-            open += !occluded(g, &sr);
+            open += !occluded(c->g, &sr);
         }
         secondary += c->ao_n;
         float k = (float)open / c->ao_n;
@@ -263,7 +295,7 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
             memcpy(sr.dir, c->light, 12);
             sr.tmin = 0;
             sr.tmax = INFINITY;
-            lit = occluded(g, &sr) ? 0 : nl;
+            lit = occluded(c->g, &sr) ? 0 : nl;
             secondary++;
         }
         for (int q = 0; q < 3; q++) col[q] = srgb(base[q] * (0.15f + 0.85f * lit));
@@ -309,7 +341,9 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
     c.th = tanf(v->fov_y_deg * 0.5f * 3.14159265f / 180.0f);
     c.tw = c.th * (float)w / (float)h;
     const uint32_t tile = opt->packet >= 256 ? 16 : opt->packet >= 64 ? 8 : opt->packet >= 4 ? 2 : 1;
-    const int use_packets = tile > 1 && !opt->precise && (g->skd_nodes || g->node_count);
+    /* Packets trace the main hierarchy only; with further geometries (the
+     * per-frame topology-changing objects) every ray goes through the list. */
+    const int use_packets = tile > 1 && !opt->precise && !g->next && (g->skd_nodes || g->node_count);
     const uint32_t tiles_x = (w + tile - 1) / tile, tiles_y = (h + tile - 1) / tile;
     uint64_t hits = 0, secondary = 0;
     rtp_packet_stats total;
@@ -331,9 +365,11 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                             rtp_hit hit;
                             primary_ray(&c, x, y, &r);
                             hit.prim = RTP_NO_HIT;
-                            int got = trace(g, opt->precise, &r, &hit);
+                            const rtp_geometry *hg;
+                            uint32_t base;
+                            int got = trace(g, opt->precise, &r, &hit, &hg, &base);
                             hits += got;
-                            secondary += shade(&c, x, y, &r, &hit, got);
+                            secondary += shade(&c, x, y, &r, &hit, got, hg, base);
                         }
                     continue;
                 }
@@ -365,7 +401,7 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                     rtp_hit hit = {ph->t[i], ph->u[i], ph->v[i], ph->prim[i]};
                     int got = hit.prim != RTP_NO_HIT;
                     hits += got;
-                    secondary += shade(&c, x, y, &r, &hit, got);
+                    secondary += shade(&c, x, y, &r, &hit, got, g, 0);
                 }
             }
         }

@@ -56,6 +56,9 @@ typedef struct rtp_geometry {
     const uint32_t *triangles;
     uint32_t triangle_count;
     const float *normals;          /* per vertex (interpolated), or NULL: geometric */
+    const struct rtp_geometry *next; /* further geometry traced with this one (the
+                                        per-frame topology-changing objects), or NULL;
+                                        image primitive ids continue after this one's */
 } rtp_geometry;
 
 typedef struct rtp_render_options {

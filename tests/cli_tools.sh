@@ -119,5 +119,30 @@ expect 0 "verify uses the recorded --frames" "$RTPACK" verify "$T/sk.rtpack" --j
 check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"frames\"]==5 and d[\"result\"]==\"ok\" and d[\"rms_error\"]<=d[\"max_error\"]"' "verify --json: 5 frames, ok, rms <= max"
 expect 0 "reference uses the recorded --frames" "$RTPLAY" "$T/sk.rtpack" -o "$T/img/sk-%04d.png" --size 32x24 --frames 0-1 --reference "$sk"
 
+# Topology-changing objects: classified, stored per frame, rebuilt and traced every frame.
+python3 - "$T" <<'PY'
+import sys
+d = sys.argv[1]
+for f in range(4):
+    with open('%s/grow_%04d.obj' % (d, f), 'w') as o:
+        o.write('o floor\nv -3 -1 -3\nv 3 -1 -3\nv 3 -1 3\nv -3 -1 3\nf 1 2 3\nf 1 3 4\no grow\n')
+        for i in range(f + 2):
+            o.write('v %g 0 0\nv %g 1 0\n' % (i * 0.5 - 1, i * 0.5 - 1))
+        for i in range(f + 1):
+            a = 5 + 2 * i
+            o.write('f %d %d %d\nf %d %d %d\n' % (a, a + 2, a + 1, a + 1, a + 2, a + 3))
+    with open('%s/only_%04d.obj' % (d, f), 'w') as o:
+        for i in range(f + 3):
+            o.write('v %g 0 0\n' % i)
+        for i in range(f + 1):
+            o.write('f %d %d %d\n' % (i + 1, i + 2, i + 3) if False else 'v %g 1 0\nf %d %d %d\n' % (i, i + 1, i + 2, f + 4 + i))
+PY
+expect 0 "compile topology-changing" "$RTPACK" compile "$T/grow_%04d.obj" -o "$T/grow.rtpack" --json
+check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"classes\"][\"topology-changing\"]==1 and d[\"classes\"][\"static\"]==1"' "topology-changing object classified"
+expect 0 "rtplay topology-changing" "$RTPLAY" "$T/grow.rtpack" -o "$T/img/g-%04d.png" --size 64x48 --json
+check 'python3 -c "import json; h=[f[\"hits\"] for f in json.load(open(\"$T/out\"))[\"per_frame\"]]; assert h==sorted(h) and h[-1]>h[0], h"' "the growing object is traced every frame (hits grow)"
+expect 0 "compile topology-only scene" "$RTPACK" compile "$T/only_%04d.obj" -o "$T/only.rtpack" -q
+expect 0 "rtplay topology-only scene" "$RTPLAY" "$T/only.rtpack" -o "$T/img/o-%04d.png" --size 32x24
+
 echo "$pass passed, $fail failed"
 [ "$fail" = 0 ]
