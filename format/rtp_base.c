@@ -1,6 +1,7 @@
 #include "rtp_base.h"
 
 #include <stdio.h>
+#include <stdlib.h>
 
 const char *rtp_status_name(rtp_status s)
 {
@@ -38,4 +39,19 @@ rtp_status rtp_fail(rtp_error *err, rtp_status code, const char *fmt, ...)
     rtp_failv(err, code, fmt, ap);
     va_end(ap);
     return code;
+}
+
+int rtp_grow(void **p, size_t *cap, size_t need, size_t elem, size_t first)
+{
+    if (need <= *cap) return 1;
+    size_t c = *cap ? *cap : first;
+    while (c < need) {
+        if (c > SIZE_MAX / 2 / elem) return 0;
+        c *= 2;
+    }
+    void *g = realloc(*p, c * elem);
+    if (!g) return 0;
+    *p = g;
+    *cap = c;
+    return 1;
 }

@@ -68,6 +68,11 @@ static inline int rtp_range_ok(uint64_t offset, uint64_t len, uint64_t size)
     return offset <= size && len <= size - offset;
 }
 
+/* Grows *p (an array of *cap elements of elem bytes) to hold at least need
+ * elements, doubling from `first`; returns 0 on overflow or no memory, with
+ * *p and *cap unchanged. */
+int rtp_grow(void **p, size_t *cap, size_t need, size_t elem, size_t first);
+
 #ifdef __cplusplus
 }
 #endif

@@ -85,20 +85,7 @@ typedef struct {
     size_t n, cap;
 } aff_ubuf;
 
-static int grow(void **p, size_t *cap, size_t need, size_t elem)
-{
-    if (need <= *cap) return 1;
-    size_t nc = *cap ? *cap : 64;
-    while (nc < need) {
-        if (nc > SIZE_MAX / 2 / elem) return 0;
-        nc *= 2;
-    }
-    void *q = realloc(*p, nc * elem);
-    if (!q) return 0;
-    *p = q;
-    *cap = nc;
-    return 1;
-}
+static int grow(void **p, size_t *cap, size_t need, size_t elem) { return rtp_grow(p, cap, need, elem, 64); }
 
 static int fbuf_reserve(aff_fbuf *b, size_t extra)
 {

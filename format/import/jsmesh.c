@@ -75,20 +75,7 @@ typedef struct js_mesh {
     int object_form; /* the arrays came as members of an object */
 } js_mesh;
 
-static int grow(void **p, size_t *cap, size_t need, size_t elem)
-{
-    if (need <= *cap) return 1;
-    size_t c = *cap ? *cap : 256;
-    while (c < need) {
-        if (c > SIZE_MAX / 2 / elem) return 0;
-        c *= 2;
-    }
-    void *g = realloc(*p, c * elem);
-    if (!g) return 0;
-    *p = g;
-    *cap = c;
-    return 1;
-}
+static int grow(void **p, size_t *cap, size_t need, size_t elem) { return rtp_grow(p, cap, need, elem, 256); }
 
 static rtp_status perr(js_parser *ps, const char *fmt, ...)
 #if defined(__GNUC__)

@@ -43,20 +43,7 @@
 
 /* ---- growable arrays ---------------------------------------------------- */
 
-static int grow(void **p, size_t *cap, size_t need, size_t elem)
-{
-    if (need <= *cap) return 1;
-    size_t c = *cap ? *cap : 1024;
-    while (c < need) {
-        if (c > SIZE_MAX / 2 / elem) return 0;
-        c *= 2;
-    }
-    void *g = realloc(*p, c * elem);
-    if (!g) return 0;
-    *p = g;
-    *cap = c;
-    return 1;
-}
+static int grow(void **p, size_t *cap, size_t need, size_t elem) { return rtp_grow(p, cap, need, elem, 1024); }
 
 typedef struct obj_corner {
     uint32_t v, n; /* 0-based global indices; n = NO_NORMAL when absent */
