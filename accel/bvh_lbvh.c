@@ -1,52 +1,70 @@
 /* bvh_lbvh.c - LBVH builder (Lauterbach et al. 2009; splits found as in
  * Karras 2012, "Thinking parallel III": the highest differing Morton bit).
  *
- *  1. 63-bit Morton codes of the triangle centroids (21 bits per axis,
- *     quantised against the centroid bounds per axis).
- *  2. Stable LSD radix sort of (code, index), 11-bit digits, fixed chunks:
- *     the order is the unique stable order, whatever the thread count.
- *     Equal codes therefore stay in index order. Passes whose digit is the
- *     same for every key are skipped.
- *  3. Topology top-down: a range [f, l] of sorted triangles splits where
- *     the highest bit differing between code[f] and code[l] flips (binary
- *     search); ranges of equal codes split at the middle, and so does every
- *     range once depth + ceil(log2 size) reaches RTP_BVH_MAX_DEPTH (the
- *     depth rule of bvh_build.c, same proof). Leaves hold ONE triangle, so
- *     a subtree over s triangles has exactly 2s - 1 nodes: the depth-first
- *     slot of every node follows from range sizes alone (left child p + 1,
- *     right child p + 2 * s_left), subtrees are written in parallel without
- *     compaction, and max_leaf_size is ignored.
- *  4. Boxes: leaves from their triangle, inner nodes by a reverse sweep over
- *     each task's contiguous slot range, then over the few top nodes.
- * Memory: 24 bytes per triangle for the sort (freed before the nodes are
- * written), 64 bytes per triangle of nodes, prim_order 4.
+ *  1. Centroids and their bounds in one pass over the triangles (into the
+ *     not yet written node array), then 63-bit Morton codes (21 bits per
+ *     axis, quantised against the centroid bounds per axis; BMI2 pdep, or
+ *     the shift-and-mask spread under RTPACK_NO_SIMD).
+ *  2. Sort keys: the top 64 - b Morton bits above the triangle index in
+ *     the low b = max(ceil(log2 n), 64 - LBVH_KEY_CODE_BITS) bits, so one
+ *     64-bit array carries both. Stable LSD radix sort over the code bits
+ *     only (ceil((64 - b) / 12) passes of equal digits of at most 12 bits),
+ *     fixed chunks, per-chunk histograms with a fixed prefix: the order is
+ *     the unique stable order, whatever the thread count. Equal (truncated)
+ *     codes therefore stay in index order. Passes whose digit is the same
+ *     for every key are skipped. The node array is the sort's scratch.
+ *  3. Topology top-down on the truncated codes: a range [f, l] of sorted
+ *     triangles splits where the highest bit differing between code[f] and
+ *     code[l] flips (binary search); ranges of equal codes split at the
+ *     middle, and so does every range once depth + ceil(log2 size) reaches
+ *     RTP_BVH_MAX_DEPTH (the depth rule of bvh_build.c, same proof). Leaves
+ *     hold ONE triangle, so a subtree over s triangles has exactly 2s - 1
+ *     nodes: the depth-first slot of every node follows from range sizes
+ *     alone (left child p + 1, right child p + 2 * s_left), subtrees are
+ *     written in parallel without compaction, and max_leaf_size is ignored.
+ *  4. Boxes: leaves from their triangle, inner nodes as each task's
+ *     recursion returns, then the few top nodes by a reverse sweep.
+ * Memory: 8 bytes per triangle of keys, 64 bytes per triangle of nodes
+ * (also the scratch of steps 1-2), prim_order 4.
  */
 #include "rtp_accel.h"
 
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(__linux__)
+#endif
+#if defined(__BMI2__) && !defined(RTPACK_NO_SIMD)
+#include <immintrin.h>
+#define LBVH_PDEP 1
+#endif
 
 rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, uint32_t tri_count,
                                const rtp_build_options *opt, rtp_bvh *out, rtp_error *err);
 int rtp_accel_threads_(int requested); /* bvh_build.c */
 
 #define LBVH_CHUNK 65536u
-#define LBVH_DIGIT_BITS 11
-#define LBVH_BUCKETS (1u << LBVH_DIGIT_BITS)
+#define LBVH_MAX_DIGIT_BITS 12
 #define LBVH_MORTON_BITS 21
+/* Morton bits kept in a sort key (fewer if the index needs more than 28):
+ * 12 per axis, three 12-bit radix passes. Measured on spheres, soups and
+ * the wide-range test mesh, 44 bits gave the same SAH cost within 0.01%. */
+#define LBVH_KEY_CODE_BITS 36
 /* Below this many triangles every phase runs on one thread: parallel regions
  * cost barriers that stall when the cores are shared. (Any choice gives the
  * same tree.) */
 #define LBVH_PAR_MIN 262144u
+#define LBVH_AHEAD 16u /* leaves */
 
 typedef struct lbvh_ctx {
     const float *pos;
     const uint32_t *idx;
-    const uint64_t *code;
-    const uint32_t *order;
+    const uint64_t *key;
+    uint64_t cmask; /* code bits of a key */
+    uint32_t *order;
     rtp_bvh_node *nodes;
     uint32_t task_min;
+    uint32_t n;
 } lbvh_ctx;
 
 typedef struct lbvh_task {
@@ -56,7 +74,7 @@ typedef struct lbvh_task {
 static inline float fmin2(float a, float b) { return a < b ? a : b; }
 static inline float fmax2(float a, float b) { return a > b ? a : b; }
 
-static void tri_box(const float *pos, const uint32_t *idx, uint32_t t, float lo[3], float hi[3])
+static inline void tri_box(const float *pos, const uint32_t *idx, uint32_t t, float lo[3], float hi[3])
 {
     const float *p0 = pos + 3 * (size_t)idx[3 * (size_t)t];
     const float *p1 = pos + 3 * (size_t)idx[3 * (size_t)t + 1];
@@ -67,6 +85,12 @@ static void tri_box(const float *pos, const uint32_t *idx, uint32_t t, float lo[
     }
 }
 
+/* Plain malloc: transparent huge pages (madvise) were tried and dropped:
+ * with the kernel's default defrag=madvise, a first fault can stall on
+ * direct compaction (225 ms seen here). */
+static void *lbvh_alloc(size_t bytes) { return malloc(bytes); }
+
+#ifndef LBVH_PDEP
 /* Spreads the low 21 bits of v to every third bit. */
 static inline uint64_t spread3(uint64_t v)
 {
@@ -77,6 +101,18 @@ static inline uint64_t spread3(uint64_t v)
     v = (v | v << 4) & 0x10C30C30C30C30C3ull;
     v = (v | v << 2) & 0x1249249249249249ull;
     return v;
+}
+#endif
+
+/* x at bits 3k + 2, y at 3k + 1, z at 3k. */
+static inline uint64_t morton3(uint32_t x, uint32_t y, uint32_t z)
+{
+#ifdef LBVH_PDEP
+    return _pdep_u64(x, 0x4924924924924924ull) | _pdep_u64(y, 0x2492492492492492ull) |
+           _pdep_u64(z, 0x1249249249249249ull);
+#else
+    return spread3(x) << 2 | spread3(y) << 1 | spread3(z);
+#endif
 }
 
 static inline uint32_t quantise(float c, float lo, float scale)
@@ -90,25 +126,21 @@ static inline uint32_t quantise(float c, float lo, float scale)
 
 static inline int clz64(uint64_t x) { return x ? __builtin_clzll(x) : 64; }
 
-/* Axis of the highest differing bit: x sits at bits 3k + 2, y 3k + 1, z 3k. */
+/* Axis of the highest differing key bit: key bit j holds Morton bit j - 1. */
 static inline uint8_t bit_axis(uint64_t diff)
 {
-    int bit = 63 - clz64(diff);
+    int bit = 63 - clz64(diff) - 1;
     return (uint8_t)(2 - bit % 3);
 }
 
-static uint32_t ceil_log2(uint32_t p)
-{
-    uint32_t l = 0;
-    while (l < 32 && ((uint64_t)1 << l) < p) l++;
-    return l;
-}
+static inline uint32_t ceil_log2(uint32_t p) { return p <= 1 ? 0 : 32u - (uint32_t)__builtin_clz(p - 1); }
 
 /* Last index of the left part of [f, l] (f < l), and the split axis. */
-static uint32_t find_split(const uint64_t *code, uint32_t f, uint32_t l, uint32_t depth, uint8_t *axis)
+static uint32_t find_split(const lbvh_ctx *c, uint32_t f, uint32_t l, uint32_t depth, uint8_t *axis)
 {
+    const uint64_t *key = c->key, m = c->cmask;
     uint32_t s = l - f + 1;
-    uint64_t a = code[f], b = code[l];
+    uint64_t a = key[f] & m, b = key[l] & m;
     if (a == b || depth + ceil_log2(s) >= RTP_BVH_MAX_DEPTH) {
         *axis = a == b ? 0 : bit_axis(a ^ b);
         return f + (s + 1) / 2 - 1; /* left gets ceil(s / 2) */
@@ -119,51 +151,59 @@ static uint32_t find_split(const uint64_t *code, uint32_t f, uint32_t l, uint32_
     do {
         step = (step + 1) >> 1;
         uint32_t ns = split + step;
-        if (ns < l && clz64(a ^ code[ns]) > common) split = ns;
+        uint32_t nc = ns < l ? ns : l; /* key[l] never qualifies */
+        split = clz64((a ^ key[nc]) & m) > common ? nc : split;
     } while (step > 1);
     return split;
 }
 
-static void write_leaf(const lbvh_ctx *c, uint32_t k, uint32_t node)
+/* Writes the subtree of [f, l] at slot node, boxes included. */
+static void emit(const lbvh_ctx *c, uint32_t f, uint32_t l, uint32_t node, uint32_t depth, float lo[3],
+                 float hi[3])
 {
-    float lo[3], hi[3];
-    tri_box(c->pos, c->idx, c->order[k], lo, hi);
     rtp_bvh_node *n = &c->nodes[node];
-    memset(n, 0, sizeof *n);
-    memcpy(n->bmin, lo, sizeof lo);
-    memcpy(n->bmax, hi, sizeof hi);
-    n->offset = k;
-    n->count = 1;
+    if (f == l) {
+        /* Leaves come in order f, f + 1, ...: fetch the triangles of later
+         * leaves ahead (indices 2 * LBVH_AHEAD on, vertices LBVH_AHEAD on). */
+        if (f + 2 * LBVH_AHEAD < c->n)
+            __builtin_prefetch(c->idx + 3 * (size_t)(c->key[f + 2 * LBVH_AHEAD] & ~c->cmask));
+        if (f + LBVH_AHEAD < c->n) {
+            const uint32_t *v = c->idx + 3 * (size_t)(c->key[f + LBVH_AHEAD] & ~c->cmask);
+            __builtin_prefetch(c->pos + 3 * (size_t)v[0]);
+            __builtin_prefetch(c->pos + 3 * (size_t)v[1]);
+            __builtin_prefetch(c->pos + 3 * (size_t)v[2]);
+        }
+        uint32_t t = (uint32_t)(c->key[f] & ~c->cmask);
+        c->order[f] = t;
+        tri_box(c->pos, c->idx, t, lo, hi);
+        *n = (rtp_bvh_node){{lo[0], lo[1], lo[2]}, f, {hi[0], hi[1], hi[2]}, 1, 0, 0};
+        return;
+    }
+    uint8_t axis;
+    uint32_t sp = find_split(c, f, l, depth, &axis);
+    uint32_t right = node + 2 * (sp - f + 1);
+    float rlo[3], rhi[3];
+    emit(c, f, sp, node + 1, depth + 1, lo, hi);
+    emit(c, sp + 1, l, right, depth + 1, rlo, rhi);
+    for (int a = 0; a < 3; a++) { /* the arithmetic of union_children */
+        lo[a] = fmin2(lo[a], rlo[a]);
+        hi[a] = fmax2(hi[a], rhi[a]);
+    }
+    *n = (rtp_bvh_node){{lo[0], lo[1], lo[2]}, right, {hi[0], hi[1], hi[2]}, 0, axis, 0};
 }
 
 static void write_inner(rtp_bvh_node *n, uint32_t right, uint8_t axis)
 {
-    memset(n, 0, sizeof *n);
-    n->offset = right;
-    n->axis = axis;
+    *n = (rtp_bvh_node){{0, 0, 0}, right, {0, 0, 0}, 0, axis, 0};
 }
 
-static void union_children(rtp_bvh_node *nodes, uint32_t i)
+static inline void union_children(rtp_bvh_node *nodes, uint32_t i)
 {
     const rtp_bvh_node *l = &nodes[i + 1], *r = &nodes[nodes[i].offset];
     for (int a = 0; a < 3; a++) {
         nodes[i].bmin[a] = fmin2(l->bmin[a], r->bmin[a]);
         nodes[i].bmax[a] = fmax2(l->bmax[a], r->bmax[a]);
     }
-}
-
-static void emit(const lbvh_ctx *c, uint32_t f, uint32_t l, uint32_t node, uint32_t depth)
-{
-    if (f == l) {
-        write_leaf(c, f, node);
-        return;
-    }
-    uint8_t axis;
-    uint32_t sp = find_split(c->code, f, l, depth, &axis);
-    uint32_t right = node + 2 * (sp - f + 1);
-    write_inner(&c->nodes[node], right, axis);
-    emit(c, f, sp, node + 1, depth + 1);
-    emit(c, sp + 1, l, right, depth + 1);
 }
 
 /* Top nodes (ranges of task_min or more) in pre-order, tasks below them. */
@@ -177,7 +217,7 @@ static int emit_top(const lbvh_ctx *c, uint32_t f, uint32_t l, uint32_t node, ui
     }
     if (*ntop == cap) return 0;
     uint8_t axis;
-    uint32_t sp = find_split(c->code, f, l, depth, &axis);
+    uint32_t sp = find_split(c, f, l, depth, &axis);
     uint32_t right = node + 2 * (sp - f + 1);
     write_inner(&c->nodes[node], right, axis);
     top[(*ntop)++] = node;
@@ -185,29 +225,34 @@ static int emit_top(const lbvh_ctx *c, uint32_t f, uint32_t l, uint32_t node, ui
            emit_top(c, sp + 1, l, right, depth + 1, top, ntop, tasks, ntask, cap);
 }
 
-/* Stable LSD radix sort of code[] carrying val[]; result in code/val. */
-static int radix_sort(uint64_t *code, uint32_t *val, uint64_t *code2, uint32_t *val2, uint32_t n, int threads)
+/* Stable LSD radix sort of key[] on bits [lo_bit, 64), tmp as scratch;
+ * result in key. */
+static int radix_sort(uint64_t *key, uint64_t *tmp, uint32_t n, int lo_bit, int threads)
 {
+    int cb = 64 - lo_bit;
+    int passes = (cb + LBVH_MAX_DIGIT_BITS - 1) / LBVH_MAX_DIGIT_BITS;
+    int dbits = (cb + passes - 1) / passes;
+    uint32_t buckets = 1u << dbits, dmask = buckets - 1;
     uint32_t nch = (n + LBVH_CHUNK - 1) / LBVH_CHUNK;
-    uint32_t *hist = malloc((size_t)nch * LBVH_BUCKETS * sizeof *hist);
+    uint32_t *hist = malloc((size_t)nch * buckets * sizeof *hist);
     if (!hist) return 0;
-    uint64_t *src = code, *dst = code2;
-    uint32_t *vs = val, *vd = val2;
-    for (int shift = 0; shift < 64; shift += LBVH_DIGIT_BITS) {
-#pragma omp parallel for schedule(static) num_threads(threads) if (n >= LBVH_PAR_MIN)
+    uint64_t *src = key, *dst = tmp;
+    for (int p = 0; p < passes; p++) {
+        int shift = lo_bit + p * dbits;
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (n >= LBVH_PAR_MIN)
         for (uint32_t ch = 0; ch < nch; ch++) {
-            uint32_t *h = hist + (size_t)ch * LBVH_BUCKETS;
-            memset(h, 0, LBVH_BUCKETS * sizeof *h);
+            uint32_t *h = hist + (size_t)ch * buckets;
+            memset(h, 0, buckets * sizeof *h);
             uint32_t b = ch * LBVH_CHUNK, e = n - b > LBVH_CHUNK ? b + LBVH_CHUNK : n;
-            for (uint32_t i = b; i < e; i++) h[(src[i] >> shift) & (LBVH_BUCKETS - 1)]++;
+            for (uint32_t i = b; i < e; i++) h[(src[i] >> shift) & dmask]++;
         }
         /* Exclusive prefix over (digit, chunk); skip a pass that would not move anything. */
         uint32_t run = 0;
         int trivial = 0;
-        for (uint32_t d = 0; d < LBVH_BUCKETS; d++) {
+        for (uint32_t d = 0; d < buckets; d++) {
             uint32_t tot = 0;
             for (uint32_t ch = 0; ch < nch; ch++) {
-                uint32_t *h = hist + (size_t)ch * LBVH_BUCKETS + d;
+                uint32_t *h = hist + (size_t)ch * buckets + d;
                 uint32_t v = *h;
                 *h = run;
                 run += v;
@@ -216,27 +261,20 @@ static int radix_sort(uint64_t *code, uint32_t *val, uint64_t *code2, uint32_t *
             if (tot == n) trivial = 1;
         }
         if (trivial) continue;
-#pragma omp parallel for schedule(static) num_threads(threads) if (n >= LBVH_PAR_MIN)
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (n >= LBVH_PAR_MIN)
         for (uint32_t ch = 0; ch < nch; ch++) {
-            uint32_t *h = hist + (size_t)ch * LBVH_BUCKETS;
+            uint32_t *h = hist + (size_t)ch * buckets;
             uint32_t b = ch * LBVH_CHUNK, e = n - b > LBVH_CHUNK ? b + LBVH_CHUNK : n;
             for (uint32_t i = b; i < e; i++) {
-                uint32_t o = h[(src[i] >> shift) & (LBVH_BUCKETS - 1)]++;
-                dst[o] = src[i];
-                vd[o] = vs[i];
+                uint64_t k = src[i];
+                dst[h[(k >> shift) & dmask]++] = k;
             }
         }
         uint64_t *t = src;
         src = dst;
         dst = t;
-        uint32_t *tv = vs;
-        vs = vd;
-        vd = tv;
     }
-    if (src != code) {
-        memcpy(code, src, (size_t)n * sizeof *code);
-        memcpy(val, vs, (size_t)n * sizeof *val);
-    }
+    if (src != key) memcpy(key, src, (size_t)n * sizeof *key);
     free(hist);
     return 1;
 }
@@ -246,23 +284,45 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
 {
     int threads = rtp_accel_threads_(opt ? opt->threads : 0);
     uint32_t n = tri_count;
-    /* Centroid bounds; refuse non-finite input like the SAH builder. */
+    uint32_t node_count = 2 * n - 1;
+    uint32_t tmin = n / 16 > 4096 ? n / 16 : 4096; /* a function of n only */
+    uint32_t cap = 2 * (n / tmin + 1) * (RTP_BVH_MAX_DEPTH + 1);
+    rtp_bvh_node *nodes = lbvh_alloc((size_t)node_count * sizeof *nodes);
+    uint64_t *key = lbvh_alloc((size_t)n * sizeof *key);
+    uint32_t *order = malloc((size_t)n * sizeof *order);
+    uint32_t *top = malloc((size_t)cap * sizeof *top);
+    lbvh_task *tasks = malloc((size_t)cap * sizeof *tasks);
+    if (!nodes || !key || !order || !top || !tasks) {
+        free(nodes);
+        free(key);
+        free(order);
+        free(top);
+        free(tasks);
+        return rtp_fail(err, RTP_ERR_NOMEM, "bvh build: out of memory for %u triangles", (unsigned)n);
+    }
+    /* Centroids (12 bytes each, inside the 64 per triangle of nodes) and
+     * their bounds; refuse non-finite input like the SAH builder. */
+    float *cent = (float *)(void *)nodes;
     float clo[3] = {INFINITY, INFINITY, INFINITY}, chi[3] = {-INFINITY, -INFINITY, -INFINITY};
     uint32_t bad = UINT32_MAX;
 #pragma omp parallel num_threads(threads) if (n >= LBVH_PAR_MIN)
     {
         float lo_[3] = {INFINITY, INFINITY, INFINITY}, hi_[3] = {-INFINITY, -INFINITY, -INFINITY};
         uint32_t lbad = UINT32_MAX;
-#pragma omp for schedule(static)
+#pragma omp for schedule(dynamic, 16384)
         for (uint32_t t = 0; t < n; t++) {
-            float lo[3], hi[3];
-            tri_box(positions, indices, t, lo, hi);
-            for (int v = 0; v < 3; v++) { /* min/max would swallow a NaN: test each vertex */
-                const float *pv = positions + 3 * (size_t)indices[3 * (size_t)t + v];
-                if (!isfinite(pv[0]) || !isfinite(pv[1]) || !isfinite(pv[2])) lbad = t < lbad ? t : lbad;
-            }
+            const float *p0 = positions + 3 * (size_t)indices[3 * (size_t)t];
+            const float *p1 = positions + 3 * (size_t)indices[3 * (size_t)t + 1];
+            const float *p2 = positions + 3 * (size_t)indices[3 * (size_t)t + 2];
+            /* min/max would swallow a NaN: test each coordinate */
+            int fin = 1;
+            for (int a = 0; a < 3; a++) fin &= isfinite(p0[a]) & isfinite(p1[a]) & isfinite(p2[a]);
+            if (!fin) lbad = t < lbad ? t : lbad;
             for (int a = 0; a < 3; a++) {
-                float cc = (lo[a] + hi[a]) * 0.5f;
+                float lo = fmin2(fmin2(p0[a], p1[a]), p2[a]) + 0.0f;
+                float hi = fmax2(fmax2(p0[a], p1[a]), p2[a]) + 0.0f;
+                float cc = (lo + hi) * 0.5f;
+                cent[3 * (size_t)t + a] = cc;
                 lo_[a] = fmin2(lo_[a], cc);
                 hi_[a] = fmax2(hi_[a], cc);
             }
@@ -276,81 +336,64 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
             if (lbad < bad) bad = lbad;
         }
     }
-    if (bad != UINT32_MAX)
+    if (bad != UINT32_MAX) {
+        free(nodes);
+        free(key);
+        free(order);
+        free(top);
+        free(tasks);
         return rtp_fail(err, RTP_ERR_INVALID, "bvh build: triangle %u has a non-finite vertex coordinate",
                         (unsigned)bad);
+    }
     float scale[3];
     for (int a = 0; a < 3; a++) {
         float ext = chi[a] - clo[a];
         float s = ext > 0.0f ? (float)(1u << LBVH_MORTON_BITS) / ext : 0.0f;
         scale[a] = isfinite(s) ? s : 0.0f;
     }
-    uint64_t *code = malloc((size_t)n * 2 * sizeof *code);
-    uint32_t *val = malloc((size_t)n * 2 * sizeof *val);
-    if (!code || !val) {
-        free(code);
-        free(val);
-        return rtp_fail(err, RTP_ERR_NOMEM, "bvh build: out of memory for %u triangles", (unsigned)n);
-    }
-#pragma omp parallel for schedule(static) num_threads(threads) if (n >= LBVH_PAR_MIN)
+    int ibits = (int)ceil_log2(n);
+    if (ibits < 64 - LBVH_KEY_CODE_BITS) ibits = 64 - LBVH_KEY_CODE_BITS;
+    int cshift = 63 - (64 - ibits); /* Morton bits dropped */
+    uint64_t imask = ((uint64_t)1 << ibits) - 1;
+#pragma omp parallel for schedule(dynamic, 16384) num_threads(threads) if (n >= LBVH_PAR_MIN)
     for (uint32_t t = 0; t < n; t++) {
-        float lo[3], hi[3];
-        tri_box(positions, indices, t, lo, hi);
-        uint64_t q[3];
-        for (int a = 0; a < 3; a++) q[a] = quantise((lo[a] + hi[a]) * 0.5f, clo[a], scale[a]);
-        code[t] = spread3(q[0]) << 2 | spread3(q[1]) << 1 | spread3(q[2]);
-        val[t] = t;
+        const float *cc = cent + 3 * (size_t)t;
+        uint64_t m = morton3(quantise(cc[0], clo[0], scale[0]), quantise(cc[1], clo[1], scale[1]),
+                             quantise(cc[2], clo[2], scale[2]));
+        key[t] = (m >> cshift) << ibits | t;
     }
-    if (!radix_sort(code, val, code + n, val + n, n, threads)) {
-        free(code);
-        free(val);
-        return rtp_fail(err, RTP_ERR_NOMEM, "bvh build: out of memory");
-    }
-    /* Drop the sort's second halves. */
-    uint64_t *c2 = realloc(code, (size_t)n * sizeof *code);
-    if (c2) code = c2;
-    uint32_t *v2 = realloc(val, (size_t)n * sizeof *val);
-    if (v2) val = v2;
-
-    uint32_t node_count = 2 * n - 1;
-    rtp_bvh_node *nodes = malloc((size_t)node_count * sizeof *nodes);
-    uint32_t tmin = n / 16 > 4096 ? n / 16 : 4096; /* a function of n only */
-    uint32_t cap = 2 * (n / tmin + 1) * (RTP_BVH_MAX_DEPTH + 1);
-    uint32_t *top = malloc((size_t)cap * sizeof *top);
-    lbvh_task *tasks = malloc((size_t)cap * sizeof *tasks);
-    if (!nodes || !top || !tasks) {
+    if (!radix_sort(key, (uint64_t *)(void *)nodes, n, ibits, threads)) {
         free(nodes);
+        free(key);
+        free(order);
         free(top);
         free(tasks);
-        free(code);
-        free(val);
-        return rtp_fail(err, RTP_ERR_NOMEM, "bvh build: out of memory for %u nodes", (unsigned)node_count);
+        return rtp_fail(err, RTP_ERR_NOMEM, "bvh build: out of memory");
     }
-    lbvh_ctx c = {positions, indices, code, val, nodes, tmin};
+
+    lbvh_ctx c = {positions, indices, key, ~imask, order, nodes, tmin, n};
     uint32_t ntop = 0, ntask = 0;
     int ok = emit_top(&c, 0, n - 1, 0, 0, top, &ntop, tasks, &ntask, cap);
     if (ok) {
 #pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (n >= LBVH_PAR_MIN)
         for (uint32_t k = 0; k < ntask; k++) {
             const lbvh_task *t = &tasks[k];
-            emit(&c, t->f, t->l, t->node, t->depth);
-            uint32_t end = t->node + 2 * (t->l - t->f + 1) - 1;
-            for (uint32_t i = end; i-- > t->node;)
-                if (nodes[i].count == 0) union_children(nodes, i);
+            float lo[3], hi[3];
+            emit(&c, t->f, t->l, t->node, t->depth, lo, hi);
         }
         for (uint32_t k = ntop; k-- > 0;) union_children(nodes, top[k]);
     }
     free(top);
     free(tasks);
-    free(code);
+    free(key);
     if (!ok) { /* cannot happen: cap bounds the top tree */
         free(nodes);
-        free(val);
+        free(order);
         return rtp_fail(err, RTP_ERR_RUNTIME, "bvh build: LBVH top tree overflow");
     }
     out->nodes = nodes;
     out->node_count = node_count;
-    out->prim_order = val;
+    out->prim_order = order;
     out->prim_count = n;
     return RTP_OK;
 }
