@@ -25,6 +25,7 @@
  * (OFFSET is where the element starts); elements are numbered from 0.
  */
 #include "rtp_import.h"
+#include "import_internal.h"
 #include "rtp_file.h"
 
 #include <math.h>
@@ -560,14 +561,10 @@ static char *stem_of(const char *path)
 
 rtp_status rtp_import_ply(const char *path, const rtp_import_options *opt, rtp_scene *scene, rtp_error *err)
 {
-    double fps = opt && opt->fps != 0 ? opt->fps : 30.0;
-    if (!(fps > 0) || !isfinite(fps)) return rtp_fail(err, RTP_ERR_USAGE, "fps must be positive (got %g)", fps);
-    if (scene->object_count > 0 && scene->frame_count != 1)
-        return rtp_fail(err, RTP_ERR_USAGE, "%s: cannot add a single-frame mesh to a scene of %u frames", path,
-                        scene->frame_count);
+    double fps;
     uint8_t *data;
     size_t size;
-    rtp_status st = rtp_read_file(path, &data, &size, err);
+    rtp_status st = rtp_import_begin_single_frame(path, opt, scene, &fps, &data, &size, err);
     if (st) return st;
     ply_file pf;
     memset(&pf, 0, sizeof pf);
