@@ -344,7 +344,14 @@ int main(int argc, char **argv)
     const size_t nv = m->vertex_count, nt = m->triangle_count;
     float *pos = NULL, *normals = malloc(nv * 12 + 16), *ref_pos = NULL, *ref_nrm = NULL;
     uint32_t *ref_tris = NULL;
-    if (animated) pos = malloc(nv * 12 + 16);
+    rtp_frame_decoder *dec = NULL;
+    if (animated) {
+        pos = malloc(nv * 12 + 16);
+        if (rtp_frame_decoder_create(p, &dec, &err)) {
+            rtp_pack_close(p);
+            return cli_report(TOOL, &err);
+        }
+    }
     if (reference) {
         ref_pos = malloc(nv * 12 + 16);
         ref_nrm = malloc(nv * 12 + 16);
@@ -355,6 +362,7 @@ int main(int argc, char **argv)
     int oom = !normals || (animated && !pos) || (reference && (!ref_pos || !ref_nrm || !ref_tris));
     if (oom || rtp_image_alloc(&img, width, height, &err) || (reference && rtp_image_alloc(&ref_img, width, height, &err))) {
         if (oom) rtp_fail(&err, RTP_ERR_NOMEM, "out of memory for %zu vertices", nv);
+        rtp_frame_decoder_free(dec);
         rtp_pack_close(p);
         return cli_report(TOOL, &err);
     }
@@ -398,7 +406,12 @@ int main(int argc, char **argv)
         }
         const float *fpos = rtp_pack_base_positions(p);
         if (animated) {
-            rtp_pack_decode_frame(p, f, pos, &err);
+            /* Sequential decoder: one block per frame when playing forward
+             * (rtp_pack_decode_frame would re-decode from the last intra). */
+            if (rtp_frame_decoder_decode(dec, f, pos, &err)) {
+                rc = cli_report(TOOL, &err);
+                break;
+            }
             double t1 = cli_now_ms();
             t_dec = t1 - t0;
             rtp_live_refit(&live, pos);
@@ -440,7 +453,8 @@ int main(int argc, char **argv)
             cost_ratio = ref_cost > 0 ? cost / ref_cost : 1;
             if (cost_ratio > max_cost_ratio) max_cost_ratio = cost_ratio;
         }
-        rtp_vertex_normals(g.positions, (uint32_t)nv, g.triangles, (uint32_t)nt, normals);
+        /* Normals follow the geometry: every frame when it moves, once otherwise. */
+        if (animated || f == first) rtp_vertex_normals(g.positions, (uint32_t)nv, g.triangles, (uint32_t)nt, normals);
         /* Topology-changing objects: their own meshes for this frame, a
          * fresh LBVH every frame (refit cannot follow a changing topology),
          * traced together with the main hierarchy. */
@@ -590,6 +604,7 @@ int main(int argc, char **argv)
     rtp_image_free(&img);
     rtp_image_free(&ref_img);
     rtp_live_free(&live);
+    rtp_frame_decoder_free(dec);
     free(topo.pos);
     free(topo.tris);
     free(topo.leaf);
