@@ -20,21 +20,8 @@
 
 static char g_dir[4096];
 
-static const char *tpath(const char *name)
-{
-    static char buf[8][sizeof g_dir + 256];
-    static int slot;
-    char *out = buf[slot++ & 7];
-    snprintf(out, sizeof buf[0], "%s/%.200s", g_dir, name);
-    return out;
-}
-
-static const char *write_text(const char *name, const char *text)
-{
-    const char *p = tpath(name);
-    assert_int_equal(rtp_test_write_str(p, text), 0);
-    return p;
-}
+static const char *tpath(const char *name) { return rtp_test_join(g_dir, name); }
+static const char *write_text(const char *name, const char *text) { return rtp_test_write_text(g_dir, name, text); }
 
 static rtp_status import_obj(const char *path, rtp_scene *s, rtp_error *e)
 {

@@ -78,3 +78,19 @@ void rtp_test_import_sample(const char *name, uint32_t frames, const char *dir, 
     if (st) fprintf(stderr, "%s\n", err.message);
     assert_int_equal(st, RTP_OK);
 }
+
+const char *rtp_test_join(const char *dir, const char *name)
+{
+    static char buf[8][4096 + 256];
+    static int slot;
+    char *out = buf[slot++ & 7];
+    snprintf(out, sizeof buf[0], "%s/%.200s", dir, name);
+    return out;
+}
+
+const char *rtp_test_write_text(const char *dir, const char *name, const char *text)
+{
+    const char *p = rtp_test_join(dir, name);
+    assert_int_equal(rtp_test_write_str(p, text), 0);
+    return p;
+}

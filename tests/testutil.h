@@ -19,6 +19,11 @@ int rtp_test_write(const char *path, const void *data, size_t size);
 /* Writes a NUL-terminated string to a file; returns 0 on success. */
 int rtp_test_write_str(const char *path, const char *text);
 
+/* dir/name in one of 8 rotating static buffers (so a few can be live). */
+const char *rtp_test_join(const char *dir, const char *name);
+/* Writes text to dir/name (asserting success) and returns the path. */
+const char *rtp_test_write_text(const char *dir, const char *name, const char *text);
+
 struct rtp_scene;
 /* Writes sample `name` (rtp_sample_write) into dir and imports it back
  * through rtp_import_files, as `rtpack compile` would; asserts success. */
