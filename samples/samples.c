@@ -264,14 +264,11 @@ rtp_status rtp_sample_write(const char *name, uint32_t frames, const char *dir, 
     char path[4096];
     if (!st && strcmp(name, "twist") == 0) {
         /* A base mesh plus a point cache, as DCC tools export deformation. */
-        rtp_scene first;
-        rtp_scene_init(&first);
         snprintf(path, sizeof path, "%s/%s.obj", dir, name);
         st = rtp_write_obj_frame(path, &s, 0, err);
         snprintf(path, sizeof path, "%s/%s.pc2", dir, name);
         if (!st) st = rtp_write_pc2(path, &s, err);
         snprintf(input_out, input_size, "%s/%s.obj %s/%s.pc2", dir, name, dir, name);
-        rtp_scene_free(&first);
     } else {
         for (uint32_t f = 0; f < s.frame_count && !st; f++) {
             snprintf(path, sizeof path, "%s/%s_%04u.obj", dir, name, f);
