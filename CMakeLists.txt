@@ -57,7 +57,7 @@ add_compile_definitions(RTPACK_VERSION_STRING="${PROJECT_VERSION}")
 file(GLOB FORMAT_SRC CONFIGURE_DEPENDS format/*.c)
 add_library(rtpack_format STATIC ${FORMAT_SRC})
 target_include_directories(rtpack_format PUBLIC format)
-target_link_libraries(rtpack_format PUBLIC zstd::libzstd_shared PkgConfig::XXHASH meshoptimizer::meshoptimizer m)
+target_link_libraries(rtpack_format PUBLIC zstd::libzstd_shared PkgConfig::XXHASH meshoptimizer::meshoptimizer Threads::Threads m)
 
 file(GLOB IMPORT_SRC CONFIGURE_DEPENDS format/import/*.c format/import/*.cc)
 add_library(rtpack_import STATIC ${IMPORT_SRC})

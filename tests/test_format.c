@@ -737,6 +737,7 @@ static void test_hostile_hierarchies(void **state)
         {"cycle: right child = itself", "child index", 0, 0},
         {"right child = left child (<= i + 1)", "child index", 0, 1},
         {"child out of range", "child index", 0, 0xFFFFFF},
+        {"right child inside the left subtree (a DAG)", "", 0, 3},
         {"node_count 0xFFFFFFFF", "outside its section", 1, 0xFFFFFFFFu},
         {"node_count too small", "", 1, 2},
         {"triangle_count overflow", "", 2, 0xFFFFFFFFu},
