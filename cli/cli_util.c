@@ -94,6 +94,15 @@ void cli_set_threads(int threads)
     if (threads > 0) omp_set_num_threads(threads);
 }
 
+void cli_start_threads(void)
+{
+    /* An empty region: libgomp keeps the team's threads for later regions. */
+    int n = 0;
+#pragma omp parallel reduction(+ : n)
+    n += 1;
+    (void)n;
+}
+
 int cli_make_parent_dirs(const char *path)
 {
     char buf[4096];

@@ -24,6 +24,9 @@ int cli_parse_u32(const char *s, uint32_t *out);
 int cli_parse_double(const char *s, double *out);
 /* Sets the OpenMP thread count (0 = all cores). */
 void cli_set_threads(int threads);
+/* Starts OpenMP's thread pool now (before a dlopen on another thread holds
+ * the loader lock that thread creation needs). */
+void cli_start_threads(void);
 /* mkdir -p of the directory part of path. */
 int cli_make_parent_dirs(const char *path);
 

@@ -220,9 +220,14 @@ int main(int argc, char **argv)
     if (!pattern_ok(output)) return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
     cli_set_threads(threads);
     const char *path = argv[optind];
-    /* The image writer loads on a second thread, started after the first
-     * frame's trace (see below); dlopen holds the loader lock that thread
-     * creation (OpenMP's pool) also needs. */
+    /* The image writer (OpenImageIO, ~200 ms of dynamic loading) loads on a
+     * second thread from the start, so it overlaps mapping, decoding and the
+     * first trace instead of following them. dlopen holds the loader lock
+     * that thread creation also takes, so OpenMP's pool is started first
+     * (created later, the first frame's team would wait for the whole load)
+     * and, for a .rtpack, the load starts only after the file is open (the
+     * reader checksums on a second thread). */
+    cli_start_threads();
     pthread_t preload;
     int preloading = 0;
 
@@ -245,6 +250,7 @@ int main(int argc, char **argv)
         memset(&co, 0, sizeof co);
         co.tolerance = 0;
         co.threads = threads;
+        preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
         rtp_status st = rtp_import_files(&path, 1, &io, &sc, &err);
         if (!st) st = rtp_compile(&sc, &co, tmp, NULL, &err);
         rtp_scene_free(&sc);
@@ -253,6 +259,7 @@ int main(int argc, char **argv)
         if (st) return cli_report(TOOL, &err);
     } else if (rtp_pack_open(path, &p, &err))
         return cli_report(TOOL, &err);
+    if (!preloading) preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
     const rtp_meta *m = rtp_pack_meta(p);
 
     uint32_t first = 0, last = m->frame_count - 1;
@@ -489,11 +496,6 @@ int main(int argc, char **argv)
         rtp_render_stats rs;
         rtp_render(&g, &view, &ro, &img, &rs);
         rtp_bvh_free(&tbvh);
-        /* Load the image writer once the first frame is traced: loading it
-         * during the trace costs the same CPU and, on few cores, stalls the
-         * OpenMP team (the frame's trace time grew 8x in measurements). It
-         * still overlaps the reference render and the bookkeeping below. */
-        if (!preloading && f == first) preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
         char out[4096];
         snprintf(out, sizeof out, output, f);
         double t3 = cli_now_ms();
