@@ -238,6 +238,7 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     in.frame_mode = opt->frame_mode;
     in.gop = opt->gop;
     in.no_zstd = opt->no_zstd;
+    in.store_normals = opt->store_normals;
     in.rebuild_threshold = isfinite(K) ? (float)K : 0;
     double t0 = now_ms();
     rtp_pack_prepared *pp = NULL;

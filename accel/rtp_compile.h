@@ -29,6 +29,7 @@ typedef struct rtp_compile_options {
      * refitted SAH cost would exceed rebuild_threshold x the freshly built
      * cost. 0 = RTP_DEFAULT_REBUILD_THRESHOLD; INFINITY (or < 0) = never. */
     double rebuild_threshold;
+    int store_normals;         /* NORMALS section (rtp_pack_input.store_normals) */
 } rtp_compile_options;
 
 /* Default K: see FORMAT.md "Choosing K" for the measurement on the cloth

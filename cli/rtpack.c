@@ -42,6 +42,10 @@ static void print_help(void)
            "  --encoding auto|quantized|lossless|raw   per-frame vertex data (default auto:\n"
            "                          quantized, lossless at --tolerance 0)\n"
            "  --no-zstd               never wrap frame blocks in zstd\n"
+           "  --normals recompute|store   store the source's vertex normals (octahedral, 4 bytes\n"
+           "                          per vertex: once, plus per frame for deforming objects)\n"
+           "                          instead of letting the player recompute them (default\n"
+           "                          recompute)\n"
            "  --fps F                 sampling rate for animated sources (default 30)\n"
            "  --frames N              number of frames to sample\n"
            "  --animation NAME|INDEX  glTF animation / MD2 frame group\n"
@@ -54,7 +58,7 @@ static void print_help(void)
 }
 
 enum { OPT_TOL = 256, OPT_BUILDER, OPT_ACCEL, OPT_FPS, OPT_FRAMES, OPT_ANIM, OPT_SCENE, OPT_THREADS, OPT_JSON,
-       OPT_FRAME, OPT_SOURCE, OPT_GOP, OPT_REBUILD, OPT_ENCODING, OPT_NO_ZSTD };
+       OPT_FRAME, OPT_SOURCE, OPT_GOP, OPT_REBUILD, OPT_ENCODING, OPT_NO_ZSTD, OPT_NORMALS };
 
 static const struct option long_opts[] = {
     {"output", required_argument, 0, 'o'},   {"tolerance", required_argument, 0, OPT_TOL},
@@ -65,6 +69,7 @@ static const struct option long_opts[] = {
     {"frame", required_argument, 0, OPT_FRAME}, {"source", no_argument, 0, OPT_SOURCE},
     {"gop", required_argument, 0, OPT_GOP},  {"rebuild-threshold", required_argument, 0, OPT_REBUILD},
     {"encoding", required_argument, 0, OPT_ENCODING}, {"no-zstd", no_argument, 0, OPT_NO_ZSTD},
+    {"normals", required_argument, 0, OPT_NORMALS},
     {"quiet", no_argument, 0, 'q'},          {"help", no_argument, 0, 'h'},
     {"version", no_argument, 0, 'V'},        {0, 0, 0, 0}};
 
@@ -82,6 +87,7 @@ typedef struct args {
     double rebuild_threshold;
     rtp_frame_mode frame_mode;
     int no_zstd;
+    int store_normals;
     char **inputs;
     int input_count;
     char options[2048];
@@ -178,6 +184,11 @@ static int parse_args(int argc, char **argv, args *a)
             else return cli_usage_error(TOOL, "--encoding: '%s' is not auto, quantized, lossless or raw", optarg);
             break;
         case OPT_NO_ZSTD: a->no_zstd = 1; break;
+        case OPT_NORMALS:
+            if (strcmp(optarg, "store") == 0) a->store_normals = 1;
+            else if (strcmp(optarg, "recompute") == 0) a->store_normals = 0;
+            else return cli_usage_error(TOOL, "--normals: '%s' is not recompute or store", optarg);
+            break;
         case 'q': a->quiet = 1; break;
         default: return cli_usage_error(TOOL, "unknown option");
         }
@@ -211,6 +222,7 @@ static int cmd_compile(args *a)
     co.rebuild_threshold = a->rebuild_threshold;
     co.frame_mode = a->frame_mode;
     co.no_zstd = a->no_zstd;
+    co.store_normals = a->store_normals;
     double t0 = cli_now_ms();
     rtp_scene scene;
     rtp_scene_init(&scene);

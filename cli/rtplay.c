@@ -460,8 +460,16 @@ int main(int argc, char **argv)
             cost_ratio = ref_cost > 0 ? cost / ref_cost : 1;
             if (cost_ratio > max_cost_ratio) max_cost_ratio = cost_ratio;
         }
-        /* Normals follow the geometry: every frame when it moves, once otherwise. */
-        if (animated || f == first) rtp_vertex_normals(g.positions, (uint32_t)nv, g.triangles, (uint32_t)nt, normals);
+        /* Normals follow the geometry: every frame when it moves, once
+         * otherwise; stored ones (--normals store) are decoded instead. */
+        if (animated || f == first) {
+            if (!rtp_pack_has_normals(p)) {
+                rtp_vertex_normals(g.positions, (uint32_t)nv, g.triangles, (uint32_t)nt, normals);
+            } else if (rtp_pack_decode_normals(p, f, normals, &err)) {
+                rc = cli_report(TOOL, &err);
+                break;
+            }
+        }
         /* Topology-changing objects: their own meshes for this frame, a
          * fresh LBVH every frame (refit cannot follow a changing topology),
          * traced together with the main hierarchy. */

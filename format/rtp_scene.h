@@ -128,6 +128,11 @@ int rtp_scene_frame_bounds(const rtp_scene *s, uint32_t frame, float bmin[3], fl
  * transform when src is planar, collinear or a point. */
 double rtp_fit_affine(const float *src, const float *dst, uint32_t n, float out[12]);
 
+/* Area-weighted vertex normals of an indexed mesh (unit length; zero for
+ * vertices of no or only degenerate triangles). */
+void rtp_normals_compute(const float *positions, uint32_t vertex_count, const uint32_t *triangles,
+                         uint32_t triangle_count, float *out);
+
 static inline void rtp_xform_point(const float m[12], const float p[3], float out[3])
 {
     float x = p[0], y = p[1], z = p[2];

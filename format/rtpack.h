@@ -66,6 +66,7 @@ typedef enum rtp_section_type {
     RTP_SEC_FRAME_BOUNDS = 9, /* float[frame_count][6]: min xyz, max xyz */
     RTP_SEC_CAMERAS = 10,     /* rtp_camera_rec[camera_count] + float data */
     RTP_SEC_TOPOLOGY_FRAMES = 11, /* per-frame meshes of topology-changing objects */
+    RTP_SEC_NORMALS = 12,     /* optional: stored vertex normals (--normals store) */
 } rtp_section_type;
 
 #define RTP_SECTION_REQUIRED 1u  /* a reader that does not know the type must refuse */
@@ -223,6 +224,8 @@ typedef struct rtp_pack_input {
     uint32_t gop;             /* 0 = RTP_DEFAULT_GOP */
     int no_zstd;              /* never wrap blocks in zstd */
     float rebuild_threshold;  /* recorded in META (0: none) */
+    int store_normals;        /* write a NORMALS section (source normals, or
+                                 area-weighted ones where the source has none) */
 } rtp_pack_input;
 
 /* Writes the file atomically (temporary file, then rename). The global vertex
@@ -295,6 +298,13 @@ uint32_t rtp_pack_camera_count(const rtp_pack *p);
  * Fails with RTP_ERR_INVALID when a block does not decode (the checksums
  * make that a hostile file, not damage). */
 rtp_status rtp_pack_decode_frame(const rtp_pack *p, uint32_t frame, float *out, rtp_error *err);
+
+/* Stored normals (a NORMALS section, `rtpack compile --normals store`):
+ * unit normals of every fixed-topology vertex at `frame` into out
+ * (vertex_count * 3), in the layout of rtp_pack_decode_frame. Without the
+ * section a player computes normals from the positions itself. */
+int rtp_pack_has_normals(const rtp_pack *p);
+rtp_status rtp_pack_decode_normals(const rtp_pack *p, uint32_t frame, float *out, rtp_error *err);
 
 /* Sequential decoder: keeps the last decoded frame's integers, so decoding
  * frame f after f - 1 (or any later frame of the same chain) costs only the

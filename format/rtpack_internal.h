@@ -31,6 +31,7 @@ struct rtp_pack {
     uint32_t hier_count;
     rtp_hierarchy_view *hier;
     uint32_t max_usize;       /* largest frame block usize: decoder scratch size */
+    const uint8_t *normals;   /* NORMALS section, or NULL */
 };
 
 /* The meshopt vertex codec stream's first byte: tag 0xA, version 0. A reader
@@ -63,5 +64,12 @@ typedef struct rtp_frame_params {
 rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, uint32_t dv,
                              void (*get)(void *ctx, uint32_t frame, float *out), void *ctx, rtp_frame_rec *table,
                              uint8_t **data, uint64_t *data_size, uint32_t *max_usize, rtp_error *err);
+
+/* normals.c: the NORMALS section's bytes for a classified scene (nv
+ * fixed-topology vertices, dv of them deforming), and its validation. */
+rtp_status rtp_normals_encode(const rtp_scene *s, uint32_t nv, uint32_t dv, int no_zstd, uint8_t **data,
+                              uint64_t *size, rtp_error *err);
+rtp_status rtp_normals_validate(const uint8_t *sec, uint64_t size, const rtp_meta *m, const char *name,
+                                rtp_error *err);
 
 #endif

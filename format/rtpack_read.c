@@ -35,6 +35,7 @@ const char *rtp_section_name(uint32_t type)
     case RTP_SEC_FRAME_BOUNDS: return "FRAME_BOUNDS";
     case RTP_SEC_CAMERAS: return "CAMERAS";
     case RTP_SEC_TOPOLOGY_FRAMES: return "TOPOLOGY_FRAMES";
+    case RTP_SEC_NORMALS: return "NORMALS";
     default: return "unknown";
     }
 }
@@ -310,7 +311,7 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
                      rtp_section_name(s->type));
         else if (s->type == RTP_SEC_HIERARCHY)
             hier++;
-        else if (s->type >= 1 && s->type < 16 && s->type != RTP_SEC_HIERARCHY && s->type <= RTP_SEC_TOPOLOGY_FRAMES) {
+        else if (s->type >= 1 && s->type < 16 && s->type != RTP_SEC_HIERARCHY && s->type <= RTP_SEC_NORMALS) {
             if (one[s->type]) st = BAD("%s: section %u: second %s section", name, i, rtp_section_name(s->type));
             one[s->type] = s;
         } else if (s->flags & RTP_SECTION_REQUIRED)
@@ -452,6 +453,12 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
             if (r.data_offset % 4 || !rtp_range_ok(r.data_offset, nf * 40, csz))
                 return BAD("%s: CAMERAS: camera %u: data outside the section", name, c);
         }
+    }
+
+    /* Stored normals (optional section). */
+    if (one[RTP_SEC_NORMALS]) {
+        if ((st = rtp_normals_validate(SEC(RTP_SEC_NORMALS), SECSIZE(RTP_SEC_NORMALS), m, name, err))) return st;
+        p->normals = SEC(RTP_SEC_NORMALS);
     }
 
     /* Topology-changing objects. */

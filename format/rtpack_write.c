@@ -94,7 +94,7 @@ typedef struct sec {
 } sec;
 
 /* Singleton sections, in file order. */
-enum { S_META, S_STRINGS, S_OBJECTS, S_BASE, S_BOUNDS, S_XFORMS, S_FTABLE, S_FDATA, S_CAMERAS, S_TOPO, N_SEC };
+enum { S_META, S_STRINGS, S_OBJECTS, S_BASE, S_BOUNDS, S_XFORMS, S_FTABLE, S_FDATA, S_CAMERAS, S_TOPO, S_NORMALS, N_SEC };
 
 struct rtp_pack_prepared {
     sec secs[N_SEC];
@@ -178,6 +178,7 @@ static void set_view(rtp_pack_prepared *pp, uint32_t max_usize)
     v->camera_count = v->meta->camera_count;
     v->topo = x[S_TOPO].b.data;
     v->max_usize = max_usize;
+    v->normals = x[S_NORMALS].b.data;
 }
 
 void rtp_pack_prepared_free(rtp_pack_prepared *pp)
@@ -202,12 +203,14 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
     sec *secs = pp->secs;
     static const uint32_t types[N_SEC] = {RTP_SEC_META,       RTP_SEC_STRINGS,     RTP_SEC_OBJECTS, RTP_SEC_BASE_POSITIONS,
                                           RTP_SEC_FRAME_BOUNDS, RTP_SEC_TRANSFORMS, RTP_SEC_FRAME_TABLE,
-                                          RTP_SEC_FRAME_DATA, RTP_SEC_CAMERAS,     RTP_SEC_TOPOLOGY_FRAMES};
+                                          RTP_SEC_FRAME_DATA, RTP_SEC_CAMERAS,     RTP_SEC_TOPOLOGY_FRAMES,
+                                          RTP_SEC_NORMALS};
     for (int i = 0; i < N_SEC; i++) {
         secs[i].type = types[i];
         secs[i].flags = RTP_SECTION_REQUIRED;
     }
     secs[S_CAMERAS].flags = 0; /* cameras are optional: a reader may skip them */
+    secs[S_NORMALS].flags = 0; /* so are stored normals: a player can compute them */
     buf *strings = &secs[S_STRINGS].b;
 
     rtp_meta meta;
@@ -347,6 +350,15 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
             k++;
         }
     }
+    if (!st && in->store_normals) {
+        uint8_t *nd = NULL;
+        uint64_t ns = 0;
+        st = rtp_normals_encode(s, nv, deform_verts, in->no_zstd, &nd, &ns, err);
+        if (!st) {
+            secs[S_NORMALS].b.data = nd;
+            secs[S_NORMALS].b.size = secs[S_NORMALS].b.cap = (size_t)ns;
+        }
+    }
     buf_put(&secs[S_META].b, &meta, sizeof meta);
     for (int i = 0; i < N_SEC && !st; i++)
         if (secs[i].b.failed) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory while serialising");
@@ -436,11 +448,11 @@ rtp_status rtp_pack_write_prepared(const char *path, const rtp_pack_prepared *pp
     }
 
     /* Lay out: header, sections (64-aligned), directory. Absent optional
-     * sections (no cameras) are not written. */
+     * sections (no cameras, no stored normals) are not written. */
     const sec *order[N_SEC];
     uint32_t nsing = 0;
     for (int i = 0; i < N_SEC; i++)
-        if (i != S_CAMERAS || meta.camera_count) order[nsing++] = &secs[i];
+        if ((i != S_CAMERAS || meta.camera_count) && (i != S_NORMALS || secs[i].b.data)) order[nsing++] = &secs[i];
     rtp_status st = RTP_OK;
     uint32_t count = nsing + hierarchy_count;
     rtp_section *dir = calloc(count, sizeof *dir);

@@ -2,6 +2,7 @@
 #include "rtp_render.h"
 #include "rtp_reference.h"
 #include "rtp_wide.h"
+#include "rtp_scene.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -118,17 +119,7 @@ int rtp_shade_parse(const char *s)
 
 void rtp_vertex_normals(const float *pos, uint32_t nv, const uint32_t *tris, uint32_t nt, float *out)
 {
-    memset(out, 0, (size_t)nv * 12);
-    for (uint32_t t = 0; t < nt; t++) {
-        const uint32_t *v = tris + (size_t)t * 3;
-        float e1[3], e2[3], n[3];
-        sub3(pos + (size_t)v[1] * 3, pos + (size_t)v[0] * 3, e1);
-        sub3(pos + (size_t)v[2] * 3, pos + (size_t)v[0] * 3, e2);
-        cross3(e1, e2, n); /* length = twice the area: area weighting */
-        for (int k = 0; k < 3; k++)
-            for (int c = 0; c < 3; c++) out[(size_t)v[k] * 3 + c] += n[c];
-    }
-    for (uint32_t i = 0; i < nv; i++) norm3(out + (size_t)i * 3);
+    rtp_normals_compute(pos, nv, tris, nt, out);
 }
 
 /* A small counter-based hash: deterministic noise for AO directions. */

@@ -54,6 +54,14 @@ expect 0 "compile rigid" "$RTPACK" compile "$input" -o "$T/rigid.rtpack" --json
 check 'python3 -c "import json,sys; d=json.load(open(\"$T/out\")); assert d[\"classes\"][\"rigid\"]==3 and d[\"classes\"][\"static\"]==1 and d[\"triangles\"]>0 and d[\"file_bytes\"]>0 and \"build_ms\" in d and \"sah_cost\" in d"' "compile --json fields and classes"
 expect 0 "info" "$RTPACK" info "$T/rigid.rtpack"
 check 'grep -q "rigid" "$T/out" && grep -q "static" "$T/out"' "info lists classes"
+check '! grep -q NORMALS "$T/out"' "no NORMALS section by default"
+expect 0 "compile --normals store" "$RTPACK" compile "$input" -o "$T/rigid-n.rtpack" --normals store
+expect 0 "info with normals" "$RTPACK" info "$T/rigid-n.rtpack"
+check 'grep -q NORMALS "$T/out"' "info lists the NORMALS section"
+expect 0 "verify with normals" "$RTPACK" verify "$T/rigid-n.rtpack"
+expect 0 "rtplay stored normals" "$RTPLAY" "$T/rigid-n.rtpack" -o "$T/imgn/frame_%04d.png" --frames 0-2 --size 32x24
+expect 1 "bad --normals" "$RTPACK" compile "$input" -o "$T/rigid-x.rtpack" --normals maybe
+grep_err "normals" "bad --normals named"
 expect 0 "info --json" "$RTPACK" info "$T/rigid.rtpack" --json
 check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"frames\"]==12"' "info --json parses"
 expect 0 "verify" "$RTPACK" verify "$T/rigid.rtpack"

@@ -968,6 +968,150 @@ static void test_hostile_frames(void **state)
     free(good.data);
 }
 
+/* The small scene plus a rigid object that turns and stretches (normals
+ * must follow the transform's cofactor), with source normals on the static
+ * floor and the deforming sheet (deliberately not the geometric ones, so
+ * only stored normals can match) and none on the rigid objects. */
+static void normals_scene(rtp_scene *s, uint32_t nf)
+{
+    small_scene(s, nf);
+    rtp_object *o = rtp_scene_add_object(s, "spinner");
+    static const float tp[12] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 0, 0, 1};
+    static const uint32_t ti[12] = {0, 2, 1, 0, 1, 3, 0, 3, 2, 1, 2, 3};
+    o->vertex_count = 4;
+    o->triangle_count = 4;
+    o->indices = xmalloc(sizeof ti);
+    memcpy(o->indices, ti, sizeof ti);
+    o->positions = xmalloc((size_t)nf * 4 * 12);
+    for (uint32_t f = 0; f < nf; f++) {
+        const float a = 0.4f * (float)f, c = cosf(a), sn = sinf(a), sx = 1.0f + 0.1f * (float)f;
+        for (uint32_t v = 0; v < 4; v++) {
+            const float *q = tp + v * 3;
+            float *p = o->positions + ((size_t)f * 4 + v) * 3;
+            p[0] = c * sx * q[0] + sn * q[2] + 3;
+            p[1] = q[1];
+            p[2] = -sn * sx * q[0] + c * q[2];
+        }
+    }
+    for (uint32_t i = 0; i < s->object_count; i++) {
+        o = &s->objects[i];
+        if (strcmp(o->name, "floor") && strcmp(o->name, "sheet")) continue;
+        o->normals = xmalloc((size_t)nf * o->vertex_count * 12);
+        for (uint32_t f = 0; f < nf; f++)
+            for (uint32_t v = 0; v < o->vertex_count; v++) {
+                float *n = o->normals + ((size_t)f * o->vertex_count + v) * 3;
+                const float a = 0.3f * (float)v + (o->name[0] == 's' ? 0.2f * (float)f : 0);
+                n[0] = 0.3f * sinf(a), n[1] = 1, n[2] = 0.3f * cosf(a);
+                const float l = sqrtf(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+                n[0] /= l, n[1] /= l, n[2] /= l;
+            }
+    }
+}
+
+static double angle_deg(const float *a, const float *b)
+{
+    const double c[3] = {(double)a[1] * b[2] - (double)a[2] * b[1], (double)a[2] * b[0] - (double)a[0] * b[2],
+                         (double)a[0] * b[1] - (double)a[1] * b[0]};
+    const double d = (double)a[0] * b[0] + (double)a[1] * b[1] + (double)a[2] * b[2];
+    return atan2(sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2]), d) * 180 / M_PI;
+}
+
+/* --normals store: every vertex of every frame within 0.01 degrees of the
+ * source's normal (or of the area-weighted one where the source has none),
+ * rigid objects turned by their transform; without the option no section
+ * is written and decoding says so; hostile NORMALS fields are refused. */
+static void test_stored_normals(void **state)
+{
+    (void)state;
+    const uint32_t nf = 8;
+    rtp_scene s;
+    normals_scene(&s, nf);
+    const char *d = rtp_test_tmpdir("format_normals");
+    char path[4300], plain[4300];
+    snprintf(path, sizeof path, "%s/normals.rtpack", d);
+    snprintf(plain, sizeof plain, "%s/plain.rtpack", d);
+    rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .store_normals = 1};
+    compile_ok(&s, &co, path, NULL);
+    co.store_normals = 0;
+    compile_ok(&s, &co, plain, NULL);
+    uint32_t classes[5] = {0};
+    for (uint32_t i = 0; i < s.object_count; i++) classes[s.objects[i].cls]++;
+    assert_int_equal(classes[RTP_CLASS_RIGID], 2);
+    assert_int_equal(classes[RTP_CLASS_DEFORMING], 1);
+
+    rtp_error err = {0};
+    rtp_pack *p;
+    assert_int_equal(rtp_pack_open(path, &p, &err), RTP_OK);
+    assert_true(rtp_pack_has_normals(p));
+    const uint32_t nv = rtp_pack_meta(p)->vertex_count;
+    float *got = xmalloc((size_t)nv * 12), *want = xmalloc((size_t)nv * 12);
+    double worst = 0;
+    for (uint32_t f = 0; f < nf; f++) {
+        assert_int_equal(rtp_pack_decode_normals(p, f, got, &err), RTP_OK);
+        uint32_t at = 0;
+        for (uint32_t i = 0; i < s.object_count; i++) {
+            const rtp_object *o = &s.objects[i];
+            float *w = want + (size_t)at * 3;
+            if (o->normals) memcpy(w, o->normals + (size_t)f * o->vertex_count * 3, (size_t)o->vertex_count * 12);
+            else rtp_normals_compute(o->positions + (size_t)f * o->vertex_count * 3, o->vertex_count, o->indices,
+                                     o->triangle_count, w);
+            at += o->vertex_count;
+        }
+        assert_int_equal(at, nv);
+        for (uint32_t v = 0; v < nv; v++) {
+            const double e = angle_deg(got + (size_t)v * 3, want + (size_t)v * 3);
+            if (!(e <= worst)) worst = e;
+        }
+    }
+    fprintf(stderr, "stored normals: worst angle %.2g degrees\n", worst);
+    assert_true(worst <= 0.01);
+    assert_int_equal(rtp_pack_decode_normals(p, nf, got, &err), RTP_ERR_USAGE);
+    rtp_pack_close(p);
+
+    assert_int_equal(rtp_pack_open(plain, &p, &err), RTP_OK);
+    assert_false(rtp_pack_has_normals(p));
+    assert_int_equal(rtp_pack_decode_normals(p, 0, got, &err), RTP_ERR_USAGE);
+    rtp_pack_close(p);
+    free(got), free(want);
+    rtp_scene_free(&s);
+
+    /* Hostile fields, each resealed so only the NORMALS rules can refuse. */
+    blob good = read_blob(path);
+    struct {
+        size_t at;
+        uint32_t value;
+        rtp_status code;
+        const char *needle;
+    } cases[] = {
+        {0, 2, RTP_ERR_UNSUPPORTED, "unknown encoding"},
+        {4, 1, RTP_ERR_INVALID, "counts disagree"},
+        {8, 0xFFFFFFFFu, RTP_ERR_INVALID, "counts disagree"},
+        {16, 0xFFFFFFF0u, RTP_ERR_INVALID, "outside the section"},
+        {24, 3, RTP_ERR_INVALID, "outside the section"},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        blob b = blob_copy(&good);
+        uint8_t *sec = sec_data(&b, RTP_SEC_NORMALS, 0);
+        memcpy(sec + cases[c].at, &cases[c].value, 4);
+        reseal(&b);
+        expect_refused(&b, cases[c].code, cases[c].needle);
+        free(b.data);
+    }
+    /* A frame block record claiming more than the section holds. */
+    {
+        blob b = blob_copy(&good);
+        uint8_t *sec = sec_data(&b, RTP_SEC_NORMALS, 0);
+        uint64_t table;
+        memcpy(&table, sec + 24, 8);
+        const uint64_t far = 1ull << 40;
+        memcpy(sec + table + 16 * 2, &far, 8);
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, "block record");
+        free(b.data);
+    }
+    free(good.data);
+}
+
 /* Writes the fuzz seed corpus (RTPACK_UPDATE_CORPUS=1): small valid files
  * of each frame encoding and accel kind. */
 static void test_fuzz_corpus(void **state)
@@ -1008,15 +1152,18 @@ static void test_fuzz_corpus(void **state)
         {"lossless_skd", 0, RTP_FRAMES_AUTO, RTP_ACCEL_SKD, 6, 3},
         {"raw_both", 1e-3, RTP_FRAMES_RAW, RTP_ACCEL_BVH | RTP_ACCEL_SKD, 4, 1},
         {"static_one_frame", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 1, 1},
+        {"stored_normals", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 5, 2},
     };
     for (size_t i = 0; i < sizeof seeds / sizeof seeds[0]; i++) {
         rtp_scene s;
-        small_scene(&s, seeds[i].frames);
+        const int normals = strcmp(seeds[i].name, "stored_normals") == 0;
+        if (normals) normals_scene(&s, seeds[i].frames);
+        else small_scene(&s, seeds[i].frames);
         char path[4600];
         snprintf(path, sizeof path, "%s/%s.rtpack", dir_, seeds[i].name);
         rtp_compile_options co = {.tolerance = seeds[i].tol, .tolerance_relative = 1, .frame_mode = seeds[i].mode,
                                   .accel = seeds[i].accel, .gop = seeds[i].gop, .rebuild_threshold = 1.0001,
-                                  .options_string = "seed"};
+                                  .options_string = "seed", .store_normals = normals};
         compile_ok(&s, &co, path, NULL);
         rtp_scene_free(&s);
     }
@@ -1028,6 +1175,7 @@ int main(void)
     if (getenv("RTPACK_TEST_FILTER")) cmocka_set_test_filter(getenv("RTPACK_TEST_FILTER"));
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_small_scene_round_trip),
+        cmocka_unit_test(test_stored_normals),
         cmocka_unit_test(test_samples_round_trip),
         cmocka_unit_test(test_shared_data_round_trip),
         cmocka_unit_test(test_gop_variants),

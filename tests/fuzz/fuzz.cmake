@@ -7,7 +7,7 @@
 # fuzzer-found inputs reproduce.
 add_executable(fuzz_replay
   ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_reader.c ${PROJECT_SOURCE_DIR}/tests/fuzz/replay_main.c
-  ${PROJECT_SOURCE_DIR}/format/rtpack_read.c ${PROJECT_SOURCE_DIR}/format/frame_codec.c
+  ${PROJECT_SOURCE_DIR}/format/rtpack_read.c ${PROJECT_SOURCE_DIR}/format/frame_codec.c ${PROJECT_SOURCE_DIR}/format/normals.c
   ${PROJECT_SOURCE_DIR}/format/rtp_base.c)
 target_include_directories(fuzz_replay PRIVATE ${PROJECT_SOURCE_DIR}/format)
 target_compile_definitions(fuzz_replay PRIVATE FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION)
