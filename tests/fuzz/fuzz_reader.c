@@ -2,9 +2,10 @@
  * copied into a 64-byte aligned buffer (the reader's contract), opened with
  * rtp_pack_open_memory, and when they pass validation every accessor a
  * player uses is exercised: every frame decoded (sequentially, plus a few
- * random seeks), every hierarchy's nodes and triangles touched, cameras and
- * topology frames read. Built by tests/fuzz/run.sh (clang, libFuzzer, ASan,
- * UBSan) and, with replay_main.c, as the ctest fuzz_replay (any compiler). */
+ * random seeks), stored normals decoded, every hierarchy's nodes and
+ * triangles touched, cameras and topology frames read. Built by
+ * tests/fuzz/run.sh (clang, libFuzzer, ASan, UBSan) and, with replay_main.c,
+ * as the ctest fuzz_replay (any compiler). */
 #include "rtpack.h"
 
 #include <stdint.h>
@@ -44,6 +45,11 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             }
         }
         rtp_frame_decoder_free(d);
+        if (pos && rtp_pack_has_normals(p))
+            for (uint32_t f = 0; f < m->frame_count; f++) {
+                rtp_error e = {0};
+                if (rtp_pack_decode_normals(p, f, pos, &e) == RTP_OK && m->vertex_count) sink += (uint32_t)(pos[0] * 7);
+            }
         free(pos);
         for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
             rtp_hierarchy_view h = rtp_pack_hierarchy(p, i);
