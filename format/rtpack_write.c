@@ -284,6 +284,28 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
     /* Deforming vertices: frame table and blocks (frame_codec.c). */
     rtp_frame_params prm;
     choose_encoding(in, all, &meta, &prm);
+    /* One grid for the whole scene: static objects are snapped to the
+     * deforming vertices' grid as well (the frame codec's own rounding), so
+     * a static vertex that coincides with a deforming one in the source
+     * decodes to the same float and no crack opens between them. Their error
+     * stays within the same bound (and is measured below with the rest).
+     * Rigid objects keep exact base positions: their transforms could scale
+     * a snapping error beyond the tolerance. Scenes without deforming
+     * vertices keep their exact positions (nothing to line up with). */
+    if (meta.frame_encoding == RTP_FRAME_QUANTIZED && deform_verts && base) {
+        uint32_t at = 0;
+        for (uint32_t i = 0; i < s->object_count; i++) {
+            const rtp_object *o = &s->objects[i];
+            if (o->cls == RTP_CLASS_TOPOLOGY) continue;
+            if (o->cls == RTP_CLASS_STATIC)
+                for (size_t k = (size_t)at * 3; k < ((size_t)at + o->vertex_count) * 3; k++) {
+                    const double x = floor(((double)base[k] - prm.origin[k % 3]) / prm.step + 0.5);
+                    const uint32_t q = x <= 0 ? 0u : x >= RTP_GRID_MAX ? RTP_GRID_MAX : (uint32_t)x;
+                    base[k] = rtp_grid_decode(meta.grid_origin[k % 3], meta.grid_step, q);
+                }
+            at += o->vertex_count;
+        }
+    }
     uint32_t max_usize = 0;
     rtp_status st = RTP_OK;
     {

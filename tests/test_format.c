@@ -471,6 +471,59 @@ static void test_gop_variants(void **state)
 
 /* A held pose is stored once: the same animation with the held frames
  * removed has exactly the same FRAME_DATA. */
+/* One grid for the whole scene: a deforming flag pinned to a static post at
+ * a shared vertex must decode to the very same floats as the post's vertex
+ * in every frame (a crack otherwise), and the post stays within the bound. */
+static void test_static_and_deforming_share_the_grid(void **state)
+{
+    (void)state;
+    const uint32_t nf = 6;
+    rtp_scene s;
+    rtp_scene_init(&s);
+    s.frame_count = nf;
+    s.seconds_per_frame = 1.0 / 24;
+    s.source = strdup("pinned");
+    static const float pin[3] = {0.1234567f, 1.0312345f, -0.0456789f};
+    static const uint32_t tri[3] = {0, 1, 2};
+    rtp_object *post = rtp_scene_add_object(&s, "post");
+    post->vertex_count = 3, post->triangle_count = 1;
+    post->indices = xmalloc(12), memcpy(post->indices, tri, 12);
+    post->positions = xmalloc((size_t)nf * 36);
+    rtp_object *flag = rtp_scene_add_object(&s, "flag");
+    flag->vertex_count = 3, flag->triangle_count = 1;
+    flag->indices = xmalloc(12), memcpy(flag->indices, tri, 12);
+    flag->positions = xmalloc((size_t)nf * 36);
+    for (uint32_t f = 0; f < nf; f++) {
+        float *a = post->positions + (size_t)f * 9, *b = flag->positions + (size_t)f * 9;
+        const float pp[9] = {pin[0], pin[1], pin[2], 0.1f, -1.0f, 0, 0.2f, -1.0f, 0.1f};
+        memcpy(a, pp, sizeof pp);
+        const float w = 0.3f * sinf(0.9f * (float)f);
+        const float fp[9] = {pin[0], pin[1], pin[2], pin[0] + 1.1f, pin[1] - 0.1f, w, pin[0] + 1.2f, pin[1] - 0.7f, -w};
+        memcpy(b, fp, sizeof fp);
+    }
+    const char *d = rtp_test_tmpdir("format_pinned");
+    char path[4300];
+    snprintf(path, sizeof path, "%s/pinned.rtpack", d);
+    rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1};
+    rtp_compile_stats cs;
+    compile_ok(&s, &co, path, &cs);
+    assert_int_equal(cs.class_count[RTP_CLASS_STATIC], 1);
+    assert_int_equal(cs.class_count[RTP_CLASS_DEFORMING], 1);
+    assert_true(cs.max_error <= cs.tolerance);
+    rtp_error err = {0};
+    rtp_pack *p;
+    assert_int_equal(rtp_pack_open(path, &p, &err), RTP_OK);
+    assert_int_equal(rtp_pack_meta(p)->frame_encoding, RTP_FRAME_QUANTIZED);
+    float out[18];
+    for (uint32_t f = 0; f < nf; f++) {
+        assert_int_equal(rtp_pack_decode_frame(p, f, out, &err), RTP_OK);
+        assert_memory_equal(out, out + 9, 12); /* post vertex 0 == flag vertex 0, bit for bit */
+        for (int k = 0; k < 3; k++) assert_true(fabs((double)out[k] - pin[k]) <= cs.tolerance);
+    }
+    rtp_pack_close(p);
+    rtp_scene_free(&s);
+}
+
 static void test_held_pose_stored_once(void **state)
 {
     (void)state;
@@ -1180,6 +1233,7 @@ int main(void)
         cmocka_unit_test(test_shared_data_round_trip),
         cmocka_unit_test(test_gop_variants),
         cmocka_unit_test(test_held_pose_stored_once),
+        cmocka_unit_test(test_static_and_deforming_share_the_grid),
         cmocka_unit_test(test_keyframe_hierarchies),
         cmocka_unit_test(test_determinism),
         cmocka_unit_test(test_interrupted_compile_leaves_no_file),
