@@ -70,6 +70,13 @@ target_include_directories(rtpack_import PRIVATE ${TINYGLTF_INCLUDE})
 
 file(GLOB ACCEL_SRC CONFIGURE_DEPENDS accel/*.c)
 add_library(rtpack_accel STATIC ${ACCEL_SRC})
+if(NOT RTPACK_NO_SIMD)
+  # The one unit with AVX-512 code; traverse_packet.c enters it only after
+  # checking the CPU at run time.
+  set_source_files_properties(accel/traverse_packet_avx512.c PROPERTIES
+    COMPILE_OPTIONS "-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq")
+  target_compile_definitions(rtpack_accel PRIVATE RTPACK_AVX512=1)
+endif()
 target_include_directories(rtpack_accel PUBLIC accel)
 target_link_libraries(rtpack_accel PUBLIC rtpack_format OpenMP::OpenMP_C m)
 

@@ -186,8 +186,21 @@ typedef struct rtp_packet_stats {
     uint64_t frustum_culled;  /* nodes (BVH) / triangles (skd) culled by the frustum */
 } rtp_packet_stats;
 
-/* Sets ray i of a packet from a single ray (and marks it active). */
-void rtp_packet_set(rtp_ray_packet *pk, uint32_t i, const rtp_ray *r);
+/* The kernels packets run on: "avx512" (large BVH2 packets on 16 lanes,
+ * when the CPU has AVX-512 F/VL/BW/DQ and RTPACK_SIMD is not "avx2" in the
+ * environment at the first call), "avx2", or "scalar" (RTPACK_NO_SIMD).
+ * The answers are the same on all of them. */
+const char *rtp_packet_simd(void);
+
+/* Sets ray i of a packet from a single ray (and marks it active). Inline:
+ * as a call per ray it cost a fifth of an 8x8 packet's time. */
+static inline void rtp_packet_set(rtp_ray_packet *pk, uint32_t i, const rtp_ray *r)
+{
+    pk->ox[i] = r->org[0], pk->oy[i] = r->org[1], pk->oz[i] = r->org[2];
+    pk->dx[i] = r->dir[0], pk->dy[i] = r->dir[1], pk->dz[i] = r->dir[2];
+    pk->tmin[i] = r->tmin, pk->tmax[i] = r->tmax;
+    pk->active[i >> 5] |= 1u << (i & 31);
+}
 
 /* Closest hits of every active ray; returns the number of rays that hit.
  * stats may be NULL. */

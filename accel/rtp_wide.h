@@ -77,6 +77,13 @@ int rtp_wide_intersect1(const rtp_wide_node *nodes, const float *positions, cons
 int rtp_wide_occluded1(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
                        const rtp_ray *ray);
 
+/* Closest hits of a packet (rtp_accel.h) on the wide tree, the same
+ * answers as rtp_bvh_intersect_packet. Built for 2x2 packets: four rays
+ * share every node's decode (a larger packet is traced four rays at a
+ * time). The scalar build traces single rays. */
+uint32_t rtp_wide_intersect_packet(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+                                   const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats);
+
 /* Checks a wide tree: child indices greater than the parent's and in
  * range, every leaf child's decoded box contains its triangles' vertices,
  * every inner child's decoded box contains the decoded boxes of that

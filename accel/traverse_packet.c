@@ -1,11 +1,33 @@
-/* traverse_packet.c - ray packets on the BVH2 and on the skd-tree.
+/* traverse_packet.c - ray packets on the BVH2, the BVH8 and the skd-tree.
  *
- * One kernel for every packet size: the rays sit in groups of eight AVX2
- * lanes (a 2x2 packet is one group with lanes 4..7 masked off), and a
- * traversal step tests one node against the groups of the packet. Large
- * packets (more than one group) follow Wald's "first active ray" scheme:
- * a stack entry remembers the first group that was still active when it was
- * pushed, so groups that missed a box are never tested again below it.
+ * Setup: rtp_ray_valid and rtp_ray_prepare run on eight lanes at once
+ * (same selections and divisions, so the same bits as the scalar ones);
+ * done lane by lane they were a third of an 8x8 packet's time.
+ *
+ * Kernels, all starting from that one working set (rtp_packet_internal.h):
+ *  - 2x2 (size <= 4), bvh_quad: the four rays sit twice in the eight AVX2
+ *    lanes, so one step tests both children of a node (left child in lanes
+ *    0..3, right in 4..7) where a half-masked group used to test one node
+ *    after the other. Stack entries keep the far child's lanes and entry
+ *    distances and are dropped on pop like rtp_bvh_intersect1's. When the
+ *    four rays share their direction signs the near and far planes of both
+ *    boxes are picked once per node instead of per lane.
+ *  - 2x2 on the BVH8 (rtp_wide_intersect_packet, wide_quad): a node's
+ *    eight child boxes are decoded once and tested by each ray on eight
+ *    lanes; larger packets there run as their runs of four rays.
+ *  - everything else: rays in groups of eight AVX2 lanes; a traversal step
+ *    tests one node against the groups of the packet. Large packets (more
+ *    than one group) follow Wald's "first active ray" scheme: a stack entry
+ *    remembers the first group that was still active when it was pushed, so
+ *    groups that missed a box are never tested again below it.
+ *  - large BVH2 packets on a CPU with AVX-512 F/VL/BW/DQ: the same scheme
+ *    on 16-lane groups (traverse_packet_avx512.c, its own translation unit
+ *    compiled for AVX-512, picked at the first call by rtp_packet_simd;
+ *    RTPACK_SIMD=avx2 in the environment keeps the AVX2 kernel).
+ *  When all active rays of a large packet share their origin and direction
+ *  signs (primary rays, c->shared), box - origin is one float for the whole
+ *  packet: taken once per node, the lanes only multiply by their
+ *  reciprocal, with no per-lane plane selection.
  *
  * Frustum culling (large packets only):
  *  - BVH: when all active rays share their origin and the sign of their
@@ -13,7 +35,8 @@
  *    [amin, amax] x [bmin, bmax] of (d_u / d_k, d_v / d_k); its four side
  *    planes plus the plane through the origin perpendicular to k bound every
  *    ray, and a box entirely outside one of them is skipped for the whole
- *    packet before any lane is tested. Otherwise the packet is traced with
+ *    packet before any lane is tested (the five planes on five lanes: this
+ *    test is paid at every node). Otherwise the packet is traced with
  *    per-lane box tests only (stats->no_frustum).
  *  - skd: inverse frustum culling (Reshetov, Soupikov, Hurley 2005): in a
  *    leaf, the frustum's four corner rays are tested against the planes
@@ -37,8 +60,9 @@
  *
  * Frustum and IFC tests keep a relative margin (1e-5 of the magnitudes
  * involved) so rounding can never cull a box or triangle a ray reaches. */
-#include "rtp_accel_internal.h"
+#include "rtp_packet_internal.h"
 #include "rtp_skd.h"
+#include "rtp_wide.h"
 
 #include <stdlib.h>
 #include <string.h>
@@ -46,15 +70,34 @@
 #if !defined(RTPACK_NO_SIMD) && defined(__AVX2__)
 #define PACKET_AVX2 1
 #include <immintrin.h>
+#include <stdatomic.h>
 #endif
 
-void rtp_packet_set(rtp_ray_packet *pk, uint32_t i, const rtp_ray *r)
+#ifdef PACKET_AVX2
+/* 1 = AVX2, 2 = AVX-512 for large BVH2 packets; 0 = not decided yet. Racing
+ * first calls all store the same value. RTPACK_SIMD=avx2 keeps the AVX2
+ * kernels on an AVX-512 machine (the tests run both). */
+static _Atomic int simd_level;
+
+static int simd(void)
 {
-    pk->ox[i] = r->org[0], pk->oy[i] = r->org[1], pk->oz[i] = r->org[2];
-    pk->dx[i] = r->dir[0], pk->dy[i] = r->dir[1], pk->dz[i] = r->dir[2];
-    pk->tmin[i] = r->tmin, pk->tmax[i] = r->tmax;
-    pk->active[i >> 5] |= 1u << (i & 31);
+    int s = atomic_load_explicit(&simd_level, memory_order_relaxed);
+    if (s) return s;
+    s = 1;
+#ifdef RTPACK_AVX512
+    const char *e = getenv("RTPACK_SIMD");
+    if (!(e && !strcmp(e, "avx2")) && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+        __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512dq"))
+        s = 2;
+#endif
+    atomic_store_explicit(&simd_level, s, memory_order_relaxed);
+    return s;
 }
+
+const char *rtp_packet_simd(void) { return simd() == 2 ? "avx512" : "avx2"; }
+#else
+const char *rtp_packet_simd(void) { return "scalar"; }
+#endif
 
 static void get_ray(const rtp_ray_packet *pk, uint32_t i, rtp_ray *r)
 {
@@ -87,6 +130,24 @@ uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positi
     return n;
 }
 
+uint32_t rtp_wide_intersect_packet(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+                                   const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
+{
+    uint32_t n = 0;
+    for (uint32_t i = 0; i < pk->size && i < RTP_PACKET_MAX; i++) {
+        rtp_hit h = {0, 0, 0, RTP_NO_HIT};
+        if (is_active(pk, i)) {
+            rtp_ray r;
+            get_ray(pk, i, &r);
+            if (!rtp_ray_valid(&r) && stats) stats->invalid_rays++;
+            n += (uint32_t)rtp_wide_intersect1(nodes, positions, indices, &r, &h);
+        }
+        hits->t[i] = h.t, hits->u[i] = h.u, hits->v[i] = h.v, hits->prim[i] = h.prim;
+    }
+    stats_add_packet(stats);
+    return n;
+}
+
 uint32_t rtp_skd_intersect_packet(const rtp_skd_node *nodes, const float bmin[3], const float bmax[3],
                                   const float *positions, const uint32_t *indices, const rtp_ray_packet *pk,
                                   rtp_packet_hits *hits, rtp_packet_stats *stats)
@@ -107,123 +168,13 @@ uint32_t rtp_skd_intersect_packet(const rtp_skd_node *nodes, const float bmin[3]
 }
 #else
 
-#define MAXG (RTP_PACKET_MAX / 8)
-
-/* Per-packet working set, SoA, lanes padded to whole groups. */
-typedef struct pctx {
-    _Alignas(32) float o[3][RTP_PACKET_MAX];
-    _Alignas(32) float inv[3][RTP_PACKET_MAX];
-    _Alignas(32) float negm[3][RTP_PACKET_MAX]; /* all-ones where the direction's sign bit is set */
-    _Alignas(32) float op[3][RTP_PACKET_MAX];   /* origin permuted: org[kx], org[ky], org[kz] */
-    _Alignas(32) float sh[3][RTP_PACKET_MAX];   /* sx, sy, sz */
-    _Alignas(32) float km[6][RTP_PACKET_MAX];   /* masks kx==0, kx==1, ky==0, ky==1, kz==0, kz==1 */
-    _Alignas(32) float tmin[RTP_PACKET_MAX];
-    int8_t perm[MAXG][3]; /* kx, ky, kz when uniform over the group's active lanes; perm[g][0] = -1 otherwise */
-    uint8_t act[MAXG];
-    uint32_t G;
-    int neg[3]; /* traversal order: the sign of the first active ray */
-    int frustum;
-    float fo[3];
-    float fn[5][3];     /* inward plane normals (4 sides, then the origin plane) */
-    float corner[4][3]; /* corner directions of the cone */
-    rtp_packet_hits *h;
-    rtp_packet_stats *st;
-} pctx;
-
 static inline __m256 L(const float *a, uint32_t g) { return _mm256_load_ps(a + 8 * g); }
 
-/* Prepares the lanes of `mask` (bit i = ray i traced); returns 0 if none. */
-static int setup(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask, rtp_packet_hits *hits,
-                 rtp_packet_stats *st)
+/* The frustum of rays from o whose d[u] / d[k], d[v] / d[k] lie in
+ * [amin, amax] x [bmin, bmax] and whose d[k] has sign sneg. */
+static int frustum_planes(pctx *c, const float o[3], int k, int sneg, float amin, float amax, float bmin, float bmax)
 {
-    const uint32_t n = pk->size;
-    c->G = (n + 7) / 8;
-    c->h = hits;
-    c->st = st;
-    c->frustum = 0;
-    int first = -1;
-    /* Inactive lanes get a harmless ray's data, prepared once. */
-    const rtp_ray dummy = {{0, 0, 0}, 0, {1, 0, 0}, INFINITY};
-    rtp_ray_pre dummy_pre;
-    rtp_ray_prepare(&dummy, &dummy_pre);
-    for (uint32_t i = 0; i < c->G * 8; i++) {
-        int on = i < n && ((mask[i >> 5] >> (i & 31)) & 1u);
-        rtp_ray r = dummy;
-        rtp_ray_pre p = dummy_pre;
-        if (on) {
-            get_ray(pk, i, &r);
-            if (rtp_ray_valid(&r)) {
-                rtp_ray_prepare(&r, &p);
-            } else {
-                if (st) st->invalid_rays++;
-                on = 0;
-                r = dummy;
-            }
-        }
-        for (int k = 0; k < 3; k++) {
-            c->o[k][i] = p.org[k];
-            c->inv[k][i] = p.inv[k];
-            uint32_t m = p.neg[k] ? 0xFFFFFFFFu : 0;
-            memcpy(&c->negm[k][i], &m, 4);
-        }
-        c->op[0][i] = p.org[p.kx], c->op[1][i] = p.org[p.ky], c->op[2][i] = p.org[p.kz];
-        c->sh[0][i] = p.sx, c->sh[1][i] = p.sy, c->sh[2][i] = p.sz;
-        const int ks[3] = {p.kx, p.ky, p.kz};
-        for (int a = 0; a < 3; a++)
-            for (int v = 0; v < 2; v++) {
-                uint32_t m = ks[a] == v ? 0xFFFFFFFFu : 0;
-                memcpy(&c->km[2 * a + v][i], &m, 4);
-            }
-        c->tmin[i] = r.tmin;
-        if (i < n) {
-            hits->t[i] = on ? r.tmax : (i < n ? pk->tmax[i] : INFINITY);
-            hits->u[i] = hits->v[i] = 0;
-            hits->prim[i] = RTP_NO_HIT;
-        }
-        const uint32_t g = i / 8, l = i % 8;
-        if (l == 0) c->act[g] = 0, c->perm[g][0] = -2;
-        if (on) {
-            c->act[g] |= (uint8_t)(1u << l);
-            if (c->perm[g][0] == -2) c->perm[g][0] = (int8_t)p.kx, c->perm[g][1] = (int8_t)p.ky, c->perm[g][2] = (int8_t)p.kz;
-            else if (c->perm[g][0] != p.kx || c->perm[g][1] != p.ky || c->perm[g][2] != p.kz) c->perm[g][0] = -1;
-            if (first < 0) {
-                first = (int)i;
-                for (int k = 0; k < 3; k++) c->neg[k] = p.neg[k];
-            }
-        }
-    }
-    /* The hit arrays of padding lanes are scratch: give them finite data. */
-    return first >= 0;
-}
-
-/* Is the frustum buildable (common origin, dominant-axis sign shared)? */
-static int build_frustum(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask)
-{
-    int first = -1;
-    for (uint32_t i = 0; i < pk->size; i++)
-        if ((c->act[i / 8] >> (i % 8)) & 1u) {
-            first = (int)i;
-            break;
-        }
-    (void)mask;
-    if (first < 0) return 0;
-    const float o[3] = {pk->ox[first], pk->oy[first], pk->oz[first]};
-    const float d0[3] = {pk->dx[first], pk->dy[first], pk->dz[first]};
-    int k = 0;
-    if (fabsf(d0[1]) > fabsf(d0[k])) k = 1;
-    if (fabsf(d0[2]) > fabsf(d0[k])) k = 2;
     const int u = (k + 1) % 3, v = (k + 2) % 3;
-    const int sneg = signbit(d0[k]) != 0;
-    float amin = INFINITY, amax = -INFINITY, bmin = INFINITY, bmax = -INFINITY;
-    for (uint32_t i = (uint32_t)first; i < pk->size; i++) {
-        if (!((c->act[i / 8] >> (i % 8)) & 1u)) continue;
-        if (pk->ox[i] != o[0] || pk->oy[i] != o[1] || pk->oz[i] != o[2]) return 0;
-        const float d[3] = {pk->dx[i], pk->dy[i], pk->dz[i]};
-        if (d[k] == 0.0f || (signbit(d[k]) != 0) != sneg) return 0;
-        const float a = d[u] / d[k], b = d[v] / d[k];
-        amin = a < amin ? a : amin, amax = a > amax ? a : amax;
-        bmin = b < bmin ? b : bmin, bmax = b > bmax ? b : bmax;
-    }
     if (!isfinite(amin) || !isfinite(amax) || !isfinite(bmin) || !isfinite(bmax)) return 0;
     /* Widen for the rounding of the quotients. */
     const float ea = 1e-5f * (fabsf(amin) + fabsf(amax)) + 1e-30f, eb = 1e-5f * (fabsf(bmin) + fabsf(bmax)) + 1e-30f;
@@ -238,24 +189,166 @@ static int build_frustum(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask
     c->fn[4][k] = s;
     const float ca[4] = {amin, amax, amax, amin}, cb[4] = {bmin, bmin, bmax, bmax};
     for (int i = 0; i < 4; i++) c->corner[i][u] = s * ca[i], c->corner[i][v] = s * cb[i], c->corner[i][k] = s;
-    memcpy(c->fo, o, sizeof o);
+    memset(c->fnv, 0, sizeof c->fnv);
+    for (int i = 0; i < 5; i++)
+        for (int j = 0; j < 3; j++) {
+            const uint32_t all = c->fn[i][j] >= 0 ? 0xFFFFFFFFu : 0;
+            c->fnv[j][i] = c->fn[i][j];
+            memcpy(&c->fsel[j][i], &all, 4);
+        }
+    memcpy(c->fo, o, 3 * sizeof *o);
     return 1;
 }
 
-/* 1 when the box lies strictly outside one frustum plane. */
-static inline int frustum_cull(const pctx *c, const float bmin[3], const float bmax[3])
+static inline __m256 absv(__m256 x) { return _mm256_andnot_ps(_mm256_set1_ps(-0.0f), x); }
+static inline __m256 finitev(__m256 x) { return _mm256_cmp_ps(absv(x), _mm256_set1_ps(INFINITY), _CMP_LT_OQ); }
+/* m0 ? x : m1 ? y : z */
+static inline __m256 pick3(__m256 m0, __m256 m1, __m256 x, __m256 y, __m256 z)
 {
-    for (int i = 0; i < 5; i++) {
-        const float *n = c->fn[i];
-        float d = 0, m = 0;
+    return _mm256_blendv_ps(_mm256_blendv_ps(z, y, m1), x, m0);
+}
+
+/* Prepares the lanes of `mask` (bit i = ray i traced); returns 0 if none.
+ * The selections and divisions are rtp_ray_prepare's, so every lane gets
+ * the bits a single ray gets. */
+static int setup(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask, rtp_packet_hits *hits,
+                 rtp_packet_stats *st)
+{
+    const uint32_t n = pk->size;
+    c->G = (n + 7) / 8;
+    c->h = hits;
+    c->st = st;
+    c->frustum = c->shared = 0;
+    int first = -1;
+    const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f), inf = _mm256_set1_ps(INFINITY);
+    for (uint32_t g = 0; g < c->G; g++) {
+        const uint32_t i0 = 8 * g;
+        unsigned on = (mask[i0 >> 5] >> (i0 & 31)) & 0xFFu;
+        if (n - i0 < 8) on &= (1u << (n - i0)) - 1;
+        __m256 o[3] = {L(pk->ox, g), L(pk->oy, g), L(pk->oz, g)};
+        __m256 d[3] = {L(pk->dx, g), L(pk->dy, g), L(pk->dz, g)};
+        __m256 tmin = L(pk->tmin, g);
+        const __m256 tmax = L(pk->tmax, g);
+        /* rtp_ray_valid */
+        __m256 ok = _mm256_and_ps(_mm256_and_ps(finitev(o[0]), finitev(o[1])), finitev(o[2]));
+        ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_and_ps(finitev(d[0]), finitev(d[1])), finitev(d[2])));
+        ok = _mm256_and_ps(ok, _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(d[0], zero, _CMP_NEQ_UQ),
+                                                         _mm256_cmp_ps(d[1], zero, _CMP_NEQ_UQ)),
+                                            _mm256_cmp_ps(d[2], zero, _CMP_NEQ_UQ)));
+        ok = _mm256_and_ps(ok, _mm256_and_ps(finitev(tmin), _mm256_cmp_ps(tmin, zero, _CMP_GE_OQ)));
+        ok = _mm256_and_ps(ok, _mm256_cmp_ps(tmax, tmin, _CMP_GE_OQ)); /* also refuses a NaN tmax */
+        const unsigned valid = (unsigned)_mm256_movemask_ps(ok);
+        if (st) st->invalid_rays += (uint64_t)__builtin_popcount(on & ~valid);
+        on &= valid;
+        c->act[g] = (uint8_t)on;
+        /* Lanes not traced get a harmless ray: origin 0, direction +x. */
+        _Alignas(32) static const uint32_t bits[8] = {1, 2, 4, 8, 16, 32, 64, 128};
+        const __m256i bv = _mm256_load_si256((const __m256i *)bits);
+        const __m256 onm = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int)on), bv), bv));
+        for (int k = 0; k < 3; k++) o[k] = _mm256_and_ps(o[k], onm);
+        d[0] = _mm256_blendv_ps(one, d[0], onm);
+        d[1] = _mm256_and_ps(d[1], onm), d[2] = _mm256_and_ps(d[2], onm);
+        tmin = _mm256_and_ps(tmin, onm);
+        /* rtp_ray_prepare: kz = the first axis of largest |d|, then kx, ky
+         * cyclic after it, swapped when d[kz] < 0. */
+        const __m256 a0 = absv(d[0]), a1 = absv(d[1]), a2 = absv(d[2]);
+        const __m256 m1 = _mm256_cmp_ps(a1, a0, _CMP_GT_OQ);
+        const __m256 kz2 = _mm256_cmp_ps(a2, _mm256_blendv_ps(a0, a1, m1), _CMP_GT_OQ);
+        const __m256 kz1 = _mm256_andnot_ps(kz2, m1), kz0 = _mm256_andnot_ps(_mm256_or_ps(kz2, m1), _mm256_castsi256_ps(_mm256_set1_epi32(-1)));
+        const __m256 dkz = pick3(kz0, kz1, d[0], d[1], d[2]);
+        const __m256 sw = _mm256_cmp_ps(dkz, zero, _CMP_LT_OQ);
+        const __m256 kx0 = _mm256_blendv_ps(kz2, kz1, sw), kx1 = _mm256_blendv_ps(kz0, kz2, sw);
+        const __m256 ky0 = _mm256_blendv_ps(kz1, kz2, sw), ky1 = _mm256_blendv_ps(kz2, kz0, sw);
+        const __m256 dkx = pick3(kx0, kx1, d[0], d[1], d[2]), dky = pick3(ky0, ky1, d[0], d[1], d[2]);
+        _mm256_store_ps(c->sh[0] + i0, _mm256_div_ps(dkx, dkz));
+        _mm256_store_ps(c->sh[1] + i0, _mm256_div_ps(dky, dkz));
+        _mm256_store_ps(c->sh[2] + i0, _mm256_div_ps(one, dkz));
+        _mm256_store_ps(c->op[0] + i0, pick3(kx0, kx1, o[0], o[1], o[2]));
+        _mm256_store_ps(c->op[1] + i0, pick3(ky0, ky1, o[0], o[1], o[2]));
+        _mm256_store_ps(c->op[2] + i0, pick3(kz0, kz1, o[0], o[1], o[2]));
+        const __m256 km[6] = {kx0, kx1, ky0, ky1, kz0, kz1};
+        for (int j = 0; j < 6; j++) _mm256_store_ps(c->km[j] + i0, km[j]);
         for (int k = 0; k < 3; k++) {
-            const float y = (n[k] >= 0 ? bmax[k] : bmin[k]) - c->fo[k];
-            d += n[k] * y;
-            m += fabsf(n[k] * y);
+            _mm256_store_ps(c->o[k] + i0, o[k]);
+            _mm256_store_ps(c->inv[k] + i0, _mm256_div_ps(one, d[k])); /* +-inf for +-0: the slab test handles it */
+            _mm256_store_ps(c->negm[k] + i0, _mm256_castsi256_ps(_mm256_srai_epi32(_mm256_castps_si256(d[k]), 31)));
         }
-        if (d < -1e-5f * m) return 1;
+        _mm256_store_ps(c->tmin + i0, tmin);
+        /* Untraced lanes report RTP_NO_HIT at their tmax; padding lanes are
+         * scratch and get +inf. */
+        const __m256 pad = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32((int)(n - i0)),
+                                                                  _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)));
+        _mm256_store_ps(hits->t + i0, _mm256_blendv_ps(inf, tmax, pad));
+        _mm256_store_ps(hits->u + i0, zero);
+        _mm256_store_ps(hits->v + i0, zero);
+        _mm256_store_si256((__m256i *)(hits->prim + i0), _mm256_set1_epi32(-1));
+        /* One permutation for the whole group lets tri8 broadcast vertices. */
+        c->perm[g][0] = -1;
+        if (on) {
+            int uniform = 1;
+            for (int j = 0; j < 6; j++) {
+                const unsigned b = (unsigned)_mm256_movemask_ps(km[j]) & on;
+                uniform &= b == 0 || b == on;
+            }
+            const unsigned l = (unsigned)__builtin_ctz(on);
+            if (uniform) {
+                uint32_t w[6];
+                for (int j = 0; j < 6; j++) w[j] = ((unsigned)_mm256_movemask_ps(km[j]) >> l) & 1u;
+                c->perm[g][0] = (int8_t)(w[0] ? 0 : w[1] ? 1 : 2);
+                c->perm[g][1] = (int8_t)(w[2] ? 0 : w[3] ? 1 : 2);
+                c->perm[g][2] = (int8_t)(w[4] ? 0 : w[5] ? 1 : 2);
+            }
+            if (first < 0) {
+                first = (int)(i0 + l);
+                for (int k = 0; k < 3; k++) c->neg[k] = ((unsigned)_mm256_movemask_ps(d[k]) >> l) & 1u;
+            }
+        }
     }
-    return 0;
+    return first >= 0;
+}
+
+/* Is the frustum buildable (common origin, dominant-axis sign shared)? */
+static int build_frustum(pctx *c, const rtp_ray_packet *pk)
+{
+    uint32_t fg = 0;
+    while (fg < c->G && !c->act[fg]) fg++;
+    if (fg >= c->G) return 0;
+    const uint32_t first = 8 * fg + (uint32_t)__builtin_ctz(c->act[fg]);
+    const float o[3] = {pk->ox[first], pk->oy[first], pk->oz[first]};
+    const float d0[3] = {pk->dx[first], pk->dy[first], pk->dz[first]};
+    int k = 0;
+    if (fabsf(d0[1]) > fabsf(d0[k])) k = 1;
+    if (fabsf(d0[2]) > fabsf(d0[k])) k = 2;
+    const int u = (k + 1) % 3, v = (k + 2) % 3;
+    const float *dir[3] = {pk->dx, pk->dy, pk->dz};
+    const int sneg = signbit(d0[k]) != 0;
+    const __m256 ox = _mm256_set1_ps(o[0]), oy = _mm256_set1_ps(o[1]), oz = _mm256_set1_ps(o[2]);
+    __m256 amin = _mm256_set1_ps(INFINITY), bmin = amin, amax = _mm256_set1_ps(-INFINITY), bmax = amax;
+    for (uint32_t g = fg; g < c->G; g++) {
+        const unsigned act = c->act[g];
+        if (!act) continue;
+        const __m256 same = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(L(pk->ox, g), ox, _CMP_EQ_OQ),
+                                                        _mm256_cmp_ps(L(pk->oy, g), oy, _CMP_EQ_OQ)),
+                                          _mm256_cmp_ps(L(pk->oz, g), oz, _CMP_EQ_OQ));
+        const __m256 dk = L(dir[k], g);
+        const __m256 ok = _mm256_and_ps(same, _mm256_cmp_ps(dk, _mm256_setzero_ps(), _CMP_NEQ_OQ));
+        if (((unsigned)_mm256_movemask_ps(ok) & act) != act) return 0;
+        if (((unsigned)_mm256_movemask_ps(dk) & act) != (sneg ? act : 0)) return 0;
+        _Alignas(32) static const uint32_t bits[8] = {1, 2, 4, 8, 16, 32, 64, 128};
+        const __m256i bv = _mm256_load_si256((const __m256i *)bits);
+        const __m256 am = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32((int)act), bv), bv));
+        const __m256 a = _mm256_div_ps(L(dir[u], g), dk), b = _mm256_div_ps(L(dir[v], g), dk);
+        amin = _mm256_blendv_ps(amin, _mm256_min_ps(a, amin), am), amax = _mm256_blendv_ps(amax, _mm256_max_ps(a, amax), am);
+        bmin = _mm256_blendv_ps(bmin, _mm256_min_ps(b, bmin), am), bmax = _mm256_blendv_ps(bmax, _mm256_max_ps(b, bmax), am);
+    }
+    _Alignas(32) float r[4][8];
+    _mm256_store_ps(r[0], amin), _mm256_store_ps(r[1], amax), _mm256_store_ps(r[2], bmin), _mm256_store_ps(r[3], bmax);
+    float lo_a = INFINITY, hi_a = -INFINITY, lo_b = INFINITY, hi_b = -INFINITY;
+    for (int l = 0; l < 8; l++) {
+        lo_a = r[0][l] < lo_a ? r[0][l] : lo_a, hi_a = r[1][l] > hi_a ? r[1][l] : hi_a;
+        lo_b = r[2][l] < lo_b ? r[2][l] : lo_b, hi_b = r[3][l] > hi_b ? r[3][l] : hi_b;
+    }
+    return frustum_planes(c, o, k, sneg, lo_a, hi_a, lo_b, hi_b);
 }
 
 /* Inverse frustum culling of one triangle: 1 when every ray of the beam
@@ -306,23 +399,44 @@ static inline unsigned slab8(const pctx *c, uint32_t g, const float bmin[3], con
     return (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)) & c->act[g];
 }
 
-static void lane_pre(const pctx *c, uint32_t i, rtp_ray_pre *p)
+/* slab8 for a shared packet (sbox: box - origin taken once per node). */
+static inline unsigned slab8s(const pctx *c, uint32_t g, const sbox *b)
 {
+    __m256 t0 = L(c->tmin, g);
+    __m256 t1 = _mm256_mul_ps(L(c->h->t, g), _mm256_set1_ps(RTP_CULL_SCALE));
     for (int k = 0; k < 3; k++) {
-        p->org[k] = c->o[k][i];
-        p->inv[k] = c->inv[k][i];
-        uint32_t m;
-        memcpy(&m, &c->negm[k][i], 4);
-        p->neg[k] = m != 0;
+        const __m256 inv = L(c->inv[k], g);
+        const __m256 tn = _mm256_mul_ps(_mm256_set1_ps(b->n[k]), inv);
+        const __m256 tf = _mm256_mul_ps(_mm256_mul_ps(_mm256_set1_ps(b->f[k]), inv), _mm256_set1_ps(RTP_FAR_SCALE));
+        t0 = _mm256_max_ps(tn, t0);
+        t1 = _mm256_min_ps(tf, t1);
     }
-    uint32_t m;
-    memcpy(&m, &c->km[0][i], 4);
-    p->kx = m ? 0 : (memcpy(&m, &c->km[1][i], 4), m ? 1 : 2);
-    memcpy(&m, &c->km[2][i], 4);
-    p->ky = m ? 0 : (memcpy(&m, &c->km[3][i], 4), m ? 1 : 2);
-    memcpy(&m, &c->km[4][i], 4);
-    p->kz = m ? 0 : (memcpy(&m, &c->km[5][i], 4), m ? 1 : 2);
-    p->sx = c->sh[0][i], p->sy = c->sh[1][i], p->sz = c->sh[2][i];
+    return (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)) & c->act[g];
+}
+
+/* Is every active lane's origin the first's, bit for bit (so box - origin
+ * is the lane's own difference, signed zeros included), and are its signs
+ * neg[]? */
+static int shared_rays(pctx *c, const rtp_ray_packet *pk)
+{
+    uint32_t fg = 0;
+    while (fg < c->G && !c->act[fg]) fg++;
+    if (fg >= c->G) return 0;
+    const uint32_t first = 8 * fg + (uint32_t)__builtin_ctz(c->act[fg]);
+    c->so[0] = pk->ox[first], c->so[1] = pk->oy[first], c->so[2] = pk->oz[first];
+    __m256i so[3];
+    for (int k = 0; k < 3; k++) so[k] = _mm256_castps_si256(_mm256_set1_ps(c->so[k]));
+    for (uint32_t g = fg; g < c->G; g++) {
+        const unsigned act = c->act[g];
+        if (!act) continue;
+        __m256i same = _mm256_set1_epi32(-1);
+        for (int k = 0; k < 3; k++)
+            same = _mm256_and_si256(same, _mm256_cmpeq_epi32(_mm256_castps_si256(L(c->o[k], g)), so[k]));
+        if (((unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(same)) & act) != act) return 0;
+        for (int k = 0; k < 3; k++)
+            if (((unsigned)_mm256_movemask_ps(L(c->negm[k], g)) & act) != (c->neg[k] ? act : 0)) return 0;
+    }
+    return 1;
 }
 
 static inline __m256 sel3(const float *p, const pctx *c, int a, uint32_t g)
@@ -408,14 +522,7 @@ static inline void tri8(pctx *c, uint32_t g, unsigned m, const float *p0, const 
     for (unsigned z = zm; z;) { /* an edge function was 0: the scalar test decides in double */
         const unsigned l = (unsigned)__builtin_ctz(z);
         z &= z - 1;
-        const uint32_t i = 8 * g + l;
-        rtp_ray_pre p;
-        lane_pre(c, i, &p);
-        float t, u, v;
-        rtp_hit cur = {c->h->t[i], c->h->u[i], c->h->v[i], c->h->prim[i]};
-        if (rtp_tri_test(&p, c->tmin[i], cur.t, p0, p1, p2, &t, &u, &v) && rtp_hit_better(t, prim, &cur)) {
-            c->h->t[i] = t, c->h->u[i] = u, c->h->v[i] = v, c->h->prim[i] = prim;
-        }
+        lane_tri(c, 8 * g + l, p0, p1, p2, prim);
     }
 }
 
@@ -433,8 +540,9 @@ static inline void leaf(pctx *c, uint32_t g0, unsigned m0, const float bmin[3], 
             if (culled[i] && c->st) c->st->frustum_culled++;
         }
     }
+    const sbox sb = c->shared ? shared_box(c, bmin, bmax) : (sbox){{0, 0, 0}, {0, 0, 0}};
     for (uint32_t g = g0; g < c->G; g++) {
-        const unsigned m = g == g0 ? m0 : slab8(c, g, bmin, bmax);
+        const unsigned m = g == g0 ? m0 : c->shared ? slab8s(c, g, &sb) : slab8(c, g, bmin, bmax);
         if (!m) continue;
         for (uint32_t i = 0; i < count; i++) {
             if (culled[i]) continue;
@@ -447,14 +555,16 @@ static inline void leaf(pctx *c, uint32_t g0, unsigned m0, const float bmin[3], 
 /* First group at or after g with a lane hitting the box; its mask in *m. */
 static inline uint32_t first_group(const pctx *c, uint32_t g, const float bmin[3], const float bmax[3], unsigned *m)
 {
+    if (c->shared) {
+        const sbox sb = shared_box(c, bmin, bmax);
+        for (; g < c->G; g++)
+            if ((*m = slab8s(c, g, &sb)) != 0) return g;
+        return g;
+    }
     for (; g < c->G; g++)
         if ((*m = slab8(c, g, bmin, bmax)) != 0) return g;
     return g;
 }
-
-typedef struct pentry {
-    uint32_t node, g;
-} pentry;
 
 static void bvh_packet(pctx *c, const rtp_bvh_node *nodes, const float *pos, const uint32_t *idx)
 {
@@ -490,6 +600,113 @@ static void bvh_packet(pctx *c, const rtp_bvh_node *nodes, const float *pos, con
         --sp;
         n = stack[sp].node;
         g = stack[sp].g;
+    }
+}
+
+/* 2x2 packets: the four rays sit twice in the eight lanes, so one slab
+ * step tests both children of a node (lanes 0..3 the left, 4..7 the right
+ * child) instead of half-empty lanes testing one node after the other. A
+ * stack entry keeps the far child's lanes and their entry distances, and
+ * is dropped on pop where every lane entered beyond its closest hit: lane
+ * by lane what rtp_bvh_intersect1 does. */
+typedef struct qentry {
+    _Alignas(16) float tn[4];
+    uint32_t node, m;
+} qentry;
+
+static void bvh_quad(pctx *c, const rtp_bvh_node *nodes, const float *pos, const uint32_t *idx)
+{
+    const rtp_bvh_node *root = &nodes[0];
+    unsigned m = slab8(c, 0, root->bmin, root->bmax) & 0xFu;
+    if (!m) return;
+    for (int k = 0; k < 3; k++) {
+        memcpy(c->o[k] + 4, c->o[k], 16);
+        memcpy(c->inv[k] + 4, c->inv[k], 16);
+        memcpy(c->negm[k] + 4, c->negm[k], 16);
+    }
+    memcpy(c->tmin + 4, c->tmin, 16);
+    const __m256 o0 = L(c->o[0], 0), o1 = L(c->o[1], 0), o2 = L(c->o[2], 0);
+    const __m256 i0 = L(c->inv[0], 0), i1 = L(c->inv[1], 0), i2 = L(c->inv[2], 0);
+    const __m256 n0 = L(c->negm[0], 0), n1 = L(c->negm[1], 0), n2 = L(c->negm[2], 0);
+    const __m256 tmin = L(c->tmin, 0), far = _mm256_set1_ps(RTP_FAR_SCALE), cull = _mm256_set1_ps(RTP_CULL_SCALE);
+    /* Usually all four rays have the direction signs of the first. */
+    const unsigned act = c->act[0];
+    int uni = 1;
+    for (int k = 0; k < 3; k++) uni &= ((unsigned)_mm256_movemask_ps(L(c->negm[k], 0)) & act) == (c->neg[k] ? act : 0);
+    const __m256 sm = _mm256_castsi256_ps(_mm256_setr_epi32(-c->neg[0], -c->neg[1], -c->neg[2], 0, -c->neg[0],
+                                                            -c->neg[1], -c->neg[2], 0));
+    qentry stack[RTP_STACK_SIZE];
+    int sp = 0;
+    uint32_t n = 0;
+    for (;;) {
+        const rtp_bvh_node *nd = &nodes[n];
+        if (nd->count) {
+            for (uint32_t i = nd->offset, e = nd->offset + nd->count; i < e; i++) {
+                const uint32_t *t = idx + (size_t)i * 3;
+                tri8(c, 0, m, pos + (size_t)t[0] * 3, pos + (size_t)t[1] * 3, pos + (size_t)t[2] * 3, i);
+            }
+            goto pop;
+        }
+        {
+            const uint32_t ca = n + 1, cb = nd->offset;
+            /* A node is bmin, offset, bmax, count: one load per child, and
+             * an in-lane broadcast gives each half its child's plane. */
+            const __m256 A = _mm256_loadu_ps((const float *)&nodes[ca]), B = _mm256_loadu_ps((const float *)&nodes[cb]);
+            const __m256 lo = _mm256_permute2f128_ps(A, B, 0x20), hi = _mm256_permute2f128_ps(A, B, 0x31);
+            const __m256 ht = _mm256_broadcast_ps((const __m128 *)c->h->t);
+            __m256 t0 = tmin, t1 = _mm256_mul_ps(ht, cull);
+#define QAXIS(K, O, I, N)                                                                                             \
+    do {                                                                                                              \
+        const __m256 l = _mm256_mul_ps(_mm256_sub_ps(_mm256_permute_ps(lo, 0x55 * K), O), I);                         \
+        const __m256 h = _mm256_mul_ps(_mm256_sub_ps(_mm256_permute_ps(hi, 0x55 * K), O), I);                         \
+        t0 = _mm256_max_ps(_mm256_blendv_ps(l, h, N), t0);                                                            \
+        t1 = _mm256_min_ps(_mm256_mul_ps(_mm256_blendv_ps(h, l, N), far), t1);                                        \
+    } while (0)
+            if (uni) { /* near and far planes picked once for both boxes */
+                const __m256 nr = _mm256_blendv_ps(lo, hi, sm), fr = _mm256_blendv_ps(hi, lo, sm);
+#define QAXU(K, O, I)                                                                                                \
+    do {                                                                                                              \
+        t0 = _mm256_max_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_permute_ps(nr, 0x55 * K), O), I), t0);                  \
+        t1 = _mm256_min_ps(_mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_permute_ps(fr, 0x55 * K), O), I), far), t1); \
+    } while (0)
+                QAXU(0, o0, i0);
+                QAXU(1, o1, i1);
+                QAXU(2, o2, i2);
+#undef QAXU
+            } else {
+                QAXIS(0, o0, i0, n0);
+                QAXIS(1, o1, i1, n1);
+                QAXIS(2, o2, i2, n2);
+            }
+#undef QAXIS
+            const unsigned hm = (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)) & (m | m << 4);
+            const unsigned ha = hm & 0xFu, hb = hm >> 4;
+            if (ha && hb) {
+                const int swap = c->neg[nd->axis];
+                if (sp < RTP_STACK_SIZE) {
+                    qentry *e = &stack[sp++];
+                    _mm_store_ps(e->tn, swap ? _mm256_castps256_ps128(t0) : _mm256_extractf128_ps(t0, 1));
+                    e->node = swap ? ca : cb, e->m = swap ? ha : hb;
+                }
+                n = swap ? cb : ca, m = swap ? hb : ha;
+                continue;
+            }
+            if (ha | hb) {
+                n = ha ? ca : cb, m = ha | hb;
+                continue;
+            }
+        }
+    pop:
+        for (;;) {
+            if (sp == 0) return;
+            const qentry *e = &stack[--sp];
+            const __m128 tc = _mm_mul_ps(_mm_load_ps(c->h->t), _mm_set1_ps(RTP_CULL_SCALE));
+            m = e->m & (unsigned)_mm_movemask_ps(_mm_cmp_ps(_mm_load_ps(e->tn), tc, _CMP_LE_OQ));
+            if (m) {
+                n = e->node;
+                break;
+            }
+        }
     }
 }
 
@@ -569,22 +786,170 @@ uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positi
     pctx c;
     rtp_packet_hits pad, *h = pk->size % 8 ? &pad : hits;
     if (!setup(&c, pk, pk->active, h, stats) || !nodes) {
-        if (h != hits) memcpy(hits, h, sizeof *h);
-        for (uint32_t i = 0; i < pk->size; i++) hits->prim[i] = RTP_NO_HIT, hits->t[i] = pk->tmax[i];
+        for (uint32_t i = 0; i < pk->size; i++) hits->prim[i] = RTP_NO_HIT, hits->t[i] = pk->tmax[i], hits->u[i] = hits->v[i] = 0;
         return 0;
     }
-    for (uint32_t i = pk->size; i < c.G * 8; i++) h->t[i] = INFINITY, h->u[i] = h->v[i] = 0, h->prim[i] = RTP_NO_HIT;
     if (c.G > 1) {
-        c.frustum = build_frustum(&c, pk, pk->active);
+        c.frustum = build_frustum(&c, pk);
+        c.shared = shared_rays(&c, pk);
         if (stats) {
             if (c.frustum) stats->frustum++;
             else stats->no_frustum++;
         }
     }
-    bvh_packet(&c, nodes, positions, indices);
+    if (pk->size <= 4) bvh_quad(&c, nodes, positions, indices);
+#ifdef RTPACK_AVX512
+    else if (c.G > 1 && simd() == 2) rtp_bvh_packet_avx512(&c, nodes, positions, indices);
+#endif
+    else bvh_packet(&c, nodes, positions, indices);
     if (h != hits) {
         memcpy(hits->t, h->t, pk->size * 4), memcpy(hits->u, h->u, pk->size * 4);
         memcpy(hits->v, h->v, pk->size * 4), memcpy(hits->prim, h->prim, pk->size * 4);
+    }
+    return count_hits(pk, hits);
+}
+
+/* 2x2 packets over the BVH8: a node's eight child boxes are decoded once
+ * (bvh_wide.c's single fmaf per bound) and tested by each of the four
+ * rays on eight lanes, so the rays share the decode and the node fetch, and
+ * the four tests are independent work for the core where the BVH2 kernel
+ * waits on one node after the other. Hit children go on the stack with the
+ * rays that reached them and those rays' entry distances, sorted by the
+ * smallest of them (closest on top); a pop keeps the rays that still enter
+ * before their closest hit, ray by ray what rtp_wide_intersect1 does. */
+typedef struct wqentry {
+    _Alignas(16) float tn[4];
+    uint32_t ref, cnt, m; /* cnt 0: inner node ref; else triangles [ref, ref + cnt) */
+    float key;
+} wqentry;
+
+static void wide_quad(pctx *c, const rtp_wide_node *nodes, const float *pos, const uint32_t *idx)
+{
+    const unsigned act = c->act[0] & 0xFu;
+    wqentry stack[RTP_WIDE_STACK_SIZE];
+    int sp = 0;
+    uint32_t ref = 0, cnt = 0;
+    unsigned m = act;
+    const __m256 inf = _mm256_set1_ps(INFINITY), far = _mm256_set1_ps(RTP_FAR_SCALE);
+    _Alignas(32) float tn[4][8]; /* rows of rays a node does not test keep older, unused values */
+    for (int l = 0; l < 4; l++) _mm256_store_ps(tn[l], inf);
+    for (;;) {
+        if (cnt == 0) {
+            const rtp_wide_node *nd = &nodes[ref];
+            __m256 lo[3], hi[3];
+            for (int k = 0; k < 3; k++) {
+                const __m256 sc = _mm256_broadcast_ss(&nd->scale[k]), o = _mm256_broadcast_ss(&nd->origin[k]);
+                lo[k] = _mm256_fmadd_ps(_mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64((const __m128i *)nd->qlo[k]))), sc, o);
+                hi[k] = _mm256_fmadd_ps(_mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64((const __m128i *)nd->qhi[k]))), sc, o);
+            }
+            const __m256 valid = _mm256_castsi256_ps(
+                _mm256_cmpgt_epi32(_mm256_set1_epi32(nd->nchild), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)));
+            __m256 key = inf;
+            uint32_t cm = 0; /* nibble j: the rays reaching child j */
+            unsigned any = 0;
+            for (unsigned r = m; r;) {
+                const unsigned l = (unsigned)__builtin_ctz(r);
+                r &= r - 1;
+                __m256 t0 = _mm256_set1_ps(c->tmin[l]);
+                __m256 t1 = _mm256_set1_ps(c->h->t[l] * RTP_CULL_SCALE);
+                for (int k = 0; k < 3; k++) {
+                    uint32_t neg;
+                    memcpy(&neg, &c->negm[k][l], 4);
+                    const __m256 ro = _mm256_set1_ps(c->o[k][l]), ri = _mm256_set1_ps(c->inv[k][l]);
+                    const __m256 tnk = _mm256_mul_ps(_mm256_sub_ps(neg ? hi[k] : lo[k], ro), ri);
+                    const __m256 tfk = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(neg ? lo[k] : hi[k], ro), ri), far);
+                    t0 = _mm256_max_ps(tnk, t0); /* NaN in tnk: returns t0 */
+                    t1 = _mm256_min_ps(tfk, t1);
+                }
+                const __m256 hm = _mm256_and_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), valid);
+                const unsigned bits = (unsigned)_mm256_movemask_ps(hm);
+                _mm256_store_ps(tn[l], t0);
+                key = _mm256_min_ps(_mm256_blendv_ps(inf, t0, hm), key);
+                cm |= _pdep_u32(bits, 0x11111111u) << l;
+                any |= bits;
+            }
+            if (any) {
+                _Alignas(32) float kv[8];
+                _mm256_store_ps(kv, key);
+                if (sp + RTP_WIDE_WIDTH > RTP_WIDE_STACK_SIZE) goto pop; /* refused trees only */
+                /* Insertion into [base, sp), descending key: the closest ends on top. */
+                const int base = sp;
+                for (unsigned b = any; b;) {
+                    const unsigned j = (unsigned)__builtin_ctz(b);
+                    b &= b - 1;
+                    wqentry e;
+                    e.ref = nd->child[j], e.cnt = nd->count[j], e.m = (cm >> (4 * j)) & 0xFu, e.key = kv[j];
+                    for (int l = 0; l < 4; l++) e.tn[l] = tn[l][j];
+                    int i = sp++;
+                    while (i > base && stack[i - 1].key < e.key) {
+                        stack[i] = stack[i - 1];
+                        i--;
+                    }
+                    stack[i] = e;
+                }
+                --sp;
+                ref = stack[sp].ref, cnt = stack[sp].cnt, m = stack[sp].m;
+                continue;
+            }
+        } else {
+            for (uint32_t i = ref, e = ref + cnt; i < e; i++) {
+                const uint32_t *t = idx + (size_t)i * 3;
+                tri8(c, 0, m, pos + (size_t)t[0] * 3, pos + (size_t)t[1] * 3, pos + (size_t)t[2] * 3, i);
+            }
+        }
+    pop:
+        for (;;) {
+            if (sp == 0) return;
+            const wqentry *e = &stack[--sp];
+            const __m128 tc = _mm_mul_ps(_mm_load_ps(c->h->t), _mm_set1_ps(RTP_CULL_SCALE));
+            m = e->m & (unsigned)_mm_movemask_ps(_mm_cmp_ps(_mm_load_ps(e->tn), tc, _CMP_LE_OQ));
+            if (m) {
+                ref = e->ref, cnt = e->cnt;
+                break;
+            }
+        }
+    }
+}
+
+/* Up to four rays. */
+static void wide_packet4(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+                         const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
+{
+    pctx c;
+    rtp_packet_hits pad;
+    if (!setup(&c, pk, pk->active, &pad, stats) || !nodes) {
+        for (uint32_t i = 0; i < pk->size; i++) hits->prim[i] = RTP_NO_HIT, hits->t[i] = pk->tmax[i], hits->u[i] = hits->v[i] = 0;
+        return;
+    }
+    wide_quad(&c, nodes, positions, indices);
+    memcpy(hits->t, pad.t, pk->size * 4), memcpy(hits->u, pad.u, pk->size * 4);
+    memcpy(hits->v, pad.v, pk->size * 4), memcpy(hits->prim, pad.prim, pk->size * 4);
+}
+
+/* A packet larger than 2x2 is traced as its runs of four rays. */
+uint32_t rtp_wide_intersect_packet(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+                                   const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
+{
+    stats_add_packet(stats);
+    if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
+    if (pk->size <= 4) {
+        wide_packet4(nodes, positions, indices, pk, hits, stats);
+        return count_hits(pk, hits);
+    }
+    _Alignas(64) rtp_ray_packet sub;
+    _Alignas(64) rtp_packet_hits sh;
+    memset(sub.active, 0, sizeof sub.active);
+    for (uint32_t b = 0; b < pk->size; b += 4) {
+        sub.size = pk->size - b < 4 ? pk->size - b : 4;
+        sub.active[0] = (pk->active[b >> 5] >> (b & 31)) & 0xFu;
+        for (uint32_t j = 0; j < sub.size; j++) {
+            sub.ox[j] = pk->ox[b + j], sub.oy[j] = pk->oy[b + j], sub.oz[j] = pk->oz[b + j];
+            sub.dx[j] = pk->dx[b + j], sub.dy[j] = pk->dy[b + j], sub.dz[j] = pk->dz[b + j];
+            sub.tmin[j] = pk->tmin[b + j], sub.tmax[j] = pk->tmax[b + j];
+        }
+        wide_packet4(nodes, positions, indices, &sub, &sh, stats);
+        for (uint32_t j = 0; j < sub.size; j++)
+            hits->t[b + j] = sh.t[j], hits->u[b + j] = sh.u[j], hits->v[b + j] = sh.v[j], hits->prim[b + j] = sh.prim[j];
     }
     return count_hits(pk, hits);
 }
@@ -604,9 +969,9 @@ static void skd_part(const rtp_skd_node *nodes, const float bmin[3], const float
     pctx c;
     rtp_packet_hits tmp;
     if (!setup(&c, pk, mask, &tmp, st)) return;
-    for (uint32_t i = pk->size; i < c.G * 8; i++) tmp.t[i] = INFINITY, tmp.u[i] = tmp.v[i] = 0, tmp.prim[i] = RTP_NO_HIT;
     if (large) {
-        c.frustum = build_frustum(&c, pk, mask);
+        c.frustum = build_frustum(&c, pk);
+        c.shared = c.frustum && shared_rays(&c, pk);
         if (c.frustum) {
             if (st) st->frustum++;
         } else {

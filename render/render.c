@@ -382,6 +382,8 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                 if (g->skd_nodes)
                     rtp_skd_intersect_packet(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, pk, ph,
                                              &local);
+                else if (g->wide_nodes && tile == 2) /* 2x2 on the BVH8: one decode of a node per packet */
+                    rtp_wide_intersect_packet(g->wide_nodes, g->positions, g->triangles, pk, ph, &local);
                 else
                     rtp_bvh_intersect_packet(g->nodes, g->positions, g->triangles, pk, ph, &local);
                 for (uint32_t i = 0; i < tile * tile; i++) {

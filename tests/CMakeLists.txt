@@ -15,6 +15,10 @@ foreach(src ${TEST_SRC})
   add_test(NAME ${name} COMMAND ${name} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   set_tests_properties(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "RTPACK_BIN_DIR=${PROJECT_BINARY_DIR}")
 endforeach()
+# The packet kernels again with the AVX-512 dispatch turned off, so an
+# AVX-512 machine tests both paths.
+add_test(NAME test_traverse_avx2 COMMAND test_traverse WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(test_traverse_avx2 PROPERTIES TIMEOUT 600 ENVIRONMENT "RTPACK_BIN_DIR=${PROJECT_BINARY_DIR};RTPACK_SIMD=avx2")
 file(GLOB TEST_SH CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli_*.sh)
 foreach(sh ${TEST_SH})
   get_filename_component(name ${sh} NAME_WE)

@@ -234,20 +234,22 @@ static void compare_modes(const accel *a, const rtp_ray *rays, uint32_t n, rtp_p
                 rtp_packet_set(pk, i, &r);
                 if (b + i >= n || (i % 7 == 3 && ps == 64)) pk->active[i >> 5] &= ~(1u << (i & 31)); /* masked lanes */
             }
-            for (int structure = 0; structure < 2; structure++) {
+            for (int structure = 0; structure < 3; structure++) { /* BVH2, skd, BVH8 */
                 if (structure == 0) rtp_bvh_intersect_packet(a->bvh.nodes, a->m->pos, a->bidx, pk, ph, st);
-                else rtp_skd_intersect_packet(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, pk, ph, st);
+                else if (structure == 1)
+                    rtp_skd_intersect_packet(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, pk, ph, st);
+                else rtp_wide_intersect_packet(a->wide.nodes, a->m->pos, a->bidx, pk, ph, NULL);
                 for (uint32_t i = 0; i < ps && b + i < n; i++) {
                     const int on = (pk->active[i >> 5] >> (i & 31)) & 1u;
-                    uint32_t prim = structure ? in_skd(a, ph->prim[i]) : in_bvh(a, ph->prim[i]);
+                    uint32_t prim = structure == 1 ? in_skd(a, ph->prim[i]) : in_bvh(a, ph->prim[i]);
                     if (!on) {
                         assert_int_equal(ph->prim[i], RTP_NO_HIT);
                         continue;
                     }
                     char what[64];
-                    snprintf(what, sizeof what, "%s %ux%u", structure ? "skd" : "bvh2", ps == 4 ? 2 : ps == 64 ? 8 : 16,
-                             ps == 4 ? 2 : ps == 64 ? 8 : 16);
-                    expect_same(what, b + i, rp[b + i], rt[b + i], prim, ph->t[i], structure, &ties);
+                    snprintf(what, sizeof what, "%s %ux%u", structure == 1 ? "skd" : structure ? "wide8" : "bvh2",
+                             ps == 4 ? 2 : ps == 64 ? 8 : 16, ps == 4 ? 2 : ps == 64 ? 8 : 16);
+                    expect_same(what, b + i, rp[b + i], rt[b + i], prim, ph->t[i], structure == 1, &ties);
                 }
             }
         }
@@ -512,6 +514,8 @@ static void test_axis_parallel(void **state)
             for (uint32_t i = 0; i < sizes[si]; i++) assert_int_equal(in_bvh(&a, ph->prim[i]), cases[c].prim);
             rtp_skd_intersect_packet(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, pk, ph, NULL);
             for (uint32_t i = 0; i < sizes[si]; i++) assert_int_equal(in_skd(&a, ph->prim[i]), cases[c].prim);
+            rtp_wide_intersect_packet(a.wide.nodes, m.pos, a.bidx, pk, ph, NULL);
+            for (uint32_t i = 0; i < sizes[si]; i++) assert_int_equal(in_bvh(&a, ph->prim[i]), cases[c].prim);
         }
     }
     free(pk);
@@ -560,6 +564,11 @@ static void test_refused(void **state)
             assert_int_equal(rtp_skd_intersect_packet(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, pk, ph, &st),
                              size - 1);
             assert_int_equal(ph->prim[1], RTP_NO_HIT);
+            rtp_packet_stats ws = {0};
+            assert_int_equal(rtp_wide_intersect_packet(a.wide.nodes, m.pos, a.bidx, pk, ph, &ws), size - 1);
+            assert_int_equal(ph->prim[1], RTP_NO_HIT);
+            assert_int_equal(ws.invalid_rays, 1);
+            assert_int_equal(ws.packets, 1);
         }
     }
     free(pk);
@@ -739,12 +748,116 @@ static void test_deep_tree(void **state)
     free(ph);
 }
 
+/* Packets of every size class (one lane, a partial 2x2, odd group counts
+ * that leave half of a 16-lane group empty, full 16x16), with lanes masked
+ * off at random, against single rays lane by lane on the BVH2 and the skd. */
+static void compare_sizes(const accel *a, const rtp_ray *rays, uint32_t n)
+{
+    static const uint32_t sizes[] = {1, 3, 4, 5, 8, 12, 24, 40, 64, 72, 100, 136, 200, 256};
+    rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
+    rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
+    assert_non_null(pk);
+    assert_non_null(ph);
+    uint64_t ties = 0;
+    rng_state = 5;
+    for (size_t si = 0; si < sizeof sizes / sizeof sizes[0]; si++) {
+        const uint32_t ps = sizes[si];
+        for (uint32_t b = 0; b + ps <= n; b += ps * 3) { /* every third block keeps the run short */
+            memset(pk, 0, sizeof *pk);
+            pk->size = ps;
+            for (uint32_t i = 0; i < ps; i++) {
+                rtp_packet_set(pk, i, &rays[b + i]);
+                if (rnd() < 0.1) pk->active[i >> 5] &= ~(1u << (i & 31));
+            }
+            for (int structure = 0; structure < 3; structure++) { /* BVH2, skd, BVH8 */
+                memset(ph, 0xAB, sizeof *ph); /* lanes past size must stay untouched */
+                if (structure == 0) rtp_bvh_intersect_packet(a->bvh.nodes, a->m->pos, a->bidx, pk, ph, NULL);
+                else if (structure == 1)
+                    rtp_skd_intersect_packet(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, pk, ph, NULL);
+                else rtp_wide_intersect_packet(a->wide.nodes, a->m->pos, a->bidx, pk, ph, NULL);
+                for (uint32_t i = ps; i < RTP_PACKET_MAX; i++) assert_int_equal(ph->prim[i], 0xABABABABu);
+                for (uint32_t i = 0; i < ps; i++) {
+                    if (!((pk->active[i >> 5] >> (i & 31)) & 1u)) {
+                        assert_int_equal(ph->prim[i], RTP_NO_HIT);
+                        continue;
+                    }
+                    rtp_hit h;
+                    ref_hit(a, &rays[b + i], &h);
+                    char what[64];
+                    snprintf(what, sizeof what, "%s size %u (%s)", structure == 1 ? "skd" : structure ? "wide8" : "bvh2", ps,
+                             rtp_packet_simd());
+                    const uint32_t prim = structure == 1 ? in_skd(a, ph->prim[i]) : in_bvh(a, ph->prim[i]);
+                    expect_same(what, b + i, h.prim, h.t, prim, ph->t[i], structure == 1, &ties);
+                    /* on the BVH2's triangle order, bit for bit the single ray */
+                    if (structure != 1 && memcmp(&h.t, &ph->t[i], 4) != 0)
+                        fail_msg("%s: ray %u: t %.9g vs %.9g", what, b + i, (double)h.t, (double)ph->t[i]);
+                }
+            }
+        }
+    }
+    assert_true(ties <= n / 200 + 4);
+    free(pk);
+    free(ph);
+}
+
+/* The kernel the dispatch picked (AVX-512 on a machine that has it; ctest
+ * also runs this file with RTPACK_SIMD=avx2) on every packet size, for
+ * camera views from outside and inside and for bounced rays without a
+ * common origin. */
+static void test_packet_sizes(void **state)
+{
+    (void)state;
+    mesh sp = closed_sphere(32, 64, 1.0, (double[3]){0, 0, 0});
+    mesh so = soup(8000, -1.5, 3.0, 0.08, 11);
+    mesh m;
+    mesh_alloc(&m, sp.nv + so.nv, sp.nt + so.nt);
+    memcpy(m.pos, sp.pos, (size_t)sp.nv * 12);
+    memcpy(m.pos + (size_t)sp.nv * 3, so.pos, (size_t)so.nv * 12);
+    memcpy(m.idx, sp.idx, (size_t)sp.nt * 12);
+    for (size_t i = 0; i < (size_t)so.nt * 3; i++) m.idx[(size_t)sp.nt * 3 + i] = so.idx[i] + sp.nv;
+    accel a;
+    accel_build(&a, &m);
+    const float eyes[2][3] = {{3.5f, 2.0f, 4.0f}, {0.1f, 0.2f, 0.05f}};
+    for (int e = 0; e < 2; e++) {
+        rtp_ray *r = camera_rays(eyes[e], (float[3]){0, 0, 0}, e == 1 ? 120.0f : 50.0f, 64, 64);
+        compare_sizes(&a, r, 64 * 64);
+        uint32_t nb;
+        rtp_ray *bo = bounce_rays(&a, r, 64 * 64, &nb);
+        compare_sizes(&a, bo, nb);
+        free(bo);
+        free(r);
+    }
+    accel_free(&a);
+    mesh_free(&m);
+    mesh_free(&sp);
+    mesh_free(&so);
+}
+
+/* The AVX-512 kernel itself, when this CPU has it and it was not turned
+ * off: the sizes above must have run on it. */
+static void test_packet_avx512(void **state)
+{
+    (void)state;
+    const char *e = getenv("RTPACK_SIMD");
+    if (strcmp(rtp_packet_simd(), "avx512") != 0) {
+        if (!(e && !strcmp(e, "avx2")) && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+            __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512dq")) {
+#ifndef RTPACK_NO_SIMD
+            fail_msg("the CPU has AVX-512 but packets run on %s", rtp_packet_simd());
+#endif
+        }
+        skip();
+    }
+    test_packet_sizes(state);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_equal_modes),   cmocka_unit_test(test_no_cracks),
         cmocka_unit_test(test_axis_parallel), cmocka_unit_test(test_refused),
         cmocka_unit_test(test_self_intersection), cmocka_unit_test(test_deep_tree),
+        cmocka_unit_test(test_packet_sizes), cmocka_unit_test(test_packet_avx512),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -4,7 +4,7 @@
  * grid, the PLY scans of <shared>/static): primary rays at WxH (default
  * 1024x1024) from a camera framing the mesh, traced
  *   single ray on BVH2, wide BVH8 and skd; 2x2, 8x8 and 16x16 packets on
- *   BVH2 and skd;
+ *   BVH2 and skd; 2x2 packets on the BVH8 (mode 13, listed last);
  * then one cosine-distributed ambient-occlusion ray per primary hit (origin
  * moved off the surface with rtp_offset_ray_origin), traced as any-hit
  * single rays and as closest-hit packets. Every mode's answer is compared
@@ -20,7 +20,7 @@
  * (OpenMP, 16x16 tiles, dynamic schedule, --threads threads).
  *
  *   bench_trace [--threads N] [--size W] [--reps R] [--data DIR]
- *               [--meshes cloth,grid1m,bunny,horse]
+ *               [--meshes cloth,grid1m,bunny,horse] [--modes i,j,..] [--no-wide] [--no-ao]
  */
 #include "rtp_accel.h"
 #include "rtp_import.h"
@@ -211,12 +211,12 @@ static inline void primary(const scene *s, uint32_t x, uint32_t y, rtp_ray *r)
 
 enum {
     M_BVH1, M_WIDE1, M_SKD1, M_BVH4, M_BVH64, M_BVH256, M_SKD4, M_SKD64, M_SKD256,
-    M_E1, M_E4, M_E8, M_E16, M_COUNT
+    M_E1, M_E4, M_E8, M_E16, M_WIDE4, M_COUNT
 };
 static const char *mode_name[M_COUNT] = {"bvh2 single", "wide8 single", "skd single", "bvh2 2x2", "bvh2 8x8",
                                          "bvh2 16x16", "skd 2x2", "skd 8x8", "skd 16x16", "embree rtcIntersect1",
                                          "embree rtcIntersect4 2x2", "embree rtcIntersect8 4x2",
-                                         "embree rtcIntersect16 4x4"};
+                                         "embree rtcIntersect16 4x4", "wide8 2x2"};
 
 typedef struct rays {
     /* Ray list in tile order: ray k belongs to pixel px[k]; packets take
@@ -262,11 +262,13 @@ static void trace_packet(const scene *s, int mode, const rays *R, const uint32_t
         }
         rtp_packet_set(pk, i, &R->r[k]);
     }
-    if (mode <= M_BVH256)
+    if (mode == M_WIDE4)
+        rtp_wide_intersect_packet(s->wide.nodes, s->m.pos, s->bidx, pk, ph, st);
+    else if (mode <= M_BVH256)
         rtp_bvh_intersect_packet(s->bvh.nodes, s->m.pos, s->bidx, pk, ph, st);
     else
         rtp_skd_intersect_packet(s->skd.nodes, s->skd.bmin, s->skd.bmax, s->m.pos, s->sidx, pk, ph, st);
-    const uint32_t *order = mode <= M_BVH256 ? s->bvh.prim_order : s->skd.prim_order;
+    const uint32_t *order = mode <= M_BVH256 || mode == M_WIDE4 ? s->bvh.prim_order : s->skd.prim_order;
     for (uint32_t i = 0; i < n; i++) {
         uint32_t k = ks[i];
         out->prim[k] = to_input(order, ph->prim[i]);
@@ -399,6 +401,7 @@ static double run(const scene *s, int mode, int occ, const rays *R, result *out,
                 break;
             case M_BVH4:
             case M_SKD4:
+            case M_WIDE4:
                 for (uint32_t b = 0; b < 64; b++) {
                     sub_block(k0, 2, b, ks);
                     trace_packet(s, mode, R, ks, 4, out, pk, ph, &st);
@@ -535,6 +538,7 @@ static void compare(const result *ref, const result *got, uint32_t n, const uint
     *mismatch = m;
 }
 
+static int g_no_ao; /* --no-ao: primary rays only */
 static const char *g_modes; /* --modes: comma-separated mode indices to run (all when NULL) */
 static int mode_on(int m)
 {
@@ -597,7 +601,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
     result res[M_COUNT];
     double secs[M_COUNT];
     for (int m = 0; m < M_COUNT; m++) result_alloc(&res[m], P.n), secs[m] = 0;
-    for (int pass = 0; pass < 2; pass++) {
+    for (int pass = 0; pass < (g_no_ao ? 1 : 2); pass++) {
         const int occ = pass == 1;
         rays A;
         const rays *R = &P;
@@ -613,7 +617,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
 #ifndef RTPACK_WITH_EMBREE
             if (m >= M_E1) continue;
 #endif
-            if (m == M_WIDE1 && skip_wide) continue;
+            if ((m == M_WIDE1 || m == M_WIDE4) && skip_wide) continue;
             if (m != M_BVH1 && !mode_on(m)) continue;
             if (occ && (m == M_E4 || m == M_E8 || m == M_E16)) continue;
             rtp_packet_stats st;
@@ -632,7 +636,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
             snprintf(label, sizeof label, "%s%s", mode_name[m], occ_mode ? " (occluded)" : "");
             printf("   %-30s %9.2f %9.2f %8.1f %10llu %12.6f", label, nrays / best * 1e-6, nrays / secs[m] * 1e-6, best * 1e3,
                    (unsigned long long)mism, agree);
-            if (m >= M_BVH4 && m <= M_SKD256)
+            if ((m >= M_BVH4 && m <= M_SKD256) || m == M_WIDE4)
                 printf("  [packets %llu frustum %llu no_frustum %llu octant_split %llu->%llu small_fallback %llu culled %llu]",
                        (unsigned long long)st.packets, (unsigned long long)st.frustum,
                        (unsigned long long)st.no_frustum, (unsigned long long)st.octant_split,
@@ -652,9 +656,9 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
             const int large[] = {M_BVH256, M_SKD64, M_SKD256};
             for (int i = 0; i < 3; i++) best_large = secs[large[i]] < best_large ? secs[large[i]] : best_large;
             printf(" single(best of bvh2/wide8)/rtcIntersect1 %.2f  bvh2 2x2/rtcIntersect4 %.2f  skd 2x2/rtcIntersect4 %.2f"
-                   "  best large/rtcIntersect16 %.2f  best large/rtcIntersect8 %.2f\n",
+                   "  wide8 2x2/rtcIntersect4 %.2f  best large/rtcIntersect16 %.2f  best large/rtcIntersect8 %.2f\n",
                    secs[M_E1] / best_single, secs[M_E4] / secs[M_BVH4], secs[M_E4] / secs[M_SKD4],
-                   secs[M_E16] / best_large, secs[M_E8] / best_large);
+                   secs[M_E4] / secs[M_WIDE4], secs[M_E16] / best_large, secs[M_E8] / best_large);
         } else {
             double best_single = secs[M_BVH1] < secs[M_WIDE1] || skip_wide ? secs[M_BVH1] : secs[M_WIDE1];
             printf(" occluded single(best of bvh2/wide8)/rtcOccluded1 %.2f  skd/rtcOccluded1 %.2f\n",
@@ -692,9 +696,10 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--data") && i + 1 < argc) data = argv[++i];
         else if (!strcmp(argv[i], "--meshes") && i + 1 < argc) meshes = argv[++i];
         else if (!strcmp(argv[i], "--no-wide")) skip_wide = 1;
+        else if (!strcmp(argv[i], "--no-ao")) g_no_ao = 1;
         else if (!strcmp(argv[i], "--modes") && i + 1 < argc) g_modes = argv[++i];
         else {
-            fprintf(stderr, "usage: bench_trace [--threads N] [--size W] [--reps R] [--data DIR] [--meshes a,b]\n");
+            fprintf(stderr, "usage: bench_trace [--threads N] [--size W] [--reps R] [--data DIR] [--meshes a,b] [--modes i,j] [--no-wide] [--no-ao]\n");
             return 1;
         }
     }
