@@ -12,14 +12,24 @@
  * exact, so "against the previous decoded frame" and "against the previous
  * source frame" are the same integers: the error of every frame is only its
  * own rounding, it never drifts along a chain. Each block is a meshopt vertex
- * codec stream (12-byte vertices), wrapped in a zstd frame when that made it
- * at least RTP_ZSTD_GAIN smaller. RAW blocks are float32 xyz, uncoded.
+ * codec stream, wrapped in a zstd frame when that made it at least
+ * RTP_ZSTD_GAIN smaller. The stream stores the values at the narrowest width
+ * that holds all of them (u32, u16 or u8: 12-, 8- or 4-byte vertices, the
+ * narrow ones padded with a zero to the codec's multiple of 4). Deltas of
+ * a moving mesh are small, so most blocks are u8 or u16: the vertex codec
+ * then decodes a third or two thirds of the bytes, and its streams are
+ * smaller before zstd (no all-zero high-byte channels). RAW blocks are
+ * float32 xyz, uncoded.
  * FORMAT.md specifies all of this; the constants marked "format" must never
  * change. */
 #include "rtpack_internal.h"
 
 #include <math.h>
 #include <meshoptimizer.h>
+#if defined(__AVX2__) && !defined(RTPACK_NO_SIMD)
+#include <immintrin.h>
+#define RTP_CODEC_AVX2 1
+#endif
 #include <stdlib.h>
 #include <string.h>
 #include <zstd.h>
@@ -29,9 +39,9 @@
 #define RTP_ZSTD_GAIN_NUM 19 /* keep zstd when zsize <= 19/20 of the meshopt size */
 #define RTP_ZSTD_GAIN_DEN 20
 
-size_t rtp_frame_block_bound(uint32_t vertex_count)
+size_t rtp_frame_block_bound(uint32_t vertex_count, uint32_t stride)
 {
-    return meshopt_encodeVertexBufferBound(vertex_count, 12);
+    return stride ? meshopt_encodeVertexBufferBound(vertex_count, stride) : 0;
 }
 
 /* format: zigzag of a wrapped uint32 difference. */
@@ -53,8 +63,9 @@ const char *rtp_frame_encoding_name(uint32_t e)
 struct rtp_frame_decoder {
     const rtp_pack *p;
     uint32_t *state;   /* values of frame `cur` */
-    uint32_t *vals;    /* block scratch */
+    uint8_t *vals;     /* block scratch: the meshopt vertices (<= 12 bytes each) */
     uint8_t *zbuf;     /* zstd scratch (max_usize) */
+    ZSTD_DCtx *zctx;   /* kept: ZSTD_decompress would allocate and set up one per block */
     int64_t cur;       /* non-repeat frame held in state, or -1 */
     uint32_t last_blocks;
 };
@@ -71,7 +82,8 @@ rtp_status rtp_frame_decoder_create(const rtp_pack *p, rtp_frame_decoder **out, 
         d->state = malloc(n * 4);
         d->vals = malloc(n * 4);
         d->zbuf = malloc((size_t)p->max_usize + 1);
-        if (!d->state || !d->vals || !d->zbuf) {
+        d->zctx = ZSTD_createDCtx();
+        if (!d->state || !d->vals || !d->zbuf || !d->zctx) {
             rtp_frame_decoder_free(d);
             return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for a frame decoder (%zu coordinates)", n);
         }
@@ -86,26 +98,29 @@ void rtp_frame_decoder_free(rtp_frame_decoder *d)
     free(d->state);
     free(d->vals);
     free(d->zbuf);
+    ZSTD_freeDCtx(d->zctx);
     free(d);
 }
 
 uint32_t rtp_frame_decoder_last_blocks(const rtp_frame_decoder *d) { return d->last_blocks; }
 
-/* Decodes the block of frame f into dst (deforming_vertex_count * 3 values).
- * Safe on hostile blocks: zstd and the meshopt decoder check their input;
- * sizes were validated at open. */
-static rtp_status decode_block(const rtp_pack *p, uint32_t f, uint32_t *dst, uint8_t *zbuf, rtp_error *err)
+/* Decodes the meshopt stream of frame f's block into dst (deforming_vertex_count
+ * vertices of the block's stride). Safe on hostile blocks: zstd and the
+ * meshopt decoder check their input; sizes were validated at open. */
+static rtp_status decode_block(rtp_frame_decoder *d, uint32_t f, void *dst, rtp_error *err)
 {
+    const rtp_pack *p = d->p;
     const rtp_frame_rec *fr = &p->frames[f];
     const uint32_t dv = p->meta->deforming_vertex_count;
+    const uint32_t stride = rtp_frame_stride((fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT);
     const uint8_t *src = p->frame_data + fr->offset;
     size_t n = fr->size;
     if (fr->flags & RTP_FRAME_ZSTD) {
-        size_t r = ZSTD_decompress(zbuf, fr->usize, src, n);
+        size_t r = ZSTD_decompressDCtx(d->zctx, d->zbuf, fr->usize, src, n);
         if (ZSTD_isError(r) || r != fr->usize)
             return rtp_fail(err, RTP_ERR_INVALID, "FRAME_DATA: frame %u: zstd block does not decode to %u bytes (%s)", f,
                             fr->usize, ZSTD_isError(r) ? ZSTD_getErrorName(r) : "size mismatch");
-        src = zbuf;
+        src = d->zbuf;
         n = r;
     }
     if (n < 1 || (src[0] & 0xF0u) != (RTP_MESHOPT_HEADER & 0xF0u))
@@ -113,15 +128,176 @@ static rtp_status decode_block(const rtp_pack *p, uint32_t f, uint32_t *dst, uin
     if (src[0] != RTP_MESHOPT_HEADER)
         return rtp_fail(err, RTP_ERR_UNSUPPORTED, "FRAME_DATA: frame %u: meshopt vertex codec version %u not supported", f,
                         src[0] & 0x0Fu);
-    if (meshopt_decodeVertexBuffer(dst, dv, 12, src, n) != 0)
+    if (meshopt_decodeVertexBuffer(dst, dv, stride, src, n) != 0)
         return rtp_fail(err, RTP_ERR_INVALID, "FRAME_DATA: frame %u: meshopt vertex stream does not decode", f);
     return RTP_OK;
 }
 
-static void compose(const rtp_pack *p, uint32_t frame, const void *deform, float *out)
+#ifdef RTP_CODEC_AVX2
+static inline __m256i zz_dec8(__m256i z)
+{
+    return _mm256_xor_si256(_mm256_srli_epi32(z, 1), _mm256_sub_epi32(_mm256_setzero_si256(),
+                                                                     _mm256_and_si256(z, _mm256_set1_epi32(1))));
+}
+#endif
+
+/* Quantized grid coordinates q (n values, x y z repeating from x) to floats.
+ * The AVX2 path computes exactly rtp_grid_decode: the product step * q is
+ * exact in binary64 (|q| < 2^29), so mul + add, fused or not, rounds once,
+ * as the scalar expression does; then one rounding to f32. */
+static void grid_decode_n(const float org[3], float step, const uint32_t *q, float *dst, size_t n)
+{
+    size_t k = 0;
+#ifdef RTP_CODEC_AVX2
+    const __m256d st = _mm256_set1_pd(step);
+    const __m256d oa = _mm256_setr_pd(org[0], org[1], org[2], org[0]);
+    const __m256d ob = _mm256_setr_pd(org[1], org[2], org[0], org[1]);
+    const __m256d oc = _mm256_setr_pd(org[2], org[0], org[1], org[2]);
+    for (; k + 12 <= n; k += 12) {
+        __m256d a = _mm256_cvtepi32_pd(_mm_loadu_si128((const __m128i *)(q + k)));
+        __m256d b = _mm256_cvtepi32_pd(_mm_loadu_si128((const __m128i *)(q + k + 4)));
+        __m256d c = _mm256_cvtepi32_pd(_mm_loadu_si128((const __m128i *)(q + k + 8)));
+        _mm_storeu_ps(dst + k, _mm256_cvtpd_ps(_mm256_add_pd(_mm256_mul_pd(a, st), oa)));
+        _mm_storeu_ps(dst + k + 4, _mm256_cvtpd_ps(_mm256_add_pd(_mm256_mul_pd(b, st), ob)));
+        _mm_storeu_ps(dst + k + 8, _mm256_cvtpd_ps(_mm256_add_pd(_mm256_mul_pd(c, st), oc)));
+    }
+#endif
+    for (; k < n; k += 3) {
+        dst[k] = rtp_grid_decode(org[0], step, q[k]);
+        dst[k + 1] = rtp_grid_decode(org[1], step, q[k + 1]);
+        dst[k + 2] = rtp_grid_decode(org[2], step, q[k + 2]);
+    }
+}
+
+/* Applies a decoded block of narrow vertices (stride 4: u8 x y z pad, 8: u16
+ * x y z pad) to the dv * 3 values s: s = value (intra) or s += zz_dec(value)
+ * (delta); with out (QUANTIZED), also writes the grid-decoded floats of the
+ * new values there. Returns the OR of the pad fields, which must be zero (a hostile
+ * stream can decode to anything). The AVX2 path takes 8 vertices a step:
+ * drops the pads with byte shuffles, widens the 24 values to three vectors
+ * of 8 u32 and adds them to 24 consecutive values of s, so no store overlaps
+ * a later load (overlapping ones would stall store forwarding every step). */
+static uint32_t apply_narrow(uint32_t *s, const uint8_t *v, uint32_t dv, uint32_t stride, int delta,
+                             const float org[3], float step, float *out)
+{
+    uint32_t pad = 0;
+    size_t i = 0;
+#ifdef RTP_CODEC_AVX2
+    __m128i pads = _mm_setzero_si128();
+    __m128i w[3];
+    /* With out: the 24 new values of a step are also grid-decoded (as
+     * grid_decode_n does) while in registers, saving the player a pass over
+     * the state. Value 3i + 8k + j (i a multiple of 8) has axis (8k + j) % 3. */
+    __m256d od[3][2];
+    const __m256d sd = _mm256_set1_pd(step);
+    if (out)
+        for (int k = 0; k < 3; k++)
+            for (int h = 0; h < 2; h++)
+                od[k][h] = _mm256_setr_pd(org[(8 * k + 4 * h) % 3], org[(8 * k + 4 * h + 1) % 3],
+                                          org[(8 * k + 4 * h + 2) % 3], org[(8 * k + 4 * h + 3) % 3]);
+#define RTP_EMIT(x, k)                                                                                              \
+    do {                                                                                                         \
+        if (out) {                                                                                               \
+            float *o_ = out + 3 * i + 8 * (k);                                                                   \
+            __m256d a_ = _mm256_cvtepi32_pd(_mm256_castsi256_si128(x));                                          \
+            __m256d b_ = _mm256_cvtepi32_pd(_mm256_extracti128_si256((x), 1));                                   \
+            _mm_storeu_ps(o_, _mm256_cvtpd_ps(_mm256_add_pd(_mm256_mul_pd(a_, sd), od[k][0])));                 \
+            _mm_storeu_ps(o_ + 4, _mm256_cvtpd_ps(_mm256_add_pd(_mm256_mul_pd(b_, sd), od[k][1])));             \
+        }                                                                                                        \
+    } while (0)
+    if (stride == 4) {
+        /* Two registers of 4 vertices: bytes 4k+3 are pads. */
+        const __m128i pmask = _mm_set1_epi32((int)0xFF000000u);
+        const __m128i s0 = _mm_setr_epi8(0, 1, 2, 4, 5, 6, 8, 9, -1, -1, -1, -1, -1, -1, -1, -1);
+        const __m128i s1a = _mm_setr_epi8(10, 12, 13, 14, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1, -1);
+        const __m128i s1b = _mm_setr_epi8(-1, -1, -1, -1, 0, 1, 2, 4, -1, -1, -1, -1, -1, -1, -1, -1);
+        const __m128i s2 = _mm_setr_epi8(5, 6, 8, 9, 10, 12, 13, 14, -1, -1, -1, -1, -1, -1, -1, -1);
+        for (; i + 8 <= dv; i += 8) {
+            __m128i lo = _mm_loadu_si128((const __m128i *)(v + 4 * i));
+            __m128i hi = _mm_loadu_si128((const __m128i *)(v + 4 * i + 16));
+            pads = _mm_or_si128(pads, _mm_and_si128(_mm_or_si128(lo, hi), pmask));
+            w[0] = _mm_shuffle_epi8(lo, s0);
+            w[1] = _mm_or_si128(_mm_shuffle_epi8(lo, s1a), _mm_shuffle_epi8(hi, s1b));
+            w[2] = _mm_shuffle_epi8(hi, s2);
+            for (int k = 0; k < 3; k++) {
+                __m256i x = _mm256_cvtepu8_epi32(w[k]);
+                __m256i *at = (__m256i *)(s + 3 * i + 8 * k);
+                if (delta) x = _mm256_add_epi32(_mm256_loadu_si256(at), zz_dec8(x));
+                _mm256_storeu_si256(at, x);
+                RTP_EMIT(x, k);
+            }
+        }
+    } else {
+        /* Four registers of 2 vertices: u16 words 3 and 7 are pads. */
+        const __m128i pmask = _mm_setr_epi16(0, 0, 0, -1, 0, 0, 0, -1);
+        const __m128i cm = _mm_setr_epi8(0, 1, 2, 3, 4, 5, 8, 9, 10, 11, 12, 13, -1, -1, -1, -1);
+        for (; i + 8 <= dv; i += 8) {
+            __m128i c[4];
+            for (int k = 0; k < 4; k++) {
+                __m128i r = _mm_loadu_si128((const __m128i *)(v + 8 * i + 16 * k));
+                pads = _mm_or_si128(pads, _mm_and_si128(r, pmask));
+                c[k] = _mm_shuffle_epi8(r, cm); /* 6 values, words 6-7 zero */
+            }
+            w[0] = _mm_or_si128(c[0], _mm_slli_si128(c[1], 12));
+            w[1] = _mm_or_si128(_mm_srli_si128(c[1], 4), _mm_slli_si128(c[2], 8));
+            w[2] = _mm_or_si128(_mm_srli_si128(c[2], 8), _mm_slli_si128(c[3], 4));
+            for (int k = 0; k < 3; k++) {
+                __m256i x = _mm256_cvtepu16_epi32(w[k]);
+                __m256i *at = (__m256i *)(s + 3 * i + 8 * k);
+                if (delta) x = _mm256_add_epi32(_mm256_loadu_si256(at), zz_dec8(x));
+                _mm256_storeu_si256(at, x);
+                RTP_EMIT(x, k);
+            }
+        }
+    }
+    pad = (uint32_t)!_mm_testz_si128(pads, pads);
+#undef RTP_EMIT
+#endif
+    for (; i < dv; i++) {
+        uint32_t x[4];
+        if (stride == 4) {
+            for (int k = 0; k < 4; k++) x[k] = v[4 * i + k];
+        } else {
+            for (int k = 0; k < 4; k++) x[k] = (uint32_t)v[8 * i + 2 * k] | (uint32_t)v[8 * i + 2 * k + 1] << 8;
+        }
+        pad |= x[3];
+        for (int k = 0; k < 3; k++) s[3 * i + k] = delta ? s[3 * i + k] + zz_dec(x[k]) : x[k];
+        if (out) grid_decode_n(org, step, s + 3 * i, out + 3 * i, 3);
+    }
+    return pad;
+}
+
+/* Decodes block f and applies it to d->state (intra: replaces, delta: adds). */
+static rtp_status apply_block(rtp_frame_decoder *d, uint32_t f, int delta, rtp_error *err)
+{
+    const rtp_frame_rec *fr = &d->p->frames[f];
+    const uint32_t dv = d->p->meta->deforming_vertex_count;
+    const uint32_t stride = rtp_frame_stride((fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT);
+    uint32_t *s = d->state;
+    if (stride == 12 && !delta) return decode_block(d, f, s, err);
+    rtp_status st = decode_block(d, f, d->vals, err);
+    if (st) return st;
+    if (stride == 12) {
+        const uint32_t *v = (const uint32_t *)d->vals;
+        const size_t n = (size_t)dv * 3;
+        for (size_t i = 0; i < n; i++) s[i] += zz_dec(v[i]);
+        return RTP_OK;
+    }
+    if (apply_narrow(s, d->vals, dv, stride, delta, NULL, 0, NULL))
+        return rtp_fail(err, RTP_ERR_INVALID, "FRAME_DATA: frame %u: non-zero vertex pad", f);
+    return RTP_OK;
+}
+
+/* Writes frame `frame` of the global vertex array to out. deform: the
+ * deforming values (RAW: the block itself). With vals (a narrow block not
+ * yet applied to deform, which is then the decoder state), each deforming
+ * object's part of the block is applied first, fused with its grid decode
+ * for QUANTIZED. Returns the OR of the block's pads (0 = valid). */
+static uint32_t compose(const rtp_pack *p, uint32_t frame, const void *deform, const uint8_t *vals, uint32_t stride,
+                        int delta, float *out)
 {
     const rtp_meta *m = p->meta;
-    const float o0 = m->grid_origin[0], o1 = m->grid_origin[1], o2 = m->grid_origin[2], s = m->grid_step;
+    uint32_t pad = 0;
     for (uint32_t i = 0; i < m->object_count; i++) {
         const rtp_object_rec *o = &p->objects[i];
         float *dst = out + (size_t)o->first_vertex * 3;
@@ -137,23 +313,45 @@ static void compose(const rtp_pack *p, uint32_t frame, const void *deform, float
         }
         case RTP_CLASS_DEFORMING: {
             size_t n = (size_t)o->vertex_count * 3;
-            if (m->frame_encoding == RTP_FRAME_QUANTIZED) {
-                const uint32_t *q = (const uint32_t *)deform + (size_t)o->slot * 3;
-                for (size_t k = 0; k < n; k += 3) {
-                    dst[k] = rtp_grid_decode(o0, s, q[k]);
-                    dst[k + 1] = rtp_grid_decode(o1, s, q[k + 1]);
-                    dst[k + 2] = rtp_grid_decode(o2, s, q[k + 2]);
-                }
-            } else {
-                /* RAW floats and LOSSLESS bit patterns are the same bytes. */
-                memcpy(dst, (const uint8_t *)deform + (size_t)o->slot * 12, n * 4);
+            const int quant = m->frame_encoding == RTP_FRAME_QUANTIZED;
+            if (vals) {
+                /* Slots partition [0, deforming_vertex_count) (validated at
+                 * open), so every value is applied exactly once. */
+                uint32_t *st = (uint32_t *)deform + (size_t)o->slot * 3;
+                pad |= apply_narrow(st, vals + (size_t)o->slot * stride, o->vertex_count, stride, delta, m->grid_origin,
+                                    m->grid_step, quant ? dst : NULL);
+                if (quant) break;
             }
+            if (quant)
+                grid_decode_n(m->grid_origin, m->grid_step, (const uint32_t *)deform + (size_t)o->slot * 3, dst, n);
+            else /* RAW floats and LOSSLESS bit patterns are the same bytes. */
+                memcpy(dst, (const uint8_t *)deform + (size_t)o->slot * 12, n * 4);
             break;
         }
         default:
             break;
         }
     }
+    return pad;
+}
+
+/* Decodes the last block f of a decode (intra or delta) and composes the
+ * frame: a narrow block is applied inside compose, fused with the grid
+ * decode (one pass over the state instead of two). */
+static rtp_status apply_last(rtp_frame_decoder *d, uint32_t f, int delta, uint32_t frame, float *out, rtp_error *err)
+{
+    const rtp_frame_rec *fr = &d->p->frames[f];
+    const uint32_t stride = rtp_frame_stride((fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT);
+    rtp_status st;
+    if (stride == 12) {
+        st = apply_block(d, f, delta, err);
+        if (!st) compose(d->p, frame, d->state, NULL, 0, 0, out);
+        return st;
+    }
+    if ((st = decode_block(d, f, d->vals, err))) return st;
+    if (compose(d->p, frame, d->state, d->vals, stride, delta, out))
+        return rtp_fail(err, RTP_ERR_INVALID, "FRAME_DATA: frame %u: non-zero vertex pad", f);
+    return RTP_OK;
 }
 
 rtp_status rtp_frame_decoder_decode(rtp_frame_decoder *d, uint32_t frame, float *out, rtp_error *err)
@@ -169,7 +367,7 @@ rtp_status rtp_frame_decoder_decode(rtp_frame_decoder *d, uint32_t frame, float 
     d->last_blocks = 0;
     if (m->frame_encoding == RTP_FRAME_RAW || !m->deforming_vertex_count) {
         d->last_blocks = m->deforming_vertex_count ? 1 : 0;
-        compose(p, frame, p->frame_data + p->frames[e].offset, out);
+        compose(p, frame, p->frame_data + p->frames[e].offset, NULL, 0, 0, out);
         return RTP_OK;
     }
     uint32_t key = p->frames[e].type == RTP_FRAME_INTRA ? e : p->frames[e].ref;
@@ -178,27 +376,27 @@ rtp_status rtp_frame_decoder_decode(rtp_frame_decoder *d, uint32_t frame, float 
         (p->frames[d->cur].type == RTP_FRAME_INTRA ? (uint32_t)d->cur : p->frames[d->cur].ref) == key) {
         start = (uint32_t)d->cur + 1;
     } else {
-        d->cur = -1;
-        rtp_status st = decode_block(p, key, d->state, d->zbuf, err);
-        if (st) return st;
-        d->last_blocks++;
-        start = key + 1;
+        start = key;
     }
-    const size_t n = (size_t)m->deforming_vertex_count * 3;
-    for (uint32_t k = start; k <= e; k++) {
-        if (p->frames[k].type != RTP_FRAME_DELTA) continue;
-        rtp_status st = decode_block(p, k, d->vals, d->zbuf, err);
-        if (st) {
-            d->cur = -1;
-            return st;
-        }
+    /* Blocks start .. e: an intra at start (key) when not continuing, the
+     * deltas after it; the last one (e itself, or nothing when e is held)
+     * is applied while composing. */
+    d->cur = -1; /* until the state is complete again */
+    rtp_status st = RTP_OK;
+    for (uint32_t k = start; k < e && !st; k++) {
+        if (k == key) st = apply_block(d, k, 0, err);
+        else if (p->frames[k].type == RTP_FRAME_DELTA) st = apply_block(d, k, 1, err);
+        else continue;
         d->last_blocks++;
-        uint32_t *s = d->state;
-        const uint32_t *v = d->vals;
-        for (size_t i = 0; i < n; i++) s[i] += zz_dec(v[i]);
+    }
+    if (st) return st;
+    if (start <= e) {
+        if ((st = apply_last(d, e, e != key, frame, out, err))) return st;
+        d->last_blocks++;
+    } else {
+        compose(p, frame, d->state, NULL, 0, 0, out);
     }
     d->cur = e;
-    compose(p, frame, d->state, out);
     return RTP_OK;
 }
 
@@ -242,10 +440,11 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
                              uint8_t **data_out, uint64_t *data_size, uint32_t *max_usize, rtp_error *err)
 {
     const size_t n = (size_t)dv * 3;
-    const size_t bound = rtp_frame_block_bound(dv);
+    const size_t bound = rtp_frame_block_bound(dv, 12); /* the widest stride bounds all */
     const size_t zbound = ZSTD_compressBound(bound);
     float *pos = malloc(n * 4 + 16);
     uint32_t *cur = malloc(n * 4 + 16), *prev = malloc(n * 4 + 16), *vals = malloc(n * 4 + 16);
+    uint8_t *narrow = malloc((size_t)dv * 8 + 16);
     uint8_t *mbuf = malloc(bound + 16), *zbuf = malloc(zbound + 16);
     ZSTD_CCtx *zc = ZSTD_createCCtx();
     obuf out = {0};
@@ -253,7 +452,7 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
     *data_out = NULL;
     *data_size = 0;
     *max_usize = 0;
-    if (!pos || !cur || !prev || !vals || !mbuf || !zbuf || !zc) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    if (!pos || !cur || !prev || !vals || !narrow || !mbuf || !zbuf || !zc) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     const uint32_t gop = prm->gop ? prm->gop : 1;
     uint32_t chain = 0, last_intra = 0, last_stored = 0;
     int have_prev = 0;
@@ -284,7 +483,31 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
             if (intra) memcpy(vals, cur, n * 4);
             else
                 for (size_t i = 0; i < n; i++) vals[i] = zz_enc(cur[i] - prev[i]);
-            usize = meshopt_encodeVertexBuffer(mbuf, bound, vals, dv, 12);
+            /* The narrowest value width that holds every value (FORMAT.md
+             * "FRAME_TABLE" flags bits 1-2), padded to 4- or 8-byte vertices. */
+            uint32_t all = 0;
+            for (size_t i = 0; i < n; i++) all |= vals[i];
+            const uint32_t width = all < 0x100u ? RTP_FRAME_WIDTH_U8 : all < 0x10000u ? RTP_FRAME_WIDTH_U16 : RTP_FRAME_WIDTH_U32;
+            const uint32_t stride = rtp_frame_stride(width);
+            const void *vin = vals;
+            if (stride == 4) {
+                for (size_t i = 0; i < dv; i++) {
+                    for (int k = 0; k < 3; k++) narrow[4 * i + k] = (uint8_t)vals[3 * i + k];
+                    narrow[4 * i + 3] = 0;
+                }
+                vin = narrow;
+            } else if (stride == 8) {
+                for (size_t i = 0; i < dv; i++) {
+                    for (int k = 0; k < 3; k++) {
+                        narrow[8 * i + 2 * k] = (uint8_t)vals[3 * i + k];
+                        narrow[8 * i + 2 * k + 1] = (uint8_t)(vals[3 * i + k] >> 8);
+                    }
+                    narrow[8 * i + 6] = narrow[8 * i + 7] = 0;
+                }
+                vin = narrow;
+            }
+            fr->flags = width << RTP_FRAME_WIDTH_SHIFT;
+            usize = meshopt_encodeVertexBuffer(mbuf, bound, vin, dv, stride);
             if (!usize) {
                 st = rtp_fail(err, RTP_ERR_RUNTIME, "frame %u: meshopt vertex encoding failed", f);
                 break;
@@ -296,7 +519,7 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
                 if (!ZSTD_isError(z) && z * RTP_ZSTD_GAIN_DEN <= usize * RTP_ZSTD_GAIN_NUM) {
                     block = zbuf;
                     bsize = z;
-                    fr->flags = RTP_FRAME_ZSTD;
+                    fr->flags |= RTP_FRAME_ZSTD;
                 }
             }
         }
@@ -332,6 +555,7 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
     free(cur);
     free(prev);
     free(vals);
+    free(narrow);
     free(mbuf);
     free(zbuf);
     ZSTD_freeCCtx(zc);

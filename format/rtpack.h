@@ -52,7 +52,12 @@ RTP_STATIC_ASSERT(offsetof(rtp_header, directory_offset) == 32, "layout");
 RTP_STATIC_ASSERT(offsetof(rtp_header, header_checksum) == 56, "layout");
 
 /* Feature bits a reader must understand to use the file. */
-#define RTP_FEATURE_KNOWN 0ull
+/* required_features bit 0: FRAME_TABLE records may use narrow value widths
+ * (rtp_frame_rec.flags RTP_FRAME_WIDTH_*, FORMAT.md "FRAME_TABLE"); a reader
+ * without it would refuse those records, so the writer sets it whenever one
+ * block is narrow and an older reader names the feature instead. */
+#define RTP_FEATURE_NARROW_FRAMES 1ull
+#define RTP_FEATURE_KNOWN RTP_FEATURE_NARROW_FRAMES
 
 typedef enum rtp_section_type {
     RTP_SEC_META = 1,         /* rtp_meta */
@@ -159,6 +164,14 @@ typedef enum rtp_frame_type {
 } rtp_frame_type;
 
 #define RTP_FRAME_ZSTD 1u     /* rtp_frame_rec.flags: block is a zstd frame of usize bytes */
+/* rtp_frame_rec.flags bits 1-2: bytes per stored value in the meshopt stream
+ * (needs RTP_FEATURE_NARROW_FRAMES): 0 = u32 (12-byte vertices), 1 = u16
+ * (8-byte vertices x, y, z, 0), 2 = u8 (4-byte vertices x, y, z, 0); 3 invalid. */
+#define RTP_FRAME_WIDTH_SHIFT 1
+#define RTP_FRAME_WIDTH_MASK (3u << RTP_FRAME_WIDTH_SHIFT)
+#define RTP_FRAME_WIDTH_U32 0u
+#define RTP_FRAME_WIDTH_U16 1u
+#define RTP_FRAME_WIDTH_U8 2u
 
 typedef struct rtp_frame_rec {
     uint64_t offset;          /* in FRAME_DATA, multiple of 4 */
@@ -166,7 +179,7 @@ typedef struct rtp_frame_rec {
     uint32_t usize;           /* bytes after zstd (== size without RTP_FRAME_ZSTD) */
     uint32_t type;            /* rtp_frame_type */
     uint32_t ref;             /* INTRA: itself; DELTA: its intra frame; REPEAT: the frame repeated */
-    uint32_t flags;           /* RTP_FRAME_ZSTD */
+    uint32_t flags;           /* RTP_FRAME_ZSTD | width << RTP_FRAME_WIDTH_SHIFT */
     uint32_t reserved;        /* zero */
 } rtp_frame_rec;
 RTP_STATIC_ASSERT(sizeof(rtp_frame_rec) == 32, "frame record is 32 bytes");

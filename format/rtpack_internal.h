@@ -48,9 +48,16 @@ static inline float rtp_grid_decode(float origin, float step, uint32_t q)
     return (float)((double)origin + (double)step * (double)(int32_t)q);
 }
 
+/* Bytes per meshopt vertex of a QUANTIZED/LOSSLESS block of value width
+ * code w (rtp_frame_rec.flags bits 1-2): 12 (u32 x, y, z), 8 (u16 x, y, z,
+ * zero u16), 4 (u8 x, y, z, zero u8). The vertex codec needs multiples of 4,
+ * hence the zero pad; w = 3 is invalid (0 returned). */
+static inline uint32_t rtp_frame_stride(uint32_t w) { return w == 0 ? 12u : w == 1 ? 8u : w == 2 ? 4u : 0u; }
+
 /* Upper bound of a frame block's meshopt stream (deforming_vertex_count
- * vertices of 12 bytes); frame records claiming more are refused at open. */
-size_t rtp_frame_block_bound(uint32_t vertex_count);
+ * vertices of `stride` bytes); frame records claiming more are refused at
+ * open. */
+size_t rtp_frame_block_bound(uint32_t vertex_count, uint32_t stride);
 
 /* Writer side of frame_codec.c: encodes frame_count frames of dv deforming
  * vertices (get() fills dv * 3 floats of frame f) into table (frame_count

@@ -185,12 +185,18 @@ static rtp_status validate_frames(rtp_pack *p, const char *name, rtp_error *err)
         return BAD("%s: META: gop %u invalid for frame_encoding %s", name, m->gop, rtp_frame_encoding_name(enc));
     if (!(m->rebuild_threshold >= 0) || !isfinite(m->rebuild_threshold))
         return BAD("%s: META: rebuild_threshold not a non-negative number", name);
-    const uint64_t bound = dv ? (uint64_t)rtp_frame_block_bound(dv) : 0, raw = (uint64_t)dv * 12;
+    const uint64_t raw = (uint64_t)dv * 12;
+    const int narrow_ok = (p->hdr->required_features & RTP_FEATURE_NARROW_FRAMES) != 0;
     uint32_t last_intra = 0, last_stored = 0, chain = 0, max_usize = 0;
     for (uint32_t f = 0; f < nf; f++) {
         const rtp_frame_rec *fr = &p->frames[f];
-        if (fr->reserved || (fr->flags & ~RTP_FRAME_ZSTD))
+        if (fr->reserved || (fr->flags & ~(RTP_FRAME_ZSTD | RTP_FRAME_WIDTH_MASK)))
             return BAD("%s: FRAME_TABLE: frame %u: reserved bits set", name, f);
+        /* Value width: narrow widths need the feature bit and data to code
+         * (RAW blocks and empty blocks have none). */
+        const uint32_t width = (fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT;
+        if (width && (!narrow_ok || enc == RTP_FRAME_RAW || dv == 0 || !rtp_frame_stride(width)))
+            return BAD("%s: FRAME_TABLE: frame %u: value width %u not allowed", name, f, width);
         if (fr->type > RTP_FRAME_REPEAT) return BAD("%s: FRAME_TABLE: frame %u: type %u invalid", name, f, fr->type);
         if (f == 0 && fr->type != RTP_FRAME_INTRA) return BAD("%s: FRAME_TABLE: frame 0 is not intra", name);
         if (fr->type == RTP_FRAME_REPEAT) {
@@ -213,6 +219,7 @@ static rtp_status validate_frames(rtp_pack *p, const char *name, rtp_error *err)
         }
         last_stored = f;
         int ok;
+        const uint64_t bound = dv ? (uint64_t)rtp_frame_block_bound(dv, rtp_frame_stride(width)) : 0;
         if (enc == RTP_FRAME_RAW) ok = !fr->flags && fr->size == raw && fr->usize == fr->size;
         else if (dv == 0) ok = !fr->flags && fr->size == 0 && fr->usize == 0;
         else if (fr->flags & RTP_FRAME_ZSTD) ok = fr->size > 0 && fr->usize > 0 && fr->usize <= bound;

@@ -19,6 +19,8 @@
 #include "rtp_file.h"
 #include "rtp_import.h"
 #include "rtp_samples.h"
+
+#include <meshoptimizer.h>
 #include "rtp_skd.h"
 #include "rtpack.h"
 
@@ -485,11 +487,12 @@ static void test_static_and_deforming_share_the_grid(void **state)
     s.source = strdup("pinned");
     static const float pin[3] = {0.1234567f, 1.0312345f, -0.0456789f};
     static const uint32_t tri[3] = {0, 1, 2};
-    rtp_object *post = rtp_scene_add_object(&s, "post");
+    rtp_scene_add_object(&s, "post");
+    rtp_scene_add_object(&s, "flag"); /* may move the array: pointers after */
+    rtp_object *post = &s.objects[0], *flag = &s.objects[1];
     post->vertex_count = 3, post->triangle_count = 1;
     post->indices = xmalloc(12), memcpy(post->indices, tri, 12);
     post->positions = xmalloc((size_t)nf * 36);
-    rtp_object *flag = rtp_scene_add_object(&s, "flag");
     flag->vertex_count = 3, flag->triangle_count = 1;
     flag->indices = xmalloc(12), memcpy(flag->indices, tri, 12);
     flag->positions = xmalloc((size_t)nf * 36);
@@ -956,7 +959,9 @@ static void test_hostile_frames(void **state)
         {"offset unaligned", 1, 3, 2},
         {"size outside", 1, 2, 0x7FFFFFFF},
         {"usize huge (zstd)", 1, 4, 0xFFFFFFFF},
-        {"unknown flag", 1, 5, 2},
+        {"unknown flag", 1, 5, 8},
+        {"value width 3", 1, 5, 3u << RTP_FRAME_WIDTH_SHIFT},
+        {"narrow repeat", 4, 5, RTP_FRAME_WIDTH_U8 << RTP_FRAME_WIDTH_SHIFT},
         {"reserved", 1, 6, 1},
         {"intra ref wrong", 0, 1, 3},
         {"zero size", 1, 2, 0},
@@ -979,6 +984,25 @@ static void test_hostile_frames(void **state)
         if (st == RTP_OK) fprintf(stderr, "accepted: %s\n", cases[c].what);
         assert_int_equal(st, RTP_ERR_INVALID);
         assert_non_null(strstr(err.message, "FRAME_TABLE"));
+        free(b.data);
+    }
+    /* Narrow value widths: the writer chose them for the deltas (and sets
+     * the feature bit); without the bit they are refused, and a claim above
+     * the bound of the narrower stride is refused before decoding. */
+    {
+        assert_true(hdr(&good)->required_features & RTP_FEATURE_NARROW_FRAMES);
+        assert_true(gt[1].flags & RTP_FRAME_WIDTH_MASK);
+        blob b = blob_copy(&good);
+        hdr(&b)->required_features = 0;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, "value width");
+        free(b.data);
+        b = blob_copy(&good);
+        rtp_frame_rec *fr = (rtp_frame_rec *)sec_data(&b, RTP_SEC_FRAME_TABLE, 0) + 1;
+        fr->flags = (fr->flags & ~RTP_FRAME_WIDTH_MASK) | RTP_FRAME_WIDTH_U8 << RTP_FRAME_WIDTH_SHIFT | RTP_FRAME_ZSTD;
+        fr->usize = (uint32_t)meshopt_encodeVertexBufferBound(((const rtp_meta *)sec_data(&b, RTP_SEC_META, 0))->deforming_vertex_count, 4) + 1;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, "FRAME_TABLE");
         free(b.data);
     }
     /* Chains longer than META.gop. */

@@ -8,7 +8,8 @@
  *   3. keyframes, hierarchy bytes and refit/fresh SAH ratios per K;
  *   4. time from open to a hierarchy ready to trace, for the cloth sample
  *      and the 1M-triangle static terrain.
- * Measured, never asserted. ./bench_format [--quick] [--frames N] */
+ * Measured, never asserted.
+ * ./bench_format [--quick] [--frames N] [--codec | --gop | --k (table 1, 2 or 3 only)] */
 #include "rtp_compile.h"
 #include "rtp_samples.h"
 #include "rtpack.h"
@@ -115,8 +116,8 @@ static void codec_table(const char *name, uint32_t frames, int quick)
         {"quantized 1e-2rel", 1e-2, RTP_FRAMES_AUTO, 0, 1},
     };
     printf("\n== %s, %u frames: per-frame data (gop 32) ==\n", name, frames);
-    printf("%-20s %10s %9s %9s %8s %8s %9s | %-34s\n", "encoding", "B/v/frame", "vs raw", "dec GB/s", "dec ms/f",
-           "refit ms", "max err", "Draco per frame, same max error");
+    printf("%-20s %10s %9s %9s %8s %8s %7s %9s | %-34s\n", "encoding", "B/v/frame", "vs raw", "dec GB/s", "dec ms/f",
+           "refit ms", "dec/ref", "max err", "Draco per frame, same max error");
     for (size_t c = 0; c < sizeof cfg / sizeof cfg[0]; c++) {
         if (quick && c == 2) continue;
         rtp_compile_options co = {.tolerance = cfg[c].tol, .tolerance_relative = 1, .frame_mode = cfg[c].mode,
@@ -128,8 +129,8 @@ static void codec_table(const char *name, uint32_t frames, int quick)
         float *pos = malloc((size_t)m->vertex_count * 12 + 16);
         double dec = decode_ms_per_frame(p, pos), ref = refit_ms_per_frame(p, pos);
         double gbs = (double)m->deforming_vertex_count * 12 / (dec * 1e6);
-        printf("%-20s %10.3f %8.1fx %9.2f %8.3f %8.3f %9.3g |", cfg[c].label, cs.frame_bytes_per_vertex_frame,
-               12.0 / cs.frame_bytes_per_vertex_frame, gbs, dec, ref, m->max_error);
+        printf("%-20s %10.3f %8.1fx %9.2f %8.3f %8.3f %7.2f %9.3g |", cfg[c].label, cs.frame_bytes_per_vertex_frame,
+               12.0 / cs.frame_bytes_per_vertex_frame, gbs, dec, ref, dec / ref, m->max_error);
         if (cfg[c].draco && m->max_error > 0) {
             /* Draco: a sample of frames, edgebreaker; the file's achieved
              * error as Draco's bound. */
@@ -337,9 +338,18 @@ int main(int argc, char **argv)
     const char *tmp = getenv("TMPDIR");
     snprintf(tmp_path, sizeof tmp_path, "%s/bench_format_%ld.rtpack", tmp && *tmp ? tmp : "/tmp", (long)getpid());
     const char *samples[] = {"cloth", "twist"};
-    int only_k = 0;
-    for (int i = 1; i < argc; i++) only_k |= strcmp(argv[i], "--k") == 0;
-    for (int s = 0; s < 2 && !only_k; s++) codec_table(samples[s], frames, quick);
+    int only_k = 0, only_codec = 0, only_gop = 0;
+    for (int i = 1; i < argc; i++) {
+        only_k |= strcmp(argv[i], "--k") == 0;
+        only_codec |= strcmp(argv[i], "--codec") == 0;
+        only_gop |= strcmp(argv[i], "--gop") == 0;
+    }
+    for (int s = 0; s < 2 && !only_k && !only_gop; s++) codec_table(samples[s], frames, quick);
+    for (int s = 0; s < 2 && only_gop; s++) gop_table(samples[s], frames);
+    if (only_codec || only_gop) {
+        remove(tmp_path);
+        return 0;
+    }
     for (int s = 0; s < 2 && !only_k; s++) gop_table(samples[s], frames);
     for (int s = 0; s < 2; s++) k_table(samples[s], frames);
     printf("\n== open to ready ==\n");

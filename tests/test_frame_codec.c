@@ -1,0 +1,199 @@
+/* test_frame_codec.c - the frame decoder against FORMAT.md "FRAME_TABLE"
+ * written out independently: blocks of every value width (u32, u16, u8),
+ * intra and delta, are encoded here straight from the spec (meshopt vertex
+ * codec over 12-, 8- or 4-byte vertices, zero pads), decoded by
+ * rtp_frame_decoder and compared with the spec's formulas evaluated in
+ * scalar code. Vertex counts around the decoder's 8-vertex SIMD step check
+ * the vector body and the scalar tail; a non-zero pad anywhere is refused.
+ * The pack is assembled in memory (rtpack_internal.h), as the writer does,
+ * so no file validation is involved. */
+#include <stdarg.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <setjmp.h>
+#include <cmocka.h>
+
+#include "rtpack_internal.h"
+
+#include <meshoptimizer.h>
+#include <stdlib.h>
+#include <string.h>
+
+static uint32_t rng(uint32_t *x)
+{
+    *x = *x * 1664525u + 1013904223u;
+    return *x >> 8;
+}
+
+static uint32_t zz(uint32_t d) { return (d << 1) ^ (0u - (d >> 31)); }
+
+typedef struct synth {
+    rtp_meta meta;
+    rtp_object_rec obj[3];
+    rtp_frame_rec fr[3];
+    uint8_t *data;
+    rtp_pack p;
+} synth;
+
+/* Appends one block of values v (dv * 3) at value width w to s->data. */
+static void put_block(synth *s, size_t *at, uint32_t f, uint32_t type, const uint32_t *v, uint32_t dv, uint32_t w,
+                      uint32_t pad_vertex, uint32_t pad_value)
+{
+    const uint32_t stride = rtp_frame_stride(w);
+    uint8_t *raw = calloc((size_t)dv * stride + 1, 1);
+    for (uint32_t i = 0; i < dv; i++)
+        for (uint32_t k = 0; k < 3; k++) {
+            uint32_t x = v[3 * i + k];
+            if (w == RTP_FRAME_WIDTH_U32) memcpy(raw + 12 * i + 4 * k, &x, 4);
+            else if (w == RTP_FRAME_WIDTH_U16) {
+                raw[8 * i + 2 * k] = (uint8_t)x;
+                raw[8 * i + 2 * k + 1] = (uint8_t)(x >> 8);
+            } else {
+                raw[4 * i + k] = (uint8_t)x;
+            }
+        }
+    if (pad_vertex < dv) raw[(size_t)pad_vertex * stride + stride - 1] = (uint8_t)pad_value;
+    size_t bound = meshopt_encodeVertexBufferBound(dv, stride);
+    size_t n = meshopt_encodeVertexBuffer(s->data + *at, bound, raw, dv, stride);
+    assert_true(n > 0);
+    free(raw);
+    rtp_frame_rec *r = &s->fr[f];
+    memset(r, 0, sizeof *r);
+    r->offset = *at;
+    r->size = r->usize = (uint32_t)n;
+    r->type = type;
+    r->ref = 0;
+    r->flags = w << RTP_FRAME_WIDTH_SHIFT;
+    if (n > s->p.max_usize) s->p.max_usize = (uint32_t)n;
+    *at += (n + 3) / 4 * 4;
+}
+
+/* Two deforming objects (slots split at dv / 3) around a static one. */
+static void synth_init(synth *s, uint32_t dv, uint32_t frames)
+{
+    memset(s, 0, sizeof *s);
+    uint32_t a = dv / 3;
+    s->meta.frame_count = frames;
+    s->meta.object_count = 3;
+    s->meta.vertex_count = dv + 1;
+    s->meta.deforming_vertex_count = dv;
+    s->meta.frame_encoding = RTP_FRAME_QUANTIZED;
+    s->meta.grid_origin[0] = -1.5f;
+    s->meta.grid_origin[1] = 0.25f;
+    s->meta.grid_origin[2] = 3.0f;
+    s->meta.grid_step = 0.0007f;
+    s->meta.gop = frames;
+    s->obj[0] = (rtp_object_rec){.cls = RTP_CLASS_DEFORMING, .first_vertex = 0, .vertex_count = a, .slot = 0};
+    s->obj[1] = (rtp_object_rec){.cls = RTP_CLASS_STATIC, .first_vertex = a, .vertex_count = 1};
+    s->obj[2] = (rtp_object_rec){.cls = RTP_CLASS_DEFORMING, .first_vertex = a + 1, .vertex_count = dv - a, .slot = a};
+    s->data = calloc((size_t)frames * (meshopt_encodeVertexBufferBound(dv, 12) + 4), 1);
+    s->p.meta = &s->meta;
+    s->p.objects = s->obj;
+    s->p.frames = s->fr;
+    s->p.frame_data = s->data;
+    static const float base_static[3] = {7, 8, 9};
+    static float base[3 * 2000];
+    memcpy(base + 3 * a, base_static, sizeof base_static);
+    s->p.base = base;
+}
+
+/* Spec decode of grid values q into the global array (static vertex at a). */
+static void expect_positions(const synth *s, const uint32_t *q, float *out)
+{
+    const uint32_t dv = s->meta.deforming_vertex_count, a = dv / 3;
+    for (uint32_t i = 0; i < dv; i++) {
+        uint32_t g = i < a ? i : i + 1;
+        for (int k = 0; k < 3; k++)
+            out[3 * g + k] = (float)((double)s->meta.grid_origin[k] + (double)s->meta.grid_step * (double)(int32_t)q[3 * i + k]);
+    }
+    out[3 * a] = 7, out[3 * a + 1] = 8, out[3 * a + 2] = 9;
+}
+
+static void test_widths_round_trip(void **state)
+{
+    (void)state;
+    const uint32_t counts[] = {1, 3, 7, 8, 9, 16, 23, 24, 37, 1000};
+    const uint32_t limit[3] = {1u << 29, 1u << 16, 1u << 8};
+    for (size_t c = 0; c < sizeof counts / sizeof counts[0]; c++)
+        for (uint32_t wi = 0; wi < 3; wi++)
+            for (uint32_t wd = 0; wd < 3; wd++) {
+                const uint32_t dv = counts[c];
+                synth s;
+                synth_init(&s, dv, 3);
+                uint32_t x = 99 + dv * 7 + wi * 3 + wd, *q0 = malloc(dv * 12), *q1 = malloc(dv * 12), *z = malloc(dv * 12);
+                /* Intra values below the width's limit; deltas whose zigzag
+                 * is below it (wrapping below zero is allowed by the spec). */
+                for (uint32_t i = 0; i < dv * 3; i++) q0[i] = rng(&x) % limit[wi];
+                for (uint32_t i = 0; i < dv * 3; i++) {
+                    uint32_t zv = rng(&x) % limit[wd];
+                    z[i] = zv;
+                    q1[i] = q0[i] + ((zv >> 1) ^ (0u - (zv & 1u)));
+                    assert_int_equal(zz(q1[i] - q0[i]), zv);
+                }
+                size_t at = 0;
+                put_block(&s, &at, 0, RTP_FRAME_INTRA, q0, dv, wi, UINT32_MAX, 0);
+                put_block(&s, &at, 1, RTP_FRAME_DELTA, z, dv, wd, UINT32_MAX, 0);
+                s.fr[2] = (rtp_frame_rec){.type = RTP_FRAME_REPEAT, .ref = 1};
+                s.p.frame_data_size = at;
+                float *got = malloc((dv + 1) * 12), *want = malloc((dv + 1) * 12);
+                rtp_frame_decoder *d;
+                rtp_error err = {0};
+                assert_int_equal(rtp_frame_decoder_create(&s.p, &d, &err), RTP_OK);
+                for (uint32_t f = 0; f < 3; f++) {
+                    assert_int_equal(rtp_frame_decoder_decode(d, f, got, &err), RTP_OK);
+                    expect_positions(&s, f ? q1 : q0, want);
+                    assert_memory_equal(got, want, (dv + 1) * 12);
+                }
+                /* Random access (restart from the intra) agrees. */
+                assert_int_equal(rtp_pack_decode_frame(&s.p, 1, got, &err), RTP_OK);
+                assert_memory_equal(got, want, (dv + 1) * 12);
+                rtp_frame_decoder_free(d);
+                free(got);
+                free(want);
+                free(q0);
+                free(q1);
+                free(z);
+                free(s.data);
+            }
+}
+
+/* A non-zero pad in a narrow block (first, SIMD-body and tail vertex; intra
+ * and delta) is refused as invalid, never decoded into other values. */
+static void test_nonzero_pad_refused(void **state)
+{
+    (void)state;
+    const uint32_t dv = 37, where[] = {0, 9, 36};
+    for (uint32_t w = RTP_FRAME_WIDTH_U16; w <= RTP_FRAME_WIDTH_U8; w++)
+        for (int delta = 0; delta < 2; delta++)
+            for (size_t k = 0; k < 3; k++) {
+                synth s;
+                synth_init(&s, dv, 2);
+                uint32_t v[37 * 3];
+                for (uint32_t i = 0; i < dv * 3; i++) v[i] = i % 200;
+                size_t at = 0;
+                put_block(&s, &at, 0, RTP_FRAME_INTRA, v, dv, w, delta ? UINT32_MAX : where[k], 1);
+                put_block(&s, &at, 1, RTP_FRAME_DELTA, v, dv, w, delta ? where[k] : UINT32_MAX, 0x80);
+                s.p.frame_data_size = at;
+                float out[38 * 3];
+                rtp_error err = {0};
+                assert_int_equal(rtp_pack_decode_frame(&s.p, 0, out, &err), delta ? RTP_OK : RTP_ERR_INVALID);
+                assert_int_equal(rtp_pack_decode_frame(&s.p, 1, out, &err), RTP_ERR_INVALID);
+                assert_non_null(strstr(err.message, "pad"));
+                /* The sequential decoder recovers on the next good frame. */
+                rtp_frame_decoder *d;
+                assert_int_equal(rtp_frame_decoder_create(&s.p, &d, &err), RTP_OK);
+                assert_int_equal(rtp_frame_decoder_decode(d, 1, out, &err), RTP_ERR_INVALID);
+                assert_int_equal(rtp_frame_decoder_decode(d, 0, out, &err), delta ? RTP_OK : RTP_ERR_INVALID);
+                rtp_frame_decoder_free(d);
+                free(s.data);
+            }
+}
+
+int main(void)
+{
+    const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_widths_round_trip),
+        cmocka_unit_test(test_nonzero_pad_refused),
+    };
+    return cmocka_run_group_tests(tests, NULL, NULL);
+}
