@@ -491,6 +491,10 @@ static rtp_status verify_deep(rtp_pack *p, const char *path, rtp_error *err)
                                       m->vertex_count, h.triangles, h.rec->triangle_count, &e);
             if (st) st = rtp_fail(err, st, "%s: hierarchy %u (frame %u): %s", path, i, f, e.message);
         }
+        /* Stored normals: every block must decode (NORMALS is optional, but
+         * a player that finds it uses it). */
+        if (!st && rtp_pack_has_normals(p) && (st = rtp_pack_decode_normals(p, f, pos, &e)))
+            st = rtp_fail(err, st, "%s: %s", path, e.message);
     }
     rtp_frame_decoder_free(d);
     free(pos);

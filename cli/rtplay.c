@@ -144,7 +144,21 @@ static int pattern_ok(const char *p)
     return convs == 1;
 }
 
+/* The image module's loader thread: every exit path joins it (main below),
+ * so exit never runs library destructors while another thread is still in
+ * dlopen running the library's constructors. */
+static pthread_t preload;
+static int preloading;
+
+static int play(int argc, char **argv);
+
 int main(int argc, char **argv)
+{
+    const int rc = play(argc, argv);
+    return rc;
+}
+
+static int play(int argc, char **argv)
 {
     cli_since_start_ms();
     const char *output = NULL, *frames_arg = "all", *camera = NULL;
@@ -226,10 +240,10 @@ int main(int argc, char **argv)
      * that thread creation also takes, so OpenMP's pool is started first
      * (created later, the first frame's team would wait for the whole load)
      * and, for a .rtpack, the load starts only after the file is open (the
-     * reader checksums on a second thread). */
+     * reader checksums on a second thread). A source input starts it before
+     * the import: parsing and building usually outlast the load, and if not,
+     * the reader's thread waits for the load the first image needs anyway. */
     cli_start_threads();
-    pthread_t preload;
-    int preloading = 0;
 
     rtp_error err = {0};
     rtp_pack *p;

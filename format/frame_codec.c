@@ -507,6 +507,7 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
                 vin = narrow;
             }
             fr->flags = width << RTP_FRAME_WIDTH_SHIFT;
+            meshopt_encodeVertexVersion(0); /* the stream version readers accept (0xA0); newer libraries default higher */
             usize = meshopt_encodeVertexBuffer(mbuf, bound, vin, dv, stride);
             if (!usize) {
                 st = rtp_fail(err, RTP_ERR_RUNTIME, "frame %u: meshopt vertex encoding failed", f);

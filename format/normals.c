@@ -146,6 +146,7 @@ rtp_status rtp_normals_encode(const rtp_scene *s, uint32_t nv, uint32_t dv, int 
         }
         /* Neighbouring vertices have similar normals: meshopt's byte-wise
          * delta coding, then zstd where it shrinks the block further. */
+        meshopt_encodeVertexVersion(0); /* the stream version FORMAT.md names (header byte 0xA0) */
         const size_t raw = dv ? meshopt_encodeVertexBuffer(mo, mcap, q, dv, 4) : 0;
         if (dv && !raw) {
             ok = 0;
@@ -154,7 +155,7 @@ rtp_status rtp_normals_encode(const rtp_scene *s, uint32_t nv, uint32_t dv, int 
         const void *blk = mo;
         size_t n = raw;
         if (!no_zstd && raw) {
-            size_t r = ZSTD_compress(z, zcap, mo, raw, 19);
+            size_t r = ZSTD_compress(z, zcap, mo, raw, 9);
             if (!ZSTD_isError(r) && r < raw) blk = z, n = r;
         }
         static const uint8_t pad[4];
@@ -176,15 +177,18 @@ rtp_status rtp_normals_encode(const rtp_scene *s, uint32_t nv, uint32_t dv, int 
     return RTP_OK;
 }
 
-rtp_status rtp_normals_validate(const uint8_t *sec, uint64_t size, const rtp_meta *m, const char *name, rtp_error *err)
+rtp_status rtp_normals_validate(const uint8_t *sec, uint64_t size, const rtp_meta *m, const char *name, int *usable,
+                                rtp_error *err)
 {
+    *usable = 0;
     if (size < NORMALS_HEAD) return rtp_fail(err, RTP_ERR_INVALID, "%s: NORMALS: shorter than its head", name);
     uint32_t head[4];
     uint64_t offs[2];
     memcpy(head, sec, 16);
     memcpy(offs, sec + 16, 16);
-    if (head[0] != NORMALS_OCT16)
-        return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: NORMALS: byte 0: unknown encoding %u", name, head[0]);
+    /* An encoding from a later writer: the section is optional, so the
+     * file stays readable and the player recomputes normals. */
+    if (head[0] != NORMALS_OCT16) return RTP_OK;
     if (head[1] != m->vertex_count || head[2] != m->frame_count || head[3])
         return rtp_fail(err, RTP_ERR_INVALID, "%s: NORMALS: byte 4: counts disagree with META", name);
     const uint64_t nf = m->frame_count, dv = m->deforming_vertex_count;
@@ -196,11 +200,12 @@ rtp_status rtp_normals_validate(const uint8_t *sec, uint64_t size, const rtp_met
         uint32_t sz[2];
         memcpy(&off, sec + offs[1] + f * 16, 8);
         memcpy(sz, sec + offs[1] + f * 16 + 8, 8);
-        if (sz[1] > meshopt_encodeVertexBufferBound(dv, 4) || (dv && sz[1] == 0) || sz[0] > sz[1] ||
+        if (sz[1] > meshopt_encodeVertexBufferBound(dv, 4) || (dv != 0) != (sz[1] != 0) || sz[0] > sz[1] ||
             (sz[0] == 0 && sz[1] != 0) || off % 4 || !rtp_range_ok(off, sz[0], size))
             return rtp_fail(err, RTP_ERR_INVALID, "%s: NORMALS: frame %llu: block record invalid", name,
                             (unsigned long long)f);
     }
+    *usable = 1;
     return RTP_OK;
 }
 
@@ -237,13 +242,14 @@ rtp_status rtp_pack_decode_normals(const rtp_pack *p, uint32_t frame, float *out
         }
         blk = z;
     }
-    if (dv && meshopt_decodeVertexBuffer(def, dv, 4, blk, sz[1]) != 0) {
+    if (dv && (blk[0] != RTP_MESHOPT_HEADER || meshopt_decodeVertexBuffer(def, dv, 4, blk, sz[1]) != 0)) {
         free(def), free(z);
         return rtp_fail(err, RTP_ERR_INVALID, "NORMALS: frame %u: meshopt vertex stream does not decode", frame);
     }
     free(z);
     for (uint32_t i = 0; i < m->object_count; i++) {
         const rtp_object_rec *o = &p->objects[i];
+        if (o->cls == RTP_CLASS_TOPOLOGY) continue; /* no global vertices (first_vertex unused) */
         float *dst = out + (size_t)o->first_vertex * 3;
         const int16_t *src = base + (size_t)o->first_vertex * 2;
         switch (o->cls) {

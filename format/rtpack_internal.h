@@ -77,6 +77,6 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
 rtp_status rtp_normals_encode(const rtp_scene *s, uint32_t nv, uint32_t dv, int no_zstd, uint8_t **data,
                               uint64_t *size, rtp_error *err);
 rtp_status rtp_normals_validate(const uint8_t *sec, uint64_t size, const rtp_meta *m, const char *name,
-                                rtp_error *err);
+                                int *usable, rtp_error *err);
 
 #endif

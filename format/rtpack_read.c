@@ -352,13 +352,18 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
     pthread_t worker;
     const int threaded = total >= RTP_PARALLEL_CHECK_BYTES && pthread_create(&worker, NULL, sum_sections, &job) == 0;
     if (!threaded) sum_sections(&job);
-    if (threaded || job.bad == UINT32_MAX) st = validate_body(p, name, one, hier, err);
+    /* The structural verdict goes to a local error first: rtp_fail keeps
+     * the first message, and a checksum failure must replace it. */
+    rtp_error body;
+    memset(&body, 0, sizeof body);
+    if (threaded || job.bad == UINT32_MAX) st = validate_body(p, name, one, hier, &body);
     if (threaded) pthread_join(worker, NULL);
     if (job.bad != UINT32_MAX) {
         const rtp_section *s = &p->dir[job.bad];
         return BAD("%s: byte %llu: section %u (%s): checksum mismatch", name, (unsigned long long)s->offset, job.bad,
                    rtp_section_name(s->type));
     }
+    if (st && err && err->code == RTP_OK) *err = body;
     return st;
 }
 
@@ -464,8 +469,9 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
 
     /* Stored normals (optional section). */
     if (one[RTP_SEC_NORMALS]) {
-        if ((st = rtp_normals_validate(SEC(RTP_SEC_NORMALS), SECSIZE(RTP_SEC_NORMALS), m, name, err))) return st;
-        p->normals = SEC(RTP_SEC_NORMALS);
+        int usable;
+        if ((st = rtp_normals_validate(SEC(RTP_SEC_NORMALS), SECSIZE(RTP_SEC_NORMALS), m, name, &usable, err))) return st;
+        if (usable) p->normals = SEC(RTP_SEC_NORMALS);
     }
 
     /* Topology-changing objects. */

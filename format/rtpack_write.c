@@ -287,8 +287,10 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
     /* One grid for the whole scene: static objects are snapped to the
      * deforming vertices' grid as well (the frame codec's own rounding), so
      * a static vertex that coincides with a deforming one in the source
-     * decodes to the same float and no crack opens between them. Their error
-     * stays within the same bound (and is measured below with the rest).
+     * decodes to the same float and no crack opens between them. Only
+     * objects whose motion (fit_error: a static object may move up to the
+     * tolerance) leaves room for the snap (at most step / 2 + ulp) are
+     * snapped, so the error bound holds (and is measured below).
      * Rigid objects keep exact base positions: their transforms could scale
      * a snapping error beyond the tolerance. Scenes without deforming
      * vertices keep their exact positions (nothing to line up with). */
@@ -297,7 +299,7 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
         for (uint32_t i = 0; i < s->object_count; i++) {
             const rtp_object *o = &s->objects[i];
             if (o->cls == RTP_CLASS_TOPOLOGY) continue;
-            if (o->cls == RTP_CLASS_STATIC)
+            if (o->cls == RTP_CLASS_STATIC && o->fit_error + 0.5 * prm.step + grid_ulp(all, in->tolerance) <= in->tolerance)
                 for (size_t k = (size_t)at * 3; k < ((size_t)at + o->vertex_count) * 3; k++) {
                     const double x = floor(((double)base[k] - prm.origin[k % 3]) / prm.step + 0.5);
                     const uint32_t q = x <= 0 ? 0u : x >= RTP_GRID_MAX ? RTP_GRID_MAX : (uint32_t)x;

@@ -471,8 +471,6 @@ static void test_gop_variants(void **state)
     rtp_scene_free(&src);
 }
 
-/* A held pose is stored once: the same animation with the held frames
- * removed has exactly the same FRAME_DATA. */
 /* One grid for the whole scene: a deforming flag pinned to a static post at
  * a shared vertex must decode to the very same floats as the post's vertex
  * in every frame (a crack otherwise), and the post stays within the bound. */
@@ -488,8 +486,23 @@ static void test_static_and_deforming_share_the_grid(void **state)
     static const float pin[3] = {0.1234567f, 1.0312345f, -0.0456789f};
     static const uint32_t tri[3] = {0, 1, 2};
     rtp_scene_add_object(&s, "post");
-    rtp_scene_add_object(&s, "flag"); /* may move the array: pointers after */
-    rtp_object *post = &s.objects[0], *flag = &s.objects[1];
+    rtp_scene_add_object(&s, "flag");
+    rtp_scene_add_object(&s, "wobble"); /* may move the array: pointers after */
+    rtp_object *post = &s.objects[0], *flag = &s.objects[1], *wob = &s.objects[2];
+    /* wobble moves by 0.9 T: static, but with no room for snapping (its
+     * 16 triangles sit at scattered offsets from the grid, so some snap by
+     * nearly half a step in the direction it moves). */
+    const uint32_t nw = 16;
+    wob->vertex_count = 3 * nw, wob->triangle_count = nw;
+    wob->indices = xmalloc((size_t)nw * 12);
+    for (uint32_t i = 0; i < 3 * nw; i++) wob->indices[i] = i;
+    wob->positions = xmalloc((size_t)nf * nw * 36);
+    for (uint32_t f = 0; f < nf; f++)
+        for (uint32_t t = 0; t < nw; t++) {
+            const float dx = (f & 1) ? 0.9e-3f : 0, x = -1.0f + 0.000618f * (float)t + dx;
+            const float wp[9] = {x, 0.3f, 0.2f, x + 0.1f, 0.3f, 0.2f, x, 0.4f, 0.3f};
+            memcpy(wob->positions + ((size_t)f * nw + t) * 9, wp, sizeof wp);
+        }
     post->vertex_count = 3, post->triangle_count = 1;
     post->indices = xmalloc(12), memcpy(post->indices, tri, 12);
     post->positions = xmalloc((size_t)nf * 36);
@@ -507,26 +520,29 @@ static void test_static_and_deforming_share_the_grid(void **state)
     const char *d = rtp_test_tmpdir("format_pinned");
     char path[4300];
     snprintf(path, sizeof path, "%s/pinned.rtpack", d);
-    rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1};
+    rtp_compile_options co = {.tolerance = 1e-3};
     rtp_compile_stats cs;
     compile_ok(&s, &co, path, &cs);
-    assert_int_equal(cs.class_count[RTP_CLASS_STATIC], 1);
+    assert_int_equal(cs.class_count[RTP_CLASS_STATIC], 2);
     assert_int_equal(cs.class_count[RTP_CLASS_DEFORMING], 1);
     assert_true(cs.max_error <= cs.tolerance);
     rtp_error err = {0};
     rtp_pack *p;
     assert_int_equal(rtp_pack_open(path, &p, &err), RTP_OK);
     assert_int_equal(rtp_pack_meta(p)->frame_encoding, RTP_FRAME_QUANTIZED);
-    float out[18];
+    float out[9 * 18], src[9 * 18];
     for (uint32_t f = 0; f < nf; f++) {
         assert_int_equal(rtp_pack_decode_frame(p, f, out, &err), RTP_OK);
         assert_memory_equal(out, out + 9, 12); /* post vertex 0 == flag vertex 0, bit for bit */
-        for (int k = 0; k < 3; k++) assert_true(fabs((double)out[k] - pin[k]) <= cs.tolerance);
+        rtp_scene_flatten(&s, f, src, NULL);
+        for (int k = 0; k < 9 * 18; k++) assert_true(fabs((double)out[k] - src[k]) <= cs.tolerance);
     }
     rtp_pack_close(p);
     rtp_scene_free(&s);
 }
 
+/* A held pose is stored once: the same animation with the held frames
+ * removed has exactly the same FRAME_DATA. */
 static void test_held_pose_stored_once(void **state)
 {
     (void)state;
@@ -1160,7 +1176,6 @@ static void test_stored_normals(void **state)
         rtp_status code;
         const char *needle;
     } cases[] = {
-        {0, 2, RTP_ERR_UNSUPPORTED, "unknown encoding"},
         {4, 1, RTP_ERR_INVALID, "counts disagree"},
         {8, 0xFFFFFFFFu, RTP_ERR_INVALID, "counts disagree"},
         {16, 0xFFFFFFF0u, RTP_ERR_INVALID, "outside the section"},
@@ -1172,6 +1187,20 @@ static void test_stored_normals(void **state)
         memcpy(sec + cases[c].at, &cases[c].value, 4);
         reseal(&b);
         expect_refused(&b, cases[c].code, cases[c].needle);
+        free(b.data);
+    }
+    /* An encoding from a later writer: optional section, so the file opens
+     * and the player recomputes normals. */
+    {
+        blob b = blob_copy(&good);
+        uint8_t *sec = sec_data(&b, RTP_SEC_NORMALS, 0);
+        const uint32_t enc = 2;
+        memcpy(sec, &enc, 4);
+        reseal(&b);
+        rtp_pack *q = NULL;
+        assert_int_equal(rtp_pack_open_memory(b.data, b.size, "later.rtpack", &q, &err), RTP_OK);
+        assert_false(rtp_pack_has_normals(q));
+        rtp_pack_close(q);
         free(b.data);
     }
     /* A frame block record claiming more than the section holds. */

@@ -11,6 +11,6 @@ add_executable(fuzz_replay
   ${PROJECT_SOURCE_DIR}/format/rtp_base.c)
 target_include_directories(fuzz_replay PRIVATE ${PROJECT_SOURCE_DIR}/format)
 target_compile_definitions(fuzz_replay PRIVATE FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION)
-target_link_libraries(fuzz_replay PRIVATE zstd::libzstd_shared PkgConfig::XXHASH meshoptimizer::meshoptimizer m)
+target_link_libraries(fuzz_replay PRIVATE zstd::libzstd_shared PkgConfig::XXHASH meshoptimizer::meshoptimizer Threads::Threads m)
 add_test(NAME fuzz_replay COMMAND fuzz_replay ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus)
 set_tests_properties(fuzz_replay PROPERTIES TIMEOUT 300)
