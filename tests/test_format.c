@@ -541,6 +541,56 @@ static void test_static_and_deforming_share_the_grid(void **state)
     rtp_scene_free(&s);
 }
 
+/* Files of a few MB are checksummed on a second thread beside the
+ * structural checks; a damaged byte must still be reported as a checksum
+ * mismatch, not as whatever structural rule the damage happens to break. */
+static void test_large_file_checksum_wins(void **state)
+{
+    (void)state;
+    const uint32_t n = 320; /* 320 x 320 grid: ~200k triangles, ~9 MB file */
+    rtp_scene s;
+    rtp_scene_init(&s);
+    s.frame_count = 1;
+    s.seconds_per_frame = 1.0 / 24;
+    s.source = strdup("grid");
+    rtp_object *o = rtp_scene_add_object(&s, "grid");
+    o->vertex_count = (n + 1) * (n + 1);
+    o->triangle_count = n * n * 2;
+    o->positions = xmalloc((size_t)o->vertex_count * 12);
+    o->indices = xmalloc((size_t)o->triangle_count * 12);
+    for (uint32_t y = 0, v = 0; y <= n; y++)
+        for (uint32_t x = 0; x <= n; x++, v++) {
+            float *p = o->positions + (size_t)v * 3;
+            p[0] = (float)x, p[1] = 0.1f * sinf(0.3f * (float)x) * cosf(0.2f * (float)y), p[2] = (float)y;
+        }
+    for (uint32_t y = 0, t = 0; y < n; y++)
+        for (uint32_t x = 0; x < n; x++) {
+            const uint32_t a = y * (n + 1) + x, q[6] = {a, a + 1, a + n + 2, a, a + n + 2, a + n + 1};
+            memcpy(o->indices + (size_t)t, q, sizeof q);
+            t += 6;
+        }
+    const char *d = rtp_test_tmpdir("format_large");
+    char path[4300];
+    snprintf(path, sizeof path, "%s/grid.rtpack", d);
+    rtp_compile_options co = {.tolerance = -1};
+    compile_ok(&s, &co, path, NULL);
+    rtp_scene_free(&s);
+    blob good = read_blob(path);
+    assert_true(good.size > (8u << 20));
+    rtp_hierarchy_rec *r = sec_data(&good, RTP_SEC_HIERARCHY, 0);
+    /* A triangle index and a node's child offset: both break a structural
+     * rule as well. */
+    const size_t at[2] = {(size_t)((uint8_t *)r - good.data) + (size_t)r->triangle_offset + 400,
+                          (size_t)((uint8_t *)r - good.data) + (size_t)r->node_offset + 32 * 1000 + 12};
+    for (int i = 0; i < 2; i++) {
+        blob b = blob_copy(&good);
+        b.data[at[i] + 3] ^= 0x40;
+        expect_refused(&b, RTP_ERR_INVALID, "checksum mismatch");
+        free(b.data);
+    }
+    free(good.data);
+}
+
 /* A held pose is stored once: the same animation with the held frames
  * removed has exactly the same FRAME_DATA. */
 static void test_held_pose_stored_once(void **state)
@@ -1292,6 +1342,7 @@ int main(void)
         cmocka_unit_test(test_interrupted_compile_leaves_no_file),
         cmocka_unit_test(test_every_header_and_directory_byte_change),
         cmocka_unit_test(test_changed_byte_in_each_section),
+        cmocka_unit_test(test_large_file_checksum_wins),
         cmocka_unit_test(test_truncation_at_every_length),
         cmocka_unit_test(test_hostile_hierarchies),
         cmocka_unit_test(test_hostile_counts_and_sections),
