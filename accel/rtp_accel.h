@@ -139,7 +139,8 @@ int rtp_skd_occluded1(const rtp_skd_node *nodes, const float bmin[3], const floa
                       const float *positions, const uint32_t *indices, const rtp_ray *ray);
 
 /* A packet of up to RTP_PACKET_MAX rays in SoA layout (32-byte aligned
- * arrays). Rays are traced in groups of 8 AVX2 lanes: size 4 (2x2) is one
+ * arrays; the packet may live in any memory, the hits need 32-byte
+ * alignment: declared objects or aligned_alloc, not plain malloc). Rays are traced in groups of 8 AVX2 lanes: size 4 (2x2) is one
  * group with lanes 4..7 masked off; larger sizes (64 = 8x8, 256 = 16x16) are
  * large packets with frustum culling (traverse_packet.c). The scalar build
  * (RTPACK_NO_SIMD) traces every packet as single rays. Rays whose bit in `active` is clear are not traced

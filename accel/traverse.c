@@ -28,7 +28,9 @@ static int traverse(const rtp_bvh_node *nodes, const float *pos, const uint32_t 
     int sp = 0;
     uint32_t n = 0;
     float te;
-    if (!rtp_slab(&p, nodes[0].bmin, nodes[0].bmax, tmin, hit->t, &te)) return 0;
+    /* The root with the same margin as every other box (and as the packet
+     * and wide kernels): see RTP_CULL_SCALE. */
+    if (!rtp_slab(&p, nodes[0].bmin, nodes[0].bmax, tmin, hit->t * RTP_CULL_SCALE, &te)) return 0;
     for (;;) {
         const rtp_bvh_node *nd = &nodes[n];
         if (nd->count) {

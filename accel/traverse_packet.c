@@ -169,6 +169,9 @@ uint32_t rtp_skd_intersect_packet(const rtp_skd_node *nodes, const float bmin[3]
 #else
 
 static inline __m256 L(const float *a, uint32_t g) { return _mm256_load_ps(a + 8 * g); }
+/* The caller's packet: unaligned loads (free on aligned data), so a packet
+ * in malloc'd memory works too. */
+static inline __m256 LU(const float *a, uint32_t g) { return _mm256_loadu_ps(a + 8 * g); }
 
 /* The frustum of rays from o whose d[u] / d[k], d[v] / d[k] lie in
  * [amin, amax] x [bmin, bmax] and whose d[k] has sign sneg. */
@@ -190,6 +193,7 @@ static int frustum_planes(pctx *c, const float o[3], int k, int sneg, float amin
     const float ca[4] = {amin, amax, amax, amin}, cb[4] = {bmin, bmin, bmax, bmax};
     for (int i = 0; i < 4; i++) c->corner[i][u] = s * ca[i], c->corner[i][v] = s * cb[i], c->corner[i][k] = s;
     memset(c->fnv, 0, sizeof c->fnv);
+    memset(c->fsel, 0, sizeof c->fsel);
     for (int i = 0; i < 5; i++)
         for (int j = 0; j < 3; j++) {
             const uint32_t all = c->fn[i][j] >= 0 ? 0xFFFFFFFFu : 0;
@@ -225,10 +229,10 @@ static int setup(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask, rtp_pa
         const uint32_t i0 = 8 * g;
         unsigned on = (mask[i0 >> 5] >> (i0 & 31)) & 0xFFu;
         if (n - i0 < 8) on &= (1u << (n - i0)) - 1;
-        __m256 o[3] = {L(pk->ox, g), L(pk->oy, g), L(pk->oz, g)};
-        __m256 d[3] = {L(pk->dx, g), L(pk->dy, g), L(pk->dz, g)};
-        __m256 tmin = L(pk->tmin, g);
-        const __m256 tmax = L(pk->tmax, g);
+        __m256 o[3] = {LU(pk->ox, g), LU(pk->oy, g), LU(pk->oz, g)};
+        __m256 d[3] = {LU(pk->dx, g), LU(pk->dy, g), LU(pk->dz, g)};
+        __m256 tmin = LU(pk->tmin, g);
+        const __m256 tmax = LU(pk->tmax, g);
         /* rtp_ray_valid */
         __m256 ok = _mm256_and_ps(_mm256_and_ps(finitev(o[0]), finitev(o[1])), finitev(o[2]));
         ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_and_ps(finitev(d[0]), finitev(d[1])), finitev(d[2])));
@@ -327,9 +331,9 @@ static int build_frustum(pctx *c, const rtp_ray_packet *pk)
     for (uint32_t g = fg; g < c->G; g++) {
         const unsigned act = c->act[g];
         if (!act) continue;
-        const __m256 same = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(L(pk->ox, g), ox, _CMP_EQ_OQ),
-                                                        _mm256_cmp_ps(L(pk->oy, g), oy, _CMP_EQ_OQ)),
-                                          _mm256_cmp_ps(L(pk->oz, g), oz, _CMP_EQ_OQ));
+        const __m256 same = _mm256_and_ps(_mm256_and_ps(_mm256_cmp_ps(LU(pk->ox, g), ox, _CMP_EQ_OQ),
+                                                        _mm256_cmp_ps(LU(pk->oy, g), oy, _CMP_EQ_OQ)),
+                                          _mm256_cmp_ps(LU(pk->oz, g), oz, _CMP_EQ_OQ));
         const __m256 dk = L(dir[k], g);
         const __m256 ok = _mm256_and_ps(same, _mm256_cmp_ps(dk, _mm256_setzero_ps(), _CMP_NEQ_OQ));
         if (((unsigned)_mm256_movemask_ps(ok) & act) != act) return 0;
@@ -995,9 +999,12 @@ static void skd_part(const rtp_skd_node *nodes, const float bmin[3], const float
                 memset(sub->active, 0, sizeof sub->active);
                 sub->size = 4;
                 int any = 0;
+                /* Only the lanes setup found valid (c.act): invalid ones
+                 * already hold RTP_NO_HIT, and a chunk of only invalid rays
+                 * must not copy back a hit it never traced. */
                 for (uint32_t i = b, j = 0; j < 4; i++, j++) {
                     rtp_ray r = {{0, 0, 0}, 0, {1, 0, 0}, INFINITY};
-                    const int on = i < pk->size && ((mask[i >> 5] >> (i & 31)) & 1u);
+                    const int on = i < pk->size && ((c.act[i / 8] >> (i % 8)) & 1u);
                     if (on) get_ray(pk, i, &r);
                     rtp_packet_set(sub, j, &r);
                     if (!on) sub->active[0] &= ~(1u << j);
@@ -1006,7 +1013,7 @@ static void skd_part(const rtp_skd_node *nodes, const float bmin[3], const float
                 if (!any) continue;
                 skd_part(nodes, bmin, bmax, pos, idx, sub, sub->active, sh, st, 0);
                 for (uint32_t i = b, j = 0; j < 4 && i < pk->size; i++, j++)
-                    if ((mask[i >> 5] >> (i & 31)) & 1u)
+                    if ((c.act[i / 8] >> (i % 8)) & 1u)
                         out->t[i] = sh->t[j], out->u[i] = sh->u[j], out->v[i] = sh->v[j], out->prim[i] = sh->prim[j];
             }
             free(sub);

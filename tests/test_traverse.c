@@ -571,6 +571,24 @@ static void test_refused(void **state)
             assert_int_equal(ws.packets, 1);
         }
     }
+    /* A large skd packet without a common origin is traced as 2x2 chunks;
+     * a chunk of only invalid rays must come back as misses (it once copied
+     * back another chunk's hits) and each invalid ray counts once. */
+    memset(pk->active, 0, sizeof pk->active);
+    pk->size = 64;
+    for (uint32_t k = 0; k < 64; k++) {
+        rtp_ray r = good;
+        r.org[0] = 0.001f * (float)k; /* no common origin */
+        rtp_packet_set(pk, k, k >= 8 && k < 12 ? &bad[2] : &r);
+    }
+    for (int pass = 0; pass < 2; pass++) {
+        for (uint32_t k = 0; k < 64; k++) ph->prim[k] = 7, ph->t[k] = 1; /* stale data */
+        rtp_packet_stats st = {0};
+        assert_int_equal(rtp_skd_intersect_packet(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, pk, ph, &st), 60);
+        for (uint32_t k = 8; k < 12; k++) assert_int_equal(ph->prim[k], RTP_NO_HIT);
+        assert_int_equal(st.invalid_rays, 4);
+        assert_int_equal(st.small_fallback, 1);
+    }
     free(pk);
     free(ph);
     accel_free(&a);
