@@ -1,15 +1,27 @@
-/* bvh_wide.c - BVH2 -> BVH8 collapse with quantized child boxes, and the
- * wide single-ray traversal (rtp_wide.h documents the node and the
- * encoding).
+/* bvh_wide.c - BVH2 -> BVH8 collapse with quantized child boxes and
+ * leaf triangles copied into SoA blocks, and the wide single-ray traversal
+ * (rtp_wide.h documents the node, the encoding and the blocks).
  *
  * Traversal: one node = eight child slab tests on eight AVX2 lanes. Child
  * bounds are decoded with one FMA (q * scale + origin, exactly the encoder's
  * fmaf), then the slab test is the BVH2's (rtp_slab: (b - o) * inv, far
  * distance times 1 + 2 gamma(3), NaN-keeping max/min with the accumulator
  * as the second operand of max_ps/min_ps, which is the operand returned on
- * NaN). Hit children go on the stack sorted by entry distance, closest on
- * top; an entry beyond the closest hit so far is dropped on pop. Leaves use
- * the same inlined watertight test and tie rule as every other mode. */
+ * NaN). Closest hit: hit children go on the stack sorted by entry distance,
+ * closest on top; an entry beyond the closest hit so far is dropped on pop.
+ * Any hit: no order and no distances (nothing is culled before the ray
+ * ends); a node's leaf children are tested at once, since each may end the
+ * ray, and only its inner children go on the stack.
+ *
+ * Leaves: up to eight triangles of a block at once, lane by lane the very
+ * operations of rtp_tri_test (separate mul/sub intrinsics, and ISO C11
+ * builds do not contract them into FMAs). Lanes where an edge function is
+ * exactly zero take the scalar rtp_tri_test instead, so its double-precision
+ * fallback decides them, and every hit lane goes through rtp_hit_better.
+ * The closest hit over a set of triangles with ties to the smaller index
+ * does not depend on the order they are tested in, which is why testing a
+ * block at once, and testing a merged leaf's triangles that the BVH2 keeps
+ * in two leaves, gives the BVH2's answer bit for bit. */
 #include "rtp_accel_internal.h"
 #include "rtp_wide.h"
 
@@ -25,6 +37,11 @@
 
 typedef struct wctx {
     const rtp_bvh_node *b;
+    const uint32_t *sub;   /* triangles in the BVH2 subtree of each node */
+    const uint32_t *first; /* its first triangle (subtrees are contiguous in leaf order) */
+    const float *pos;
+    const uint32_t *idx;
+    float *tris;
     rtp_wide_node *w;
     uint32_t count, cap;
     int fail;
@@ -76,12 +93,31 @@ static int quantize_axis(float origin, float top, const float *clo, const float 
     return 0;
 }
 
+/* A BVH2 node becomes a wide leaf child when it is a leaf or its whole
+ * subtree fits one triangle block: one block test is about the cost of one
+ * node test, so the inner nodes below it would only add work. */
+static int as_leaf(const wctx *c, uint32_t n) { return c->b[n].count || c->sub[n] <= RTP_WIDE_BLOCK; }
+
+/* Copies the leaf's triangles into their blocks (layout: rtp_wide.h). */
+static void gather(const wctx *c, uint32_t first, uint32_t count)
+{
+    for (uint32_t s = first, e = first + count; s < e; s += RTP_WIDE_BLOCK) {
+        const uint32_t m = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
+        float *blk = c->tris + (size_t)s * 9;
+        for (uint32_t j = 0; j < m; j++)
+            for (int v = 0; v < 3; v++) {
+                const float *p = c->pos + (size_t)c->idx[(size_t)(s + j) * 3 + v] * 3;
+                for (int k = 0; k < 3; k++) blk[(size_t)(v * 3 + k) * m + j] = p[k];
+            }
+    }
+}
+
 static uint32_t emit(wctx *c, uint32_t n)
 {
     const rtp_bvh_node *b = c->b;
     uint32_t slot[RTP_WIDE_WIDTH];
     int m;
-    if (b[n].count) {
+    if (as_leaf(c, n)) {
         slot[0] = n;
         m = 1;
     } else {
@@ -92,7 +128,7 @@ static uint32_t emit(wctx *c, uint32_t n)
             int best = -1;
             double best_a = -1;
             for (int i = 0; i < m; i++) {
-                if (b[slot[i]].count) continue;
+                if (as_leaf(c, slot[i])) continue;
                 double a = half_area(&b[slot[i]]);
                 if (a > best_a) best_a = a, best = i;
             }
@@ -128,36 +164,79 @@ static uint32_t emit(wctx *c, uint32_t n)
         memcpy(w.qhi[k], qh, (size_t)m);
     }
     for (int i = 0; i < m; i++)
-        if (b[slot[i]].count) {
-            w.child[i] = b[slot[i]].offset;
-            w.count[i] = (uint8_t)b[slot[i]].count;
+        if (as_leaf(c, slot[i])) {
+            w.child[i] = c->first[slot[i]];
+            w.count[i] = (uint8_t)c->sub[slot[i]];
+            gather(c, w.child[i], w.count[i]);
         }
     c->w[me] = w;
     for (int i = 0; i < m && !c->fail; i++)
-        if (!b[slot[i]].count) {
+        if (!as_leaf(c, slot[i])) {
             uint32_t ci = emit(c, slot[i]);
             c->w[me].child[i] = ci;
         }
     return me;
 }
 
-rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, rtp_wide *out, rtp_error *err)
+rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const float *positions,
+                          const uint32_t *indices, rtp_wide *out, rtp_error *err)
 {
     memset(out, 0, sizeof *out);
-    if (!nodes || node_count == 0) return rtp_fail(err, RTP_ERR_USAGE, "wide BVH: empty BVH2");
+    if (!nodes || node_count == 0 || !positions || !indices)
+        return rtp_fail(err, RTP_ERR_USAGE, "wide BVH: empty BVH2 or no triangles");
+    /* Subtree sizes bottom-up (children have larger indices than parents);
+     * a leaf or a merged subtree takes at most RTP_BVH_MAX_LEAF_SIZE
+     * triangles, so a leaf child's count fits its uint8. */
+    uint32_t *sub = malloc((size_t)node_count * 2 * sizeof *sub);
+    if (!sub) return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u nodes", node_count);
+    uint32_t *first = sub + node_count, tri_count = 0;
+    for (uint32_t n = node_count; n-- > 0;) {
+        const rtp_bvh_node *b = &nodes[n];
+        if (b->count) {
+            sub[n] = b->count;
+            first[n] = b->offset;
+            if (b->offset + b->count > tri_count) tri_count = b->offset + b->count;
+        } else if (b->offset <= n + 1 || b->offset >= node_count || n + 1 >= node_count) {
+            free(sub);
+            return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: malformed BVH2 at node %u", n);
+        } else {
+            sub[n] = sub[n + 1] + sub[b->offset];
+            first[n] = first[n + 1];
+        }
+    }
     /* Each wide node consumes at least one distinct BVH2 inner node (or the
-     * single root leaf), so node_count bounds the output. */
+     * single root leaf), so node_count bounds the output. The block array
+     * gets 32 bytes of slack: masked block loads never touch it, but then no
+     * tool has to know that. */
     size_t bytes = (size_t)node_count * sizeof(rtp_wide_node);
     rtp_wide_node *w = aligned_alloc(64, bytes);
-    if (!w) return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u nodes", node_count);
-    wctx c = {nodes, w, 0, node_count, 0};
+    float *tris = malloc((size_t)tri_count * 9 * sizeof(float) + 32);
+    if (!w || !tris) {
+        free(sub);
+        free(w);
+        free(tris);
+        return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u nodes", node_count);
+    }
+    wctx c = {nodes, sub, first, positions, indices, tris, w, 0, node_count, 0};
     emit(&c, 0);
+    free(sub);
     if (c.fail) {
         free(w);
+        free(tris);
         return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: cannot quantize (non-finite boxes or malformed tree)");
+    }
+    /* The bound is loose (grid1m: 37k wide nodes for 1M BVH2 nodes), so
+     * keep only what was used. */
+    rtp_wide_node *fit = aligned_alloc(64, (size_t)c.count * sizeof(rtp_wide_node));
+    if (fit) {
+        memcpy(fit, w, (size_t)c.count * sizeof(rtp_wide_node));
+        free(w);
+        w = fit;
     }
     out->nodes = w;
     out->node_count = c.count;
+    out->tris = tris;
+    out->tri_count = tri_count;
     return RTP_OK;
 }
 
@@ -165,6 +244,7 @@ void rtp_wide_free(rtp_wide *w)
 {
     if (!w) return;
     free(w->nodes);
+    free(w->tris);
     memset(w, 0, sizeof *w);
 }
 
@@ -193,47 +273,91 @@ static int grow_tris(const float *positions, uint32_t vertex_count, const uint32
     return 1;
 }
 
-rtp_status rtp_wide_check(const rtp_wide_node *wide, uint32_t wide_count, const float *positions,
-                          uint32_t vertex_count, const uint32_t *indices, uint32_t tri_count, rtp_error *err)
+/* Do the leaf's blocks hold exactly its triangles' vertices? (bit-exact:
+ * the traversal answers from the copies alone) */
+static int blocks_match(const rtp_wide *w, const float *positions, const uint32_t *indices, uint32_t first,
+                        uint32_t count)
 {
-    /* Structure first (child > parent makes the reverse sweep below valid),
-     * then the content box of every node's subtree bottom-up, then every
-     * decoded child box must contain its child's content. */
+    for (uint32_t s = first, e = first + count; s < e; s += RTP_WIDE_BLOCK) {
+        const uint32_t m = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
+        const float *blk = w->tris + (size_t)s * 9;
+        for (uint32_t j = 0; j < m; j++)
+            for (int v = 0; v < 3; v++)
+                for (int k = 0; k < 3; k++)
+                    if (memcmp(&blk[(size_t)(v * 3 + k) * m + j],
+                               &positions[(size_t)indices[(size_t)(s + j) * 3 + v] * 3 + k], sizeof(float)))
+                        return 0;
+    }
+    return 1;
+}
+
+rtp_status rtp_wide_check(const rtp_wide *w, const float *positions, uint32_t vertex_count, const uint32_t *indices,
+                          uint32_t tri_count, rtp_error *err)
+{
+    /* Structure first (child > parent makes the reverse sweep below valid;
+     * leaf children must cover every triangle exactly once), then the
+     * content box of every node's subtree bottom-up, then every decoded
+     * child box must contain its child's content and every block must
+     * match the triangles it copies. */
+    const rtp_wide_node *wide = w->nodes;
+    const uint32_t wide_count = w->node_count;
+    if (!wide || !wide_count || !w->tris) return rtp_fail(err, RTP_ERR_INVALID, "wide tree: empty");
+    if (w->tri_count != tri_count)
+        return rtp_fail(err, RTP_ERR_INVALID, "wide tree: %u triangles, expected %u", w->tri_count, tri_count);
+    uint8_t *seen = calloc((size_t)tri_count + 1, 1);
+    if (!seen) return rtp_fail(err, RTP_ERR_NOMEM, "wide check: out of memory");
     for (uint32_t n = 0; n < wide_count; n++) {
-        const rtp_wide_node *w = &wide[n];
-        if (w->nchild < 1 || w->nchild > RTP_WIDE_WIDTH)
-            return rtp_fail(err, RTP_ERR_INVALID, "wide node %u: nchild %u", n, w->nchild);
-        for (int r = 0; r < 15; r++)
-            if (w->reserved[r]) return rtp_fail(err, RTP_ERR_INVALID, "wide node %u: reserved byte %d", n, r);
-        for (int i = w->nchild; i < RTP_WIDE_WIDTH; i++)
-            if (w->child[i] || w->count[i] || w->qlo[0][i] || w->qhi[0][i] || w->qlo[1][i] || w->qhi[1][i] ||
-                w->qlo[2][i] || w->qhi[2][i])
-                return rtp_fail(err, RTP_ERR_INVALID, "wide node %u: unused slot %d not zero", n, i);
-        for (int i = 0; i < w->nchild; i++) {
-            if (w->count[i]) {
-                if (w->child[i] > tri_count || w->count[i] > tri_count - w->child[i])
-                    return rtp_fail(err, RTP_ERR_INVALID, "wide node %u child %d: triangles out of range", n, i);
-            } else if (w->child[i] <= n || w->child[i] >= wide_count) {
-                return rtp_fail(err, RTP_ERR_INVALID, "wide node %u child %d: index %u", n, i, w->child[i]);
+        const rtp_wide_node *nd = &wide[n];
+        rtp_status st = RTP_OK;
+        if (nd->nchild < 1 || nd->nchild > RTP_WIDE_WIDTH)
+            st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: nchild %u", n, nd->nchild);
+        for (int r = 0; r < 15 && st == RTP_OK; r++)
+            if (nd->reserved[r]) st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: reserved byte %d", n, r);
+        for (int i = nd->nchild; i < RTP_WIDE_WIDTH && st == RTP_OK; i++)
+            if (nd->child[i] || nd->count[i] || nd->qlo[0][i] || nd->qhi[0][i] || nd->qlo[1][i] || nd->qhi[1][i] ||
+                nd->qlo[2][i] || nd->qhi[2][i])
+                st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: unused slot %d not zero", n, i);
+        for (int i = 0; i < nd->nchild && st == RTP_OK; i++) {
+            if (nd->count[i]) {
+                if (nd->child[i] > tri_count || nd->count[i] > tri_count - nd->child[i]) {
+                    st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u child %d: triangles out of range", n, i);
+                    break;
+                }
+                for (uint32_t t = nd->child[i]; t < nd->child[i] + nd->count[i] && st == RTP_OK; t++)
+                    if (seen[t]++) st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u child %d: triangle %u twice", n, i, t);
+            } else if (nd->child[i] <= n || nd->child[i] >= wide_count) {
+                st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u child %d: index %u", n, i, nd->child[i]);
             }
         }
+        if (st != RTP_OK) {
+            free(seen);
+            return st;
+        }
     }
-    float(*box)[6] = malloc((size_t)(wide_count ? wide_count : 1) * sizeof *box);
+    for (uint32_t t = 0; t < tri_count; t++)
+        if (!seen[t]) {
+            free(seen);
+            return rtp_fail(err, RTP_ERR_INVALID, "wide tree: triangle %u in no leaf", t);
+        }
+    free(seen);
+    float(*box)[6] = malloc((size_t)wide_count * sizeof *box);
     if (!box) return rtp_fail(err, RTP_ERR_NOMEM, "wide check: out of memory");
     rtp_status st = RTP_OK;
     for (uint32_t n = wide_count; n-- > 0 && st == RTP_OK;) {
-        const rtp_wide_node *w = &wide[n];
+        const rtp_wide_node *nd = &wide[n];
         float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
-        for (int i = 0; i < w->nchild && st == RTP_OK; i++) {
+        for (int i = 0; i < nd->nchild && st == RTP_OK; i++) {
             float clo[3] = {INFINITY, INFINITY, INFINITY}, chi[3] = {-INFINITY, -INFINITY, -INFINITY};
-            if (w->count[i]) {
-                if (!grow_tris(positions, vertex_count, indices, w->child[i], w->count[i], clo, chi))
+            if (nd->count[i]) {
+                if (!grow_tris(positions, vertex_count, indices, nd->child[i], nd->count[i], clo, chi))
                     st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u child %d: vertex index", n, i);
+                else if (!blocks_match(w, positions, indices, nd->child[i], nd->count[i]))
+                    st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u child %d: triangle block differs", n, i);
             } else {
-                for (int k = 0; k < 3; k++) clo[k] = box[w->child[i]][k], chi[k] = box[w->child[i]][3 + k];
+                for (int k = 0; k < 3; k++) clo[k] = box[nd->child[i]][k], chi[k] = box[nd->child[i]][3 + k];
             }
             float dlo[3], dhi[3];
-            decode(w, i, dlo, dhi);
+            decode(nd, i, dlo, dhi);
             for (int k = 0; k < 3 && st == RTP_OK; k++) {
                 if (!(dlo[k] <= dhi[k]) || clo[k] < dlo[k] || chi[k] > dhi[k])
                     st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u child %d: decoded box misses its content", n, i);
@@ -296,13 +420,131 @@ static inline unsigned node_test(const rtp_wide_node *nd, const rtp_ray_pre *p, 
 #endif
 }
 
-static int wtraverse(const rtp_wide_node *nodes, const float *pos, const uint32_t *idx, const rtp_ray *ray,
-                     rtp_hit *hit, int any)
+#ifdef WIDE_AVX2
+/* The block test's per-ray constants, broadcast once: origin and shear in
+ * kx, ky, kz order. */
+typedef struct wray {
+    __m256 o[3], s[3];
+    int k[3];
+} wray;
+#define WRAY_ARG , &wr
+#else
+#define WRAY_ARG
+#endif
+
+/* Lane j of block blk (m triangles, first one `prim`) with the scalar
+ * test: the NO_SIMD path for every lane, the AVX2 path for lanes that need
+ * the double-precision edge functions. */
+static int lane_scalar(const rtp_ray_pre *p, float tmin, const float *blk, uint32_t m, uint32_t j, uint32_t prim,
+                       rtp_hit *hit)
+{
+    float v[3][3], t, u, w;
+    for (int i = 0; i < 3; i++)
+        for (int k = 0; k < 3; k++) v[i][k] = blk[(size_t)(i * 3 + k) * m + j];
+    if (!rtp_tri_test(p, tmin, hit->t, v[0], v[1], v[2], &t, &u, &w) || !rtp_hit_better(t, prim, hit)) return 0;
+    hit->t = t;
+    hit->u = u;
+    hit->v = w;
+    hit->prim = prim;
+    return 1;
+}
+
+/* Triangles [first, first + cnt) of a leaf child; 1 when hit improved (any:
+ * as soon as something is hit). */
+static inline int leaf_test(const float *tris, uint32_t first, uint32_t cnt, const rtp_ray_pre *p,
+#ifdef WIDE_AVX2
+                            const wray *r,
+#endif
+                            float tmin, rtp_hit *hit, int any)
+{
+    int found = 0;
+    for (uint32_t s = first, e = first + cnt; s < e; s += RTP_WIDE_BLOCK) {
+        const uint32_t m = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
+        const float *blk = tris + (size_t)s * 9;
+#ifdef WIDE_AVX2
+        const __m256i lm = _mm256_cmpgt_epi32(_mm256_set1_epi32((int)m), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
+#define ROW(v, kk) _mm256_maskload_ps(blk + (size_t)((v) * 3 + r->k[kk]) * m, lm)
+        /* rtp_tri_test, operation for operation. */
+        const __m256 ax = _mm256_sub_ps(ROW(0, 0), r->o[0]), ay = _mm256_sub_ps(ROW(0, 1), r->o[1]),
+                     az = _mm256_sub_ps(ROW(0, 2), r->o[2]);
+        const __m256 bx = _mm256_sub_ps(ROW(1, 0), r->o[0]), by = _mm256_sub_ps(ROW(1, 1), r->o[1]),
+                     bz = _mm256_sub_ps(ROW(1, 2), r->o[2]);
+        const __m256 cx = _mm256_sub_ps(ROW(2, 0), r->o[0]), cy = _mm256_sub_ps(ROW(2, 1), r->o[1]),
+                     cz = _mm256_sub_ps(ROW(2, 2), r->o[2]);
+#undef ROW
+        const __m256 Ax = _mm256_sub_ps(ax, _mm256_mul_ps(r->s[0], az)), Ay = _mm256_sub_ps(ay, _mm256_mul_ps(r->s[1], az));
+        const __m256 Bx = _mm256_sub_ps(bx, _mm256_mul_ps(r->s[0], bz)), By = _mm256_sub_ps(by, _mm256_mul_ps(r->s[1], bz));
+        const __m256 Cx = _mm256_sub_ps(cx, _mm256_mul_ps(r->s[0], cz)), Cy = _mm256_sub_ps(cy, _mm256_mul_ps(r->s[1], cz));
+        const __m256 U = _mm256_sub_ps(_mm256_mul_ps(Cx, By), _mm256_mul_ps(Cy, Bx));
+        const __m256 V = _mm256_sub_ps(_mm256_mul_ps(Ax, Cy), _mm256_mul_ps(Ay, Cx));
+        const __m256 W = _mm256_sub_ps(_mm256_mul_ps(Bx, Ay), _mm256_mul_ps(By, Ax));
+        const __m256 zero = _mm256_setzero_ps(), live = _mm256_castsi256_ps(lm);
+        const __m256 edge0 = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(U, zero, _CMP_EQ_OQ), _mm256_cmp_ps(V, zero, _CMP_EQ_OQ)),
+                                          _mm256_cmp_ps(W, zero, _CMP_EQ_OQ));
+        const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(U, zero, _CMP_LT_OQ), _mm256_cmp_ps(V, zero, _CMP_LT_OQ)),
+                                        _mm256_cmp_ps(W, zero, _CMP_LT_OQ));
+        const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(U, zero, _CMP_GT_OQ), _mm256_cmp_ps(V, zero, _CMP_GT_OQ)),
+                                        _mm256_cmp_ps(W, zero, _CMP_GT_OQ));
+        const unsigned slow = (unsigned)_mm256_movemask_ps(_mm256_and_ps(edge0, live));
+        /* Lanes still in the running: live, no zero edge, not both signs. */
+        const __m256 inside = _mm256_andnot_ps(_mm256_or_ps(edge0, _mm256_and_ps(neg, pos)), live);
+        if (_mm256_movemask_ps(inside)) {
+            const __m256 det = _mm256_add_ps(_mm256_add_ps(U, V), W);
+            const __m256 T = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(U, _mm256_mul_ps(r->s[2], az)),
+                                                         _mm256_mul_ps(V, _mm256_mul_ps(r->s[2], bz))),
+                                           _mm256_mul_ps(W, _mm256_mul_ps(r->s[2], cz)));
+            const __m256 rcp = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
+            const __m256 t = _mm256_mul_ps(T, rcp);
+            const __m256 ok = _mm256_and_ps(
+                _mm256_and_ps(inside, _mm256_cmp_ps(det, zero, _CMP_NEQ_UQ)),
+                _mm256_and_ps(_mm256_cmp_ps(t, _mm256_set1_ps(tmin), _CMP_GE_OQ),
+                              _mm256_cmp_ps(t, _mm256_set1_ps(hit->t), _CMP_LE_OQ)));
+            unsigned bits = (unsigned)_mm256_movemask_ps(ok);
+            if (bits) {
+                if (any) return 1;
+                float tv[8], uv[8], vv[8];
+                _mm256_storeu_ps(tv, t);
+                _mm256_storeu_ps(uv, _mm256_mul_ps(V, rcp));
+                _mm256_storeu_ps(vv, _mm256_mul_ps(W, rcp));
+                do {
+                    const unsigned j = (unsigned)__builtin_ctz(bits);
+                    bits &= bits - 1;
+                    if (rtp_hit_better(tv[j], s + j, hit)) {
+                        hit->t = tv[j];
+                        hit->u = uv[j];
+                        hit->v = vv[j];
+                        hit->prim = s + j;
+                        found = 1;
+                    }
+                } while (bits);
+            }
+        }
+        for (unsigned bits = slow; bits; bits &= bits - 1) {
+            const unsigned j = (unsigned)__builtin_ctz(bits);
+            if (lane_scalar(p, tmin, blk, m, j, s + j, hit)) {
+                if (any) return 1;
+                found = 1;
+            }
+        }
+#else
+        for (uint32_t j = 0; j < m; j++)
+            if (lane_scalar(p, tmin, blk, m, j, s + j, hit)) {
+                if (any) return 1;
+                found = 1;
+            }
+#endif
+    }
+    return found;
+}
+
+static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit, int any)
 {
     hit->t = ray->tmax;
     hit->u = hit->v = 0;
     hit->prim = RTP_NO_HIT;
-    if (!nodes || !rtp_ray_valid(ray)) return 0;
+    if (!w || !w->nodes || !rtp_ray_valid(ray)) return 0;
+    const rtp_wide_node *nodes = w->nodes;
+    const float *tris = w->tris;
     rtp_ray_pre p;
     rtp_ray_prepare(ray, &p);
     const float tmin = ray->tmin;
@@ -313,6 +555,12 @@ static int wtraverse(const rtp_wide_node *nodes, const float *pos, const uint32_
         noff[k] = p.neg[k] ? hi : lo;
         foff[k] = p.neg[k] ? lo : hi;
     }
+#ifdef WIDE_AVX2
+    wray wr;
+    wr.k[0] = p.kx, wr.k[1] = p.ky, wr.k[2] = p.kz;
+    wr.s[0] = _mm256_set1_ps(p.sx), wr.s[1] = _mm256_set1_ps(p.sy), wr.s[2] = _mm256_set1_ps(p.sz);
+    for (int k = 0; k < 3; k++) wr.o[k] = _mm256_set1_ps(p.org[wr.k[k]]);
+#endif
     wentry stack[RTP_WIDE_STACK_SIZE];
     int sp = 0;
     uint32_t ref = 0, cnt = 0;
@@ -330,6 +578,27 @@ static int wtraverse(const rtp_wide_node *nodes, const float *pos, const uint32_
                     continue;
                 }
                 if (sp + RTP_WIDE_WIDTH > RTP_WIDE_STACK_SIZE) goto pop; /* refused trees only */
+                if (any) {
+                    /* Nothing is culled until the ray ends, so no order:
+                     * this node's leaves right away (each may end the ray,
+                     * with no stack traffic), then its inner children. */
+                    unsigned inner = 0;
+                    bits |= 1u << i;
+                    do {
+                        const unsigned j = (unsigned)__builtin_ctz(bits);
+                        bits &= bits - 1;
+                        if (!nd->count[j]) inner |= 1u << j;
+                        else if (leaf_test(tris, nd->child[j], nd->count[j], &p WRAY_ARG, tmin, hit, 1)) return 1;
+                    } while (bits);
+                    if (!inner) goto pop;
+                    i = (unsigned)__builtin_ctz(inner);
+                    inner &= inner - 1;
+                    for (; inner; inner &= inner - 1)
+                        stack[sp++] = (wentry){nd->child[__builtin_ctz(inner)], 0, 0.0f};
+                    ref = nd->child[i];
+                    cnt = 0;
+                    continue;
+                }
                 /* Insertion into [base, sp), descending t: the closest ends on top. */
                 const int base = sp;
                 for (;;) {
@@ -349,9 +618,8 @@ static int wtraverse(const rtp_wide_node *nodes, const float *pos, const uint32_
                 cnt = stack[sp].cnt;
                 continue;
             }
-        } else {
-            for (uint32_t i = ref, e = ref + cnt; i < e; i++)
-                if (rtp_tri_update(&p, tmin, pos, idx, i, hit) && any) return 1;
+        } else if (leaf_test(tris, ref, cnt, &p WRAY_ARG, tmin, hit, any) && any) {
+            return 1;
         }
     pop:
         for (;;) {
@@ -364,15 +632,10 @@ static int wtraverse(const rtp_wide_node *nodes, const float *pos, const uint32_
     }
 }
 
-int rtp_wide_intersect1(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
-                        const rtp_ray *ray, rtp_hit *hit)
-{
-    return wtraverse(nodes, positions, indices, ray, hit, 0);
-}
+int rtp_wide_intersect1(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit) { return wtraverse(w, ray, hit, 0); }
 
-int rtp_wide_occluded1(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
-                       const rtp_ray *ray)
+int rtp_wide_occluded1(const rtp_wide *w, const rtp_ray *ray)
 {
     rtp_hit h;
-    return wtraverse(nodes, positions, indices, ray, &h, 1);
+    return wtraverse(w, ray, &h, 1);
 }

@@ -1,12 +1,26 @@
 /* rtp_wide.h - wide BVH (BVH8 with quantized child boxes), collapsed from a
  * BVH2, and its single-ray traversal (AVX2: one node's eight child boxes are
- * tested at once on the eight lanes).
+ * tested at once on the eight lanes, and so are up to eight triangles).
  *
- * The wide tree shares the BVH2's leaf-ordered triangle array: a leaf child
- * is the BVH2 leaf it came from (first triangle, count). Collapse: starting
- * from a BVH2 inner node's two children, the inner child of largest surface
- * area is replaced by its two children until eight slots are used or only
- * leaves remain (Wald et al. 2008 / Ylitie et al. 2017's greedy variant).
+ * The wide tree keeps the BVH2's leaf order of triangles: a leaf child is a
+ * range [first, first + count) of it. Collapse: starting from a BVH2 inner
+ * node's two children, the inner child of largest surface area is replaced
+ * by its two children until eight slots are used or only leaves remain
+ * (Wald et al. 2008 / Ylitie et al. 2017's greedy variant). A BVH2 subtree
+ * of at most RTP_WIDE_BLOCK triangles counts as a leaf (its BVH2 box, its
+ * triangles' whole contiguous range): testing them is one block test.
+ *
+ * Triangle blocks (rtp_wide.tris, memory only): the vertices of every
+ * triangle, 36 bytes each, copied out of the indexed mesh so a leaf needs
+ * no index or vertex gathers. A leaf's triangles are cut into blocks of
+ * RTP_WIDE_BLOCK consecutive triangles (the last one shorter); the block
+ * starting at triangle s with m triangles sits at tris + 9 * s and stores
+ * row r = 3 * vertex + axis, lane j (triangle s + j) at [r * m + j], so
+ * every row is one load and the array has no padding (9 * tri_count floats:
+ * 36 MB for grid1m's 1M triangles, while merging the small subtrees shrinks
+ * its nodes from 27.8 to 4.8 MB). Blocks copy positions: after a refit the
+ * tree must be rebuilt (rtp_wide_build is the cheap collapse plus this
+ * copy).
  *
  * Proposed on-disk node (not yet in format/rtp_nodes.h; 128 bytes, two cache
  * lines, little-endian, no padding), stored depth-first: every child node
@@ -41,6 +55,7 @@ extern "C" {
 #endif
 
 #define RTP_WIDE_WIDTH 8
+#define RTP_WIDE_BLOCK 8 /* triangles per block: the AVX2 lanes */
 
 typedef struct rtp_wide_node {
     float origin[3];
@@ -63,35 +78,43 @@ RTP_STATIC_ASSERT(offsetof(rtp_wide_node, nchild) == 112, "layout");
 typedef struct rtp_wide {
     rtp_wide_node *nodes; /* 64-byte aligned; free with rtp_wide_free */
     uint32_t node_count;
+    float *tris;          /* triangle blocks (above), 9 * tri_count floats */
+    uint32_t tri_count;
 } rtp_wide;
 
-/* Collapses a validated BVH2 (node_count > 0) into a BVH8. On failure *out
- * is zeroed. */
-rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, rtp_wide *out, rtp_error *err);
+/* Collapses a validated BVH2 (node_count > 0) into a BVH8 and copies the
+ * triangles (indices: the BVH2's leaf-ordered triangles over positions)
+ * into blocks. On failure *out is zeroed. */
+rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const float *positions,
+                          const uint32_t *indices, rtp_wide *out, rtp_error *err);
 void rtp_wide_free(rtp_wide *w);
 
-/* Closest hit / any hit, same answers as rtp_bvh_intersect1 on the BVH2 the
- * tree was collapsed from (same leaf order, same tie rule). */
-int rtp_wide_intersect1(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
-                        const rtp_ray *ray, rtp_hit *hit);
-int rtp_wide_occluded1(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
-                       const rtp_ray *ray);
+/* Closest hit / any hit, same answers as rtp_bvh_intersect1 on the BVH2 and
+ * positions the tree was built from (same leaf order, same tie rule; hit
+ * prim is the leaf-order index). Reads only the tree and its blocks. The
+ * one exception is not a real hit: with tmax = inf, a triangle so
+ * degenerate under the ray's shear that its t overflows to inf lies in no
+ * box, and the wide tree's larger boxes may test it where the BVH2 does
+ * not (so did the tree before blocks). */
+int rtp_wide_intersect1(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit);
+int rtp_wide_occluded1(const rtp_wide *w, const rtp_ray *ray);
 
 /* Closest hits of a packet (rtp_accel.h) on the wide tree, the same
  * answers as rtp_bvh_intersect_packet. Built for 2x2 packets: four rays
  * share every node's decode (a larger packet is traced four rays at a
  * time). The scalar build traces single rays. */
-uint32_t rtp_wide_intersect_packet(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, const uint32_t *indices,
                                    const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats);
 
 /* Checks a wide tree: child indices greater than the parent's and in
- * range, every leaf child's decoded box contains its triangles' vertices,
- * every inner child's decoded box contains the decoded boxes of that
- * child's own children, counts and reserved bytes as documented. For tests
- * (indices: leaf-ordered triangles; not hardened against hostile input
- * beyond index ranges). */
-rtp_status rtp_wide_check(const rtp_wide_node *wide, uint32_t wide_count, const float *positions,
-                          uint32_t vertex_count, const uint32_t *indices, uint32_t tri_count, rtp_error *err);
+ * range, leaf children covering every triangle exactly once, every leaf
+ * child's decoded box containing its triangles' vertices and its blocks
+ * holding exactly those vertices (bit for bit), every inner child's decoded
+ * box containing the decoded boxes of that child's own children, counts and
+ * reserved bytes as documented. For tests (indices: leaf-ordered
+ * triangles; not hardened against hostile input beyond index ranges). */
+rtp_status rtp_wide_check(const rtp_wide *w, const float *positions, uint32_t vertex_count, const uint32_t *indices,
+                          uint32_t tri_count, rtp_error *err);
 
 #ifdef __cplusplus
 }

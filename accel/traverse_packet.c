@@ -130,9 +130,10 @@ uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positi
     return n;
 }
 
-uint32_t rtp_wide_intersect_packet(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, const uint32_t *indices,
                                    const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
 {
+    (void)positions, (void)indices;
     uint32_t n = 0;
     for (uint32_t i = 0; i < pk->size && i < RTP_PACKET_MAX; i++) {
         rtp_hit h = {0, 0, 0, RTP_NO_HIT};
@@ -140,7 +141,7 @@ uint32_t rtp_wide_intersect_packet(const rtp_wide_node *nodes, const float *posi
             rtp_ray r;
             get_ray(pk, i, &r);
             if (!rtp_ray_valid(&r) && stats) stats->invalid_rays++;
-            n += (uint32_t)rtp_wide_intersect1(nodes, positions, indices, &r, &h);
+            n += (uint32_t)rtp_wide_intersect1(w, &r, &h);
         }
         hits->t[i] = h.t, hits->u[i] = h.u, hits->v[i] = h.v, hits->prim[i] = h.prim;
     }
@@ -931,9 +932,10 @@ static void wide_packet4(const rtp_wide_node *nodes, const float *positions, con
 }
 
 /* A packet larger than 2x2 is traced as its runs of four rays. */
-uint32_t rtp_wide_intersect_packet(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, const uint32_t *indices,
                                    const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
 {
+    const rtp_wide_node *nodes = w ? w->nodes : NULL;
     stats_add_packet(stats);
     if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
     if (pk->size <= 4) {

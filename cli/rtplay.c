@@ -448,13 +448,13 @@ static int play(int argc, char **argv)
                     rtp_rebuild_note_built(&policy, f, live.built_cost);
                 }
             }
-            if (wide && rtp_live_update_wide(&live, &err)) {
+            if (wide && rtp_live_update_wide(&live, pos, &err)) {
                 rc = cli_report(TOOL, &err);
                 break;
             }
             t_ref = cli_now_ms() - t1;
             fpos = pos;
-        } else if (wide && !live.wide.nodes && rtp_live_update_wide(&live, &err)) {
+        } else if (wide && !live.wide.nodes && rtp_live_update_wide(&live, fpos, &err)) {
             rc = cli_report(TOOL, &err);
             break;
         }

@@ -50,11 +50,11 @@ void rtp_live_free(rtp_live *l)
     l->want_wide = want;
 }
 
-rtp_status rtp_live_update_wide(rtp_live *l, rtp_error *err)
+rtp_status rtp_live_update_wide(rtp_live *l, const float *positions, rtp_error *err)
 {
     if (!l->want_wide || l->kind != RTP_HIER_BVH2 || !l->node_count) return RTP_OK;
     rtp_wide_free(&l->wide);
-    return rtp_wide_build(l->view_nodes, l->node_count, &l->wide, err);
+    return rtp_wide_build(l->view_nodes, l->node_count, positions, l->view_triangles, &l->wide, err);
 }
 
 void rtp_live_refit(rtp_live *l, const float *positions)
@@ -131,7 +131,7 @@ rtp_geometry rtp_live_geometry(const rtp_live *l, const float *positions, const 
     } else {
         g.nodes = l->view_nodes;
         g.node_count = l->node_count;
-        g.wide_nodes = l->want_wide ? l->wide.nodes : NULL;
+        g.wide = l->want_wide && l->wide.nodes ? &l->wide : NULL;
     }
     g.positions = positions;
     g.triangles = l->view_triangles;

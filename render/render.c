@@ -138,14 +138,14 @@ static int trace_one(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_h
     if (g->skd_nodes) return rtp_skd_intersect1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r, hit);
     if (!g->node_count) return 0;
     if (precise) return rtp_bvh_intersect1_precise(g->nodes, g->positions, g->triangles, r, hit);
-    if (g->wide_nodes) return rtp_wide_intersect1(g->wide_nodes, g->positions, g->triangles, r, hit);
+    if (g->wide) return rtp_wide_intersect1(g->wide, r, hit);
     return rtp_bvh_intersect1(g->nodes, g->positions, g->triangles, r, hit);
 }
 
 static int occluded_one(const rtp_geometry *g, const rtp_ray *r)
 {
     if (g->skd_nodes) return rtp_skd_occluded1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r);
-    if (g->wide_nodes) return rtp_wide_occluded1(g->wide_nodes, g->positions, g->triangles, r);
+    if (g->wide) return rtp_wide_occluded1(g->wide, r);
     return g->node_count && rtp_bvh_occluded1(g->nodes, g->positions, g->triangles, r);
 }
 
@@ -382,8 +382,8 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                 if (g->skd_nodes)
                     rtp_skd_intersect_packet(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, pk, ph,
                                              &local);
-                else if (g->wide_nodes && tile == 2) /* 2x2 on the BVH8: one decode of a node per packet */
-                    rtp_wide_intersect_packet(g->wide_nodes, g->positions, g->triangles, pk, ph, &local);
+                else if (g->wide && tile == 2) /* 2x2 on the BVH8: one decode of a node per packet */
+                    rtp_wide_intersect_packet(g->wide, g->positions, g->triangles, pk, ph, &local);
                 else
                     rtp_bvh_intersect_packet(g->nodes, g->positions, g->triangles, pk, ph, &local);
                 for (uint32_t i = 0; i < tile * tile; i++) {

@@ -42,8 +42,9 @@ double rtp_live_cost(const rtp_live *l);
 rtp_status rtp_live_rebuild(rtp_live *l, const float *positions, uint32_t vertex_count, int threads, rtp_error *err);
 
 /* Re-collapses the BVH8 from the current BVH2 (after a refit or rebuild)
- * when want_wide is set. */
-rtp_status rtp_live_update_wide(rtp_live *l, rtp_error *err);
+ * and copies the triangles over positions (the ones to be traced) into its
+ * blocks, when want_wide is set. */
+rtp_status rtp_live_update_wide(rtp_live *l, const float *positions, rtp_error *err);
 
 /* The geometry to trace with these positions and normals. */
 rtp_geometry rtp_live_geometry(const rtp_live *l, const float *positions, const float *normals);

@@ -49,8 +49,8 @@ typedef struct rtp_geometry {
     const rtp_bvh_node *nodes;     /* BVH, or NULL when skd_nodes is set */
     uint32_t node_count;
     const rtp_skd_node *skd_nodes; /* skd-tree instead of the BVH */
-    const struct rtp_wide_node *wide_nodes; /* BVH8 collapsed from `nodes`: used for single
-                                               and secondary rays (packets use `nodes`) */
+    const struct rtp_wide *wide;   /* BVH8 collapsed from `nodes` over `positions`: used
+                                      for single and secondary rays (packets use `nodes`) */
     float skd_bmin[3], skd_bmax[3];/* its root region */
     const float *positions;
     const uint32_t *triangles;

@@ -155,8 +155,8 @@ static void accel_build(accel *a, const mesh *m)
     rtp_error err = {0};
     assert_int_equal(rtp_bvh_build(m->pos, m->nv, m->idx, m->nt, NULL, &a->bvh, &err), RTP_OK);
     a->bidx = permute(m, a->bvh.prim_order);
-    assert_int_equal(rtp_wide_build(a->bvh.nodes, a->bvh.node_count, &a->wide, &err), RTP_OK);
-    rtp_status st = rtp_wide_check(a->wide.nodes, a->wide.node_count, m->pos, m->nv, a->bidx, m->nt, &err);
+    assert_int_equal(rtp_wide_build(a->bvh.nodes, a->bvh.node_count, m->pos, a->bidx, &a->wide, &err), RTP_OK);
+    rtp_status st = rtp_wide_check(&a->wide, m->pos, m->nv, a->bidx, m->nt, &err);
     if (st) fprintf(stderr, "%s\n", err.message);
     assert_int_equal(st, RTP_OK);
     assert_int_equal(rtp_skd_build(m->pos, m->nv, m->idx, m->nt, NULL, &a->skd, &err), RTP_OK);
@@ -214,13 +214,13 @@ static void compare_modes(const accel *a, const rtp_ray *rays, uint32_t n, rtp_p
         rtp_hit h, w, s;
         ref_hit(a, &rays[i], &h);
         rp[i] = h.prim, rt[i] = h.t;
-        rtp_wide_intersect1(a->wide.nodes, a->m->pos, a->bidx, &rays[i], &w);
+        rtp_wide_intersect1(&a->wide, &rays[i], &w);
         expect_same("wide8 single", i, h.prim, h.t, in_bvh(a, w.prim), w.t, 0, &ties);
         rtp_skd_intersect1(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, &rays[i], &s);
         expect_same("skd single", i, h.prim, h.t, in_skd(a, s.prim), s.t, 1, &ties);
         int occ = rtp_bvh_occluded1(a->bvh.nodes, a->m->pos, a->bidx, &rays[i]);
         assert_int_equal(occ, h.prim != RTP_NO_HIT);
-        assert_int_equal(rtp_wide_occluded1(a->wide.nodes, a->m->pos, a->bidx, &rays[i]), occ);
+        assert_int_equal(rtp_wide_occluded1(&a->wide, &rays[i]), occ);
         assert_int_equal(rtp_skd_occluded1(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, &rays[i]), occ);
     }
     const uint32_t sizes[3] = {4, 64, 256};
@@ -238,7 +238,7 @@ static void compare_modes(const accel *a, const rtp_ray *rays, uint32_t n, rtp_p
                 if (structure == 0) rtp_bvh_intersect_packet(a->bvh.nodes, a->m->pos, a->bidx, pk, ph, st);
                 else if (structure == 1)
                     rtp_skd_intersect_packet(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, pk, ph, st);
-                else rtp_wide_intersect_packet(a->wide.nodes, a->m->pos, a->bidx, pk, ph, NULL);
+                else rtp_wide_intersect_packet(&a->wide, a->m->pos, a->bidx, pk, ph, NULL);
                 for (uint32_t i = 0; i < ps && b + i < n; i++) {
                     const int on = (pk->active[i >> 5] >> (i & 31)) & 1u;
                     uint32_t prim = structure == 1 ? in_skd(a, ph->prim[i]) : in_bvh(a, ph->prim[i]);
@@ -417,7 +417,7 @@ static uint64_t crack_misses(const mesh *m, const float c[3], float R, uint32_t 
         rtp_hit h;
         miss += !rtp_bvh_intersect1(a.bvh.nodes, m->pos, a.bidx, &r, &h);
         if ((i & 15) == 0) { /* the other structures on a subset */
-            miss += !rtp_wide_intersect1(a.wide.nodes, m->pos, a.bidx, &r, &h);
+            miss += !rtp_wide_intersect1(&a.wide, &r, &h);
             miss += !rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m->pos, a.sidx, &r, &h);
         }
     }
@@ -451,7 +451,7 @@ static void test_no_cracks(void **state)
                     r.dir[(axis + 2) % 3] = (i & 1) ? -0.0f : 0.0f;
                     rtp_hit h;
                     if (!rtp_bvh_intersect1(a.bvh.nodes, cu.pos, a.bidx, &r, &h) || fabsf(h.t - 2.0f) > 1e-6f) miss++;
-                    if (!rtp_wide_intersect1(a.wide.nodes, cu.pos, a.bidx, &r, &h) || fabsf(h.t - 2.0f) > 1e-6f) miss++;
+                    if (!rtp_wide_intersect1(&a.wide, &r, &h) || fabsf(h.t - 2.0f) > 1e-6f) miss++;
                     if (!rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, cu.pos, a.sidx, &r, &h) ||
                         fabsf(h.t - 2.0f) > 1e-6f)
                         miss++;
@@ -501,7 +501,7 @@ static void test_axis_parallel(void **state)
         assert_int_equal(h.prim, cases[c].prim);
         if (h.prim != RTP_NO_HIT) assert_float_equal(h.t, cases[c].t, 1e-6);
         rtp_hit w, s;
-        rtp_wide_intersect1(a.wide.nodes, m.pos, a.bidx, &cases[c].r, &w);
+        rtp_wide_intersect1(&a.wide, &cases[c].r, &w);
         assert_int_equal(in_bvh(&a, w.prim), cases[c].prim);
         rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, &cases[c].r, &s);
         assert_int_equal(in_skd(&a, s.prim), cases[c].prim);
@@ -514,7 +514,7 @@ static void test_axis_parallel(void **state)
             for (uint32_t i = 0; i < sizes[si]; i++) assert_int_equal(in_bvh(&a, ph->prim[i]), cases[c].prim);
             rtp_skd_intersect_packet(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, pk, ph, NULL);
             for (uint32_t i = 0; i < sizes[si]; i++) assert_int_equal(in_skd(&a, ph->prim[i]), cases[c].prim);
-            rtp_wide_intersect_packet(a.wide.nodes, m.pos, a.bidx, pk, ph, NULL);
+            rtp_wide_intersect_packet(&a.wide, m.pos, a.bidx, pk, ph, NULL);
             for (uint32_t i = 0; i < sizes[si]; i++) assert_int_equal(in_bvh(&a, ph->prim[i]), cases[c].prim);
         }
     }
@@ -548,8 +548,8 @@ static void test_refused(void **state)
         assert_false(rtp_bvh_intersect1(a.bvh.nodes, m.pos, a.bidx, &bad[i], &h));
         assert_int_equal(h.prim, RTP_NO_HIT);
         assert_false(rtp_bvh_occluded1(a.bvh.nodes, m.pos, a.bidx, &bad[i]));
-        assert_false(rtp_wide_intersect1(a.wide.nodes, m.pos, a.bidx, &bad[i], &h));
-        assert_false(rtp_wide_occluded1(a.wide.nodes, m.pos, a.bidx, &bad[i]));
+        assert_false(rtp_wide_intersect1(&a.wide, &bad[i], &h));
+        assert_false(rtp_wide_occluded1(&a.wide, &bad[i]));
         assert_false(rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, &bad[i], &h));
         assert_false(rtp_skd_occluded1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, &bad[i]));
         for (uint32_t size = 4; size <= 64; size += 60) {
@@ -565,7 +565,7 @@ static void test_refused(void **state)
                              size - 1);
             assert_int_equal(ph->prim[1], RTP_NO_HIT);
             rtp_packet_stats ws = {0};
-            assert_int_equal(rtp_wide_intersect_packet(a.wide.nodes, m.pos, a.bidx, pk, ph, &ws), size - 1);
+            assert_int_equal(rtp_wide_intersect_packet(&a.wide, m.pos, a.bidx, pk, ph, &ws), size - 1);
             assert_int_equal(ph->prim[1], RTP_NO_HIT);
             assert_int_equal(ws.invalid_rays, 1);
             assert_int_equal(ws.packets, 1);
@@ -587,7 +587,7 @@ static void test_refused(void **state)
         assert_int_equal(rtp_skd_intersect_packet(a.skd.nodes, a.skd.bmin, a.skd.bmax, m.pos, a.sidx, pk, ph, &st), 60);
         for (uint32_t k = 8; k < 12; k++) assert_int_equal(ph->prim[k], RTP_NO_HIT);
         assert_int_equal(st.invalid_rays, 4);
-        assert_int_equal(st.small_fallback, 1);
+        if (strcmp(rtp_packet_simd(), "scalar") != 0) assert_int_equal(st.small_fallback, 1); /* scalar: single rays */
     }
     free(pk);
     free(ph);
@@ -634,7 +634,7 @@ static uint64_t self_hits(const mesh *m, const float eye[3], const float target[
             rtp_hit h2, w2, k2;
             ref_hit(&a, &s, &h2);
             self += h2.prim == h.prim;
-            rtp_wide_intersect1(a.wide.nodes, m->pos, a.bidx, &s, &w2);
+            rtp_wide_intersect1(&a.wide, &s, &w2);
             self += in_bvh(&a, w2.prim) == h.prim;
             rtp_skd_intersect1(a.skd.nodes, a.skd.bmin, a.skd.bmax, m->pos, a.sidx, &s, &k2);
             self += in_skd(&a, k2.prim) == h.prim;
@@ -731,8 +731,8 @@ static void test_deep_tree(void **state)
         rtp_status vs = rtp_bvh_validate(nodes, nn, m.pos, m.nv, m.idx, m.nt, &err);
         assert_int_equal(vs, depth <= RTP_BVH_MAX_DEPTH ? RTP_OK : RTP_ERR_INVALID);
         rtp_wide wide;
-        assert_int_equal(rtp_wide_build(nodes, nn, &wide, &err), RTP_OK);
-        assert_int_equal(rtp_wide_check(wide.nodes, wide.node_count, m.pos, m.nv, m.idx, m.nt, &err), RTP_OK);
+        assert_int_equal(rtp_wide_build(nodes, nn, m.pos, m.idx, &wide, &err), RTP_OK);
+        assert_int_equal(rtp_wide_check(&wide, m.pos, m.nv, m.idx, m.nt, &err), RTP_OK);
         /* from below (+z): the nearest triangle is 0, the leaf at depth 1; from
          * above (-z) the nearest is `depth`, the deepest leaf, and every level
          * pushes its near... both orders covered. */
@@ -743,14 +743,14 @@ static void test_deep_tree(void **state)
         assert_int_equal(h.prim, 0);
         assert_true(rtp_bvh_intersect1(nodes, m.pos, m.idx, &down, &h));
         assert_int_equal(h.prim, depth);
-        assert_true(rtp_wide_intersect1(wide.nodes, m.pos, m.idx, &up, &h));
+        assert_true(rtp_wide_intersect1(&wide, &up, &h));
         assert_int_equal(h.prim, 0);
-        assert_true(rtp_wide_intersect1(wide.nodes, m.pos, m.idx, &down, &h));
+        assert_true(rtp_wide_intersect1(&wide, &down, &h));
         assert_int_equal(h.prim, depth);
         /* any-hit for a ray that only the deepest leaf stops (tmin beyond the others) */
         const rtp_ray deep = {{0.1f, -0.2f, -5}, (float)depth + 4.5f, {0, 0, 1}, INFINITY};
         assert_true(rtp_bvh_occluded1(nodes, m.pos, m.idx, &deep));
-        assert_true(rtp_wide_occluded1(wide.nodes, m.pos, m.idx, &deep));
+        assert_true(rtp_wide_occluded1(&wide, &deep));
         for (uint32_t size = 4; size <= 256; size *= 4) {
             memset(pk->active, 0, sizeof pk->active);
             pk->size = size;
@@ -792,7 +792,7 @@ static void compare_sizes(const accel *a, const rtp_ray *rays, uint32_t n)
                 if (structure == 0) rtp_bvh_intersect_packet(a->bvh.nodes, a->m->pos, a->bidx, pk, ph, NULL);
                 else if (structure == 1)
                     rtp_skd_intersect_packet(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, pk, ph, NULL);
-                else rtp_wide_intersect_packet(a->wide.nodes, a->m->pos, a->bidx, pk, ph, NULL);
+                else rtp_wide_intersect_packet(&a->wide, a->m->pos, a->bidx, pk, ph, NULL);
                 for (uint32_t i = ps; i < RTP_PACKET_MAX; i++) assert_int_equal(ph->prim[i], 0xABABABABu);
                 for (uint32_t i = 0; i < ps; i++) {
                     if (!((pk->active[i >> 5] >> (i & 31)) & 1u)) {
@@ -869,6 +869,122 @@ static void test_packet_avx512(void **state)
     test_packet_sizes(state);
 }
 
+/* The wide BVH's triangle blocks, ray by ray against the BVH2, bit for bit
+ * (t, u, v, prim, occlusion): leaves of every block size and of several
+ * blocks (max_leaf_size up to 40), lattice rays through shared vertices
+ * and edges (edge functions exactly zero: those lanes take the scalar
+ * path), every triangle twice (exact ties: the smaller index must win
+ * inside one block as across blocks), and a cluster so small that the
+ * float edge functions underflow to zero where the double ones do not. */
+static void test_wide_blocks(void **state)
+{
+    (void)state;
+    const uint32_t G = 24, lat = 2 * G * G, tiny = 64;
+    mesh m;
+    mesh_alloc(&m, (G + 1) * (G + 1) + 3 * tiny, 2 * lat + tiny);
+    for (uint32_t j = 0; j <= G; j++)
+        for (uint32_t i = 0; i <= G; i++) {
+            float *v = m.pos + 3 * (size_t)(j * (G + 1) + i);
+            v[0] = (float)i, v[1] = (float)j, v[2] = (float)((i * 7 + j * 3) % 5) * 0.25f;
+        }
+    uint32_t t = 0;
+    for (int copy = 0; copy < 2; copy++)
+        for (uint32_t j = 0; j < G; j++)
+            for (uint32_t i = 0; i < G; i++) {
+                const uint32_t a = j * (G + 1) + i, b = a + 1, c = a + G + 1, d = c + 1;
+                const uint32_t q[6] = {a, b, d, a, d, c};
+                memcpy(m.idx + 3 * (size_t)t, q, sizeof q);
+                t += 2;
+            }
+    rng_state = 5;
+    const uint32_t vt = (G + 1) * (G + 1);
+    for (uint32_t k = 0; k < tiny; k++, t++)
+        for (int v = 0; v < 3; v++) {
+            float *p = m.pos + 3 * (size_t)(vt + 3 * k + v);
+            for (int a = 0; a < 3; a++) p[a] = (float)((rnd() - 0.5) * 1e-22) + (a == 2 ? -40.0f : 0.0f);
+            m.idx[3 * (size_t)t + v] = vt + 3 * k + v;
+        }
+    assert_int_equal(t, m.nt);
+    const uint32_t nr = 6000;
+    rtp_ray *rays = malloc(nr * sizeof *rays);
+    assert_non_null(rays);
+    for (uint32_t r = 0; r < nr; r++) {
+        rtp_ray *y = &rays[r];
+        y->tmin = 0;
+        y->tmax = INFINITY;
+        const float li = (float)(r % (G + 1)), lj = (float)((r / (G + 1)) % (G + 1));
+        switch (r % 4) {
+        case 0: /* straight down through a lattice vertex or edge midpoint */
+            y->org[0] = li + (r & 8 ? 0.5f : 0.0f), y->org[1] = lj, y->org[2] = 5;
+            y->dir[0] = r & 16 ? -0.0f : 0.0f, y->dir[1] = 0, y->dir[2] = -1;
+            break;
+        case 1: {
+            if (r & 4) { /* at a point of a diagonal edge, from anywhere: the float edge
+                          * function rounds to zero where the double one does not */
+                const float f = (float)rnd(), px = li + f, py = lj + f;
+                y->org[0] = (float)(rnd() * G), y->org[1] = (float)(rnd() * G), y->org[2] = 3 + (float)rnd();
+                y->dir[0] = px - y->org[0], y->dir[1] = py - y->org[1], y->dir[2] = (float)rnd() * 0.5f - y->org[2];
+                break;
+            }
+            /* oblique through a lattice vertex, dyadic so the shear is exact */
+            const float dx = (float)((int)(r % 5) - 2) * 0.125f, dy = (float)((int)(r % 3) - 1) * 0.25f;
+            const float h = 4.0f;
+            y->org[0] = li - dx * h, y->org[1] = lj - dy * h, y->org[2] = h;
+            y->dir[0] = dx, y->dir[1] = dy, y->dir[2] = -1;
+            break;
+        }
+        case 2: /* at the tiny cluster; a finite tmax, as a triangle this
+                 * degenerate under the shear computes t = inf (det
+                 * underflows), a "hit" at infinity that lies in no box, so
+                 * whether it is found depends on which boxes a tree
+                 * happens to enter */
+            y->tmax = 100;
+            y->org[0] = (float)((rnd() - 0.5) * 1e-22), y->org[1] = (float)((rnd() - 0.5) * 1e-22), y->org[2] = -45;
+            y->dir[0] = (float)((rnd() - 0.5) * 1e-23), y->dir[1] = (float)((rnd() - 0.5) * 1e-23), y->dir[2] = 1;
+            break;
+        default: /* anywhere, some starting inside the terrain's slab */
+            y->org[0] = (float)(rnd() * G), y->org[1] = (float)(rnd() * G), y->org[2] = (float)(rnd() * 3 - 0.5);
+            y->dir[0] = (float)(rnd() - 0.5), y->dir[1] = (float)(rnd() - 0.5), y->dir[2] = (float)(rnd() - 0.5);
+            y->tmin = (float)(rnd() * 0.1);
+            break;
+        }
+    }
+    const uint32_t leaf[4] = {1, 4, 13, 40};
+    for (int li = 0; li < 4; li++) {
+        rtp_build_options opt = {RTP_BUILDER_SAH, leaf[li], 1};
+        rtp_bvh bvh;
+        rtp_error err = {0};
+        assert_int_equal(rtp_bvh_build(m.pos, m.nv, m.idx, m.nt, &opt, &bvh, &err), RTP_OK);
+        uint32_t *bidx = permute(&m, bvh.prim_order);
+        rtp_wide w;
+        assert_int_equal(rtp_wide_build(bvh.nodes, bvh.node_count, m.pos, bidx, &w, &err), RTP_OK);
+        rtp_status st = rtp_wide_check(&w, m.pos, m.nv, bidx, m.nt, &err);
+        if (st) fprintf(stderr, "%s\n", err.message);
+        assert_int_equal(st, RTP_OK);
+        uint64_t hits = 0;
+        for (uint32_t r = 0; r < nr; r++) {
+            rtp_hit h, g;
+            const int hb = rtp_bvh_intersect1(bvh.nodes, m.pos, bidx, &rays[r], &h);
+            const int hw = rtp_wide_intersect1(&w, &rays[r], &g);
+            if (hb != hw || h.prim != g.prim || memcmp(&h.t, &g.t, 4) || memcmp(&h.u, &g.u, 4) || memcmp(&h.v, &g.v, 4))
+                fail_msg("leaf %u ray %u: bvh2 %d prim %u t %.9g u %.9g v %.9g, wide %d prim %u t %.9g u %.9g v %.9g",
+                         leaf[li], r, hb, h.prim, (double)h.t, (double)h.u, (double)h.v, hw, g.prim, (double)g.t,
+                         (double)g.u, (double)g.v);
+            assert_int_equal(rtp_wide_occluded1(&w, &rays[r]), rtp_bvh_occluded1(bvh.nodes, m.pos, bidx, &rays[r]));
+            hits += (uint64_t)hb;
+        }
+        assert_true(hits > nr / 2);
+        /* a copy that disagrees with the mesh must be caught */
+        w.tris[9 * (size_t)(m.nt / 2) + 1] += 1.0f;
+        assert_int_equal(rtp_wide_check(&w, m.pos, m.nv, bidx, m.nt, &err), RTP_ERR_INVALID);
+        rtp_wide_free(&w);
+        rtp_bvh_free(&bvh);
+        free(bidx);
+    }
+    free(rays);
+    mesh_free(&m);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -876,6 +992,7 @@ int main(void)
         cmocka_unit_test(test_axis_parallel), cmocka_unit_test(test_refused),
         cmocka_unit_test(test_self_intersection), cmocka_unit_test(test_deep_tree),
         cmocka_unit_test(test_packet_sizes), cmocka_unit_test(test_packet_avx512),
+        cmocka_unit_test(test_wide_blocks),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

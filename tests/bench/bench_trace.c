@@ -263,7 +263,7 @@ static void trace_packet(const scene *s, int mode, const rays *R, const uint32_t
         rtp_packet_set(pk, i, &R->r[k]);
     }
     if (mode == M_WIDE4)
-        rtp_wide_intersect_packet(s->wide.nodes, s->m.pos, s->bidx, pk, ph, st);
+        rtp_wide_intersect_packet(&s->wide, s->m.pos, s->bidx, pk, ph, st);
     else if (mode <= M_BVH256)
         rtp_bvh_intersect_packet(s->bvh.nodes, s->m.pos, s->bidx, pk, ph, st);
     else
@@ -369,8 +369,8 @@ static double run(const scene *s, int mode, int occ, const rays *R, result *out,
                         else rtp_bvh_intersect1(s->bvh.nodes, s->m.pos, s->bidx, r, &h);
                         h.prim = to_input(s->bvh.prim_order, h.prim);
                     } else if (mode == M_WIDE1) {
-                        if (occ) o = rtp_wide_occluded1(s->wide.nodes, s->m.pos, s->bidx, r);
-                        else rtp_wide_intersect1(s->wide.nodes, s->m.pos, s->bidx, r, &h);
+                        if (occ) o = rtp_wide_occluded1(&s->wide, r);
+                        else rtp_wide_intersect1(&s->wide, r, &h);
                         h.prim = to_input(s->bvh.prim_order, h.prim);
                     } else if (mode == M_SKD1) {
                         if (occ) o = rtp_skd_occluded1(s->skd.nodes, s->skd.bmin, s->skd.bmax, s->m.pos, s->sidx, r);
@@ -561,7 +561,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
     }
     s->bidx = permute(&s->m, s->bvh.prim_order);
     double tw = now();
-    if (rtp_wide_build(s->bvh.nodes, s->bvh.node_count, &s->wide, &err) != RTP_OK) {
+    if (rtp_wide_build(s->bvh.nodes, s->bvh.node_count, s->m.pos, s->bidx, &s->wide, &err) != RTP_OK) {
         fprintf(stderr, "wide build: %s\n", err.message);
         return;
     }
