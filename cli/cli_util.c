@@ -37,8 +37,12 @@ double cli_now_ms(void)
 
 double cli_since_start_ms(void)
 {
-    /* Process start from /proc/self/stat (field 22, in clock ticks since
-     * boot) against CLOCK_BOOTTIME, so the figure includes exec and loading. */
+    /* Process start, so the figure includes exec and dynamic loading. The
+     * kernel's start time (/proc/self/stat field 22) comes in 10 ms clock
+     * ticks, too coarse for start-up figures of a few ms; the CPU time the
+     * process has used when this is first called (at the top of main) is
+     * what exec and loading took, exact when nothing waited. The start is
+     * the later of the two (the tick value is rounded down). */
     static double start = -1;
     if (start < 0) {
         FILE *fp = fopen("/proc/self/stat", "r");
@@ -59,6 +63,11 @@ double cli_since_start_ms(void)
         double mono_ms = mono.tv_sec * 1e3 + mono.tv_nsec * 1e-6;
         double started_boot = ticks ? ticks * 1e3 / 100.0 : boot_ms; /* USER_HZ = 100 on Linux */
         start = mono_ms - (boot_ms - started_boot);
+        struct timespec cpu;
+        if (clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &cpu) == 0) {
+            const double by_cpu = mono_ms - (cpu.tv_sec * 1e3 + cpu.tv_nsec * 1e-6);
+            if (by_cpu > start) start = by_cpu;
+        }
     }
     return cli_now_ms() - start;
 }

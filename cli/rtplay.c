@@ -155,6 +155,7 @@ static int play(int argc, char **argv);
 int main(int argc, char **argv)
 {
     const int rc = play(argc, argv);
+    if (preloading) pthread_join(preload, NULL);
     return rc;
 }
 
@@ -640,6 +641,5 @@ static int play(int argc, char **argv)
     free(ref_tris);
     rtp_scene_free(&src);
     rtp_pack_close(p);
-    if (preloading) pthread_join(preload, NULL);
     return rc;
 }
