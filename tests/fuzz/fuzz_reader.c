@@ -16,6 +16,14 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size);
 
 static volatile uint32_t sink;
 
+/* A float's bits: converting an out-of-range float to an integer is UB. */
+static uint32_t fbits(float x)
+{
+    uint32_t b;
+    memcpy(&b, &x, 4);
+    return b;
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
     size_t cap = (size + 63) / 64 * 64 + 64;
@@ -48,7 +56,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         if (pos && rtp_pack_has_normals(p))
             for (uint32_t f = 0; f < m->frame_count; f++) {
                 rtp_error e = {0};
-                if (rtp_pack_decode_normals(p, f, pos, &e) == RTP_OK && m->vertex_count) sink += (uint32_t)(pos[0] * 7);
+                if (rtp_pack_decode_normals(p, f, pos, &e) == RTP_OK && m->vertex_count) sink += fbits(pos[0]);
             }
         free(pos);
         for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
@@ -61,7 +69,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
         }
         for (uint32_t c = 0; c < rtp_pack_camera_count(p); c++) {
             float cv[10];
-            for (uint32_t f = 0; f < m->frame_count; f++) sink += (uint32_t)rtp_pack_camera(p, c, f, cv)[0];
+            for (uint32_t f = 0; f < m->frame_count; f++) sink += fbits(rtp_pack_camera(p, c, f, cv)[0]);
         }
         for (uint32_t o = 0; o < rtp_pack_topology_object_count(p); o++)
             for (uint32_t f = 0; f < m->frame_count; f++) {
@@ -70,7 +78,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
                 const uint32_t *tt;
                 rtp_pack_topology_frame(p, o, f, &nv, &tp, &nt, &tt);
                 for (uint32_t k = 0; k < nt * 3; k++) sink += tt[k];
-                if (nv) sink += (uint32_t)tp[0];
+                if (nv) sink += fbits(tp[0]);
             }
         for (uint32_t i = 0; i < m->object_count; i++) sink += (uint32_t)rtp_pack_string(p, rtp_pack_objects(p)[i].name_string)[0];
         rtp_pack_close(p);
