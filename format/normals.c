@@ -159,7 +159,7 @@ rtp_status rtp_normals_encode(const rtp_scene *s, uint32_t nv, uint32_t dv, int 
             if (!ZSTD_isError(r) && r < raw) blk = z, n = r;
         }
         static const uint8_t pad[4];
-        ok = nput(&b, pad, (4 - b.size % 4) % 4); /* blocks are read as int16 in place */
+        ok = nput(&b, pad, (4 - b.size % 4) % 4); /* block offsets are multiples of 4 (FORMAT.md) */
         if (!ok) break;
         const uint64_t off = b.size;
         const uint32_t sz[2] = {(uint32_t)n, (uint32_t)raw};
