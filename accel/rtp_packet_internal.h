@@ -122,8 +122,10 @@ static inline void lane_tri(pctx *c, uint32_t i, const float *p0, const float *p
         c->h->t[i] = t, c->h->u[i] = u, c->h->v[i] = v, c->h->prim[i] = prim;
 }
 
+/* A large packet's pending node and the range [g, e) of ray groups that
+ * may still reach it (groups outside missed an ancestor's box). */
 typedef struct pentry {
-    uint32_t node, g;
+    uint32_t node, g, e;
 } pentry;
 
 /* Large BVH2 packets on 16 lanes (traverse_packet_avx512.c); only called

@@ -147,11 +147,11 @@ static inline void tri16(const q16 *q, uint32_t g, __mmask16 m, const float *p0,
     }
 }
 
-static inline void leaf16(const q16 *q, uint32_t g0, __mmask16 m0, const float bmin[3], const float bmax[3],
-                          const float *pos, const uint32_t *idx, uint32_t first, uint32_t count)
+static inline void leaf16(const q16 *q, uint32_t g0, uint32_t e, __mmask16 m0, const float bmin[3],
+                          const float bmax[3], const float *pos, const uint32_t *idx, uint32_t first, uint32_t count)
 {
     const sbox sb = q->c->shared ? shared_box(q->c, bmin, bmax) : (sbox){{0, 0, 0}, {0, 0, 0}};
-    for (uint32_t g = g0; g < q->G; g++) {
+    for (uint32_t g = g0; g < e; g++) {
         const __mmask16 m = g == g0 ? m0 : slab(q, g, bmin, bmax, &sb);
         if (!m) continue;
         for (uint32_t i = 0; i < count; i++) {
@@ -161,12 +161,23 @@ static inline void leaf16(const q16 *q, uint32_t g0, __mmask16 m0, const float b
     }
 }
 
-static inline uint32_t first_group(const q16 *q, uint32_t g, const float bmin[3], const float bmax[3], __mmask16 *m)
+/* First group in [g, e) whose rays reach the box, and one past the last
+ * (traverse_packet.c's first_group / last_group on 16 lanes). */
+static inline uint32_t first_group(const q16 *q, uint32_t g, uint32_t e, const float bmin[3], const float bmax[3],
+                                   __mmask16 *m)
 {
     const sbox sb = q->c->shared ? shared_box(q->c, bmin, bmax) : (sbox){{0, 0, 0}, {0, 0, 0}};
-    for (; g < q->G; g++)
+    for (; g < e; g++)
         if ((*m = slab(q, g, bmin, bmax, &sb)) != 0) return g;
     return g;
+}
+
+static inline uint32_t last_group(const q16 *q, uint32_t g, uint32_t e, const float bmin[3], const float bmax[3])
+{
+    const sbox sb = q->c->shared ? shared_box(q->c, bmin, bmax) : (sbox){{0, 0, 0}, {0, 0, 0}};
+    for (; e > g + 1; e--)
+        if (slab(q, e - 1, bmin, bmax, &sb)) return e;
+    return g + 1;
 }
 
 void rtp_bvh_packet_avx512(pctx *c, const rtp_bvh_node *nodes, const float *pos, const uint32_t *idx)
@@ -187,7 +198,7 @@ void rtp_bvh_packet_avx512(pctx *c, const rtp_bvh_node *nodes, const float *pos,
     }
     pentry stack[RTP_STACK_SIZE];
     int sp = 0;
-    uint32_t n = 0, g = 0;
+    uint32_t n = 0, g = 0, e = q.G;
     for (;;) {
         const rtp_bvh_node *nd = &nodes[n];
         __mmask16 m = 0;
@@ -195,10 +206,11 @@ void rtp_bvh_packet_avx512(pctx *c, const rtp_bvh_node *nodes, const float *pos,
             if (c->st) c->st->frustum_culled++;
             goto pop;
         }
-        g = first_group(&q, g, nd->bmin, nd->bmax, &m);
-        if (g >= q.G) goto pop;
+        g = first_group(&q, g, e, nd->bmin, nd->bmax, &m);
+        if (g >= e) goto pop;
+        e = last_group(&q, g, e, nd->bmin, nd->bmax);
         if (nd->count) {
-            leaf16(&q, g, m, nd->bmin, nd->bmax, pos, idx, nd->offset, nd->count);
+            leaf16(&q, g, e, m, nd->bmin, nd->bmax, pos, idx, nd->offset, nd->count);
             goto pop;
         }
         {
@@ -208,7 +220,7 @@ void rtp_bvh_packet_avx512(pctx *c, const rtp_bvh_node *nodes, const float *pos,
                 first = second;
                 second = tmp;
             }
-            if (sp < RTP_STACK_SIZE) stack[sp++] = (pentry){second, g};
+            if (sp < RTP_STACK_SIZE) stack[sp++] = (pentry){second, g, e};
             n = first;
             continue;
         }
@@ -217,6 +229,7 @@ void rtp_bvh_packet_avx512(pctx *c, const rtp_bvh_node *nodes, const float *pos,
         --sp;
         n = stack[sp].node;
         g = stack[sp].g;
+        e = stack[sp].e;
     }
 }
 #else
