@@ -114,9 +114,15 @@ static inline int is_active(const rtp_ray_packet *pk, uint32_t i) { return (pk->
 static void stats_add_packet(rtp_packet_stats *st) { if (st) st->packets++; }
 
 #ifndef PACKET_AVX2
-/* Scalar build: every packet is a loop of single rays. */
-uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positions, const uint32_t *indices,
-                                  const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
+/* Scalar build: every packet is a loop of single rays through `one`. */
+typedef struct single_ctx {
+    const void *nodes;
+    const float *bmin, *bmax, *positions;
+    const uint32_t *indices;
+} single_ctx;
+
+static uint32_t single_rays(const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats,
+                            int (*one)(const single_ctx *, const rtp_ray *, rtp_hit *), const single_ctx *x)
 {
     uint32_t n = 0;
     for (uint32_t i = 0; i < pk->size && i < RTP_PACKET_MAX; i++) {
@@ -125,7 +131,7 @@ uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positi
             rtp_ray r;
             get_ray(pk, i, &r);
             if (!rtp_ray_valid(&r) && stats) stats->invalid_rays++;
-            n += (uint32_t)rtp_bvh_intersect1(nodes, positions, indices, &r, &h);
+            n += (uint32_t)one(x, &r, &h);
         }
         hits->t[i] = h.t, hits->u[i] = h.u, hits->v[i] = h.v, hits->prim[i] = h.prim;
     }
@@ -133,42 +139,36 @@ uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positi
     return n;
 }
 
+static int one_bvh(const single_ctx *x, const rtp_ray *r, rtp_hit *h)
+{
+    return rtp_bvh_intersect1(x->nodes, x->positions, x->indices, r, h);
+}
+static int one_wide(const single_ctx *x, const rtp_ray *r, rtp_hit *h) { return rtp_wide_intersect1(x->nodes, r, h); }
+static int one_skd(const single_ctx *x, const rtp_ray *r, rtp_hit *h)
+{
+    return rtp_skd_intersect1(x->nodes, x->bmin, x->bmax, x->positions, x->indices, r, h);
+}
+
+uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positions, const uint32_t *indices,
+                                  const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
+{
+    const single_ctx x = {nodes, NULL, NULL, positions, indices};
+    return single_rays(pk, hits, stats, one_bvh, &x);
+}
+
 uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, const uint32_t *indices,
                                    const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
 {
-    (void)positions, (void)indices;
-    uint32_t n = 0;
-    for (uint32_t i = 0; i < pk->size && i < RTP_PACKET_MAX; i++) {
-        rtp_hit h = {0, 0, 0, RTP_NO_HIT};
-        if (is_active(pk, i)) {
-            rtp_ray r;
-            get_ray(pk, i, &r);
-            if (!rtp_ray_valid(&r) && stats) stats->invalid_rays++;
-            n += (uint32_t)rtp_wide_intersect1(w, &r, &h);
-        }
-        hits->t[i] = h.t, hits->u[i] = h.u, hits->v[i] = h.v, hits->prim[i] = h.prim;
-    }
-    stats_add_packet(stats);
-    return n;
+    const single_ctx x = {w, NULL, NULL, positions, indices};
+    return single_rays(pk, hits, stats, one_wide, &x);
 }
 
 uint32_t rtp_skd_intersect_packet(const rtp_skd_node *nodes, const float bmin[3], const float bmax[3],
                                   const float *positions, const uint32_t *indices, const rtp_ray_packet *pk,
                                   rtp_packet_hits *hits, rtp_packet_stats *stats)
 {
-    uint32_t n = 0;
-    for (uint32_t i = 0; i < pk->size && i < RTP_PACKET_MAX; i++) {
-        rtp_hit h = {0, 0, 0, RTP_NO_HIT};
-        if (is_active(pk, i)) {
-            rtp_ray r;
-            get_ray(pk, i, &r);
-            if (!rtp_ray_valid(&r) && stats) stats->invalid_rays++;
-            n += (uint32_t)rtp_skd_intersect1(nodes, bmin, bmax, positions, indices, &r, &h);
-        }
-        hits->t[i] = h.t, hits->u[i] = h.u, hits->v[i] = h.v, hits->prim[i] = h.prim;
-    }
-    stats_add_packet(stats);
-    return n;
+    const single_ctx x = {nodes, bmin, bmax, positions, indices};
+    return single_rays(pk, hits, stats, one_skd, &x);
 }
 #else
 
