@@ -319,19 +319,27 @@ static rtp_ray *bounce_rays(const accel *a, const rtp_ray *p, uint32_t n, uint32
     return r;
 }
 
+/* A closed unit sphere and an overlapping triangle soup in one mesh (the
+ * parts are returned too, for callers that free them). */
+static mesh sphere_and_soup(uint32_t stacks, uint32_t slices, uint32_t soup_tris, uint64_t seed, mesh *sp, mesh *so)
+{
+    *sp = closed_sphere(stacks, slices, 1.0, (double[3]){0, 0, 0});
+    *so = soup(soup_tris, -1.5, 3.0, 0.08, seed);
+    mesh m;
+    mesh_alloc(&m, sp->nv + so->nv, sp->nt + so->nt);
+    memcpy(m.pos, sp->pos, (size_t)sp->nv * 12);
+    memcpy(m.pos + (size_t)sp->nv * 3, so->pos, (size_t)so->nv * 12);
+    memcpy(m.idx, sp->idx, (size_t)sp->nt * 12);
+    for (size_t i = 0; i < (size_t)so->nt * 3; i++) m.idx[(size_t)sp->nt * 3 + i] = so->idx[i] + sp->nv;
+    return m;
+}
+
 static void test_equal_modes(void **state)
 {
     (void)state;
     /* A sphere and an overlapping soup; views from outside and from inside
      * (the inside view spans all eight octants, so skd packets split). */
-    mesh sp = closed_sphere(48, 96, 1.0, (double[3]){0, 0, 0});
-    mesh so = soup(20000, -1.5, 3.0, 0.08, 7);
-    mesh m;
-    mesh_alloc(&m, sp.nv + so.nv, sp.nt + so.nt);
-    memcpy(m.pos, sp.pos, (size_t)sp.nv * 12);
-    memcpy(m.pos + (size_t)sp.nv * 3, so.pos, (size_t)so.nv * 12);
-    memcpy(m.idx, sp.idx, (size_t)sp.nt * 12);
-    for (size_t i = 0; i < (size_t)so.nt * 3; i++) m.idx[(size_t)sp.nt * 3 + i] = so.idx[i] + sp.nv;
+    mesh sp, so, m = sphere_and_soup(48, 96, 20000, 7, &sp, &so);
     accel a;
     accel_build(&a, &m);
     rtp_packet_stats st = {0};
@@ -825,14 +833,7 @@ static void compare_sizes(const accel *a, const rtp_ray *rays, uint32_t n)
 static void test_packet_sizes(void **state)
 {
     (void)state;
-    mesh sp = closed_sphere(32, 64, 1.0, (double[3]){0, 0, 0});
-    mesh so = soup(8000, -1.5, 3.0, 0.08, 11);
-    mesh m;
-    mesh_alloc(&m, sp.nv + so.nv, sp.nt + so.nt);
-    memcpy(m.pos, sp.pos, (size_t)sp.nv * 12);
-    memcpy(m.pos + (size_t)sp.nv * 3, so.pos, (size_t)so.nv * 12);
-    memcpy(m.idx, sp.idx, (size_t)sp.nt * 12);
-    for (size_t i = 0; i < (size_t)so.nt * 3; i++) m.idx[(size_t)sp.nt * 3 + i] = so.idx[i] + sp.nv;
+    mesh sp, so, m = sphere_and_soup(32, 64, 8000, 11, &sp, &so);
     accel a;
     accel_build(&a, &m);
     const float eyes[2][3] = {{3.5f, 2.0f, 4.0f}, {0.1f, 0.2f, 0.05f}};
