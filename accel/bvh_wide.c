@@ -3,8 +3,10 @@
  * (rtp_wide.h documents the node, the encoding and the blocks).
  *
  * Traversal: one node = eight child slab tests on eight AVX2 lanes. Child
- * bounds are decoded with one FMA (q * scale + origin, exactly the encoder's
- * fmaf), then the slab test is the BVH2's (rtp_slab: (b - o) * inv, far
+ * bounds are read from rtp_wide.boxes, decoded at build time with the
+ * encoder's fmaf (q * scale + origin), so a node costs no widening or
+ * conversions (12% faster on the cloth than decoding per visit, 4% on
+ * grid1m, one thread); the slab test is the BVH2's (rtp_slab: (b - o) * inv, far
  * distance times 1 + 2 gamma(3), NaN-keeping max/min with the accumulator
  * as the second operand of max_ps/min_ps, which is the operand returned on
  * NaN). Closest hit: hit children go on the stack sorted by entry distance,
@@ -32,6 +34,25 @@
 #define WIDE_AVX2 1
 #include <immintrin.h>
 #endif
+
+/* Child i's box: the encoder's (and the format's) decoding expression. */
+static void decode(const rtp_wide_node *n, int i, float lo[3], float hi[3])
+{
+    for (int k = 0; k < 3; k++) {
+        lo[k] = fmaf((float)n->qlo[k][i], n->scale[k], n->origin[k]);
+        hi[k] = fmaf((float)n->qhi[k][i], n->scale[k], n->origin[k]);
+    }
+}
+
+/* All eight child boxes of n as the rows of rtp_wide.boxes. */
+static void decode_boxes(const rtp_wide_node *n, float *b)
+{
+    for (int i = 0; i < RTP_WIDE_WIDTH; i++) {
+        float lo[3], hi[3];
+        decode(n, i, lo, hi);
+        for (int k = 0; k < 3; k++) b[8 * k + i] = lo[k], b[24 + 8 * k + i] = hi[k];
+    }
+}
 
 /* ---------------------------------------------------------------- build */
 
@@ -233,10 +254,18 @@ rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const 
         free(w);
         w = fit;
     }
+    float *boxes = aligned_alloc(64, (size_t)c.count * RTP_WIDE_BOX_FLOATS * sizeof(float));
+    if (!boxes) {
+        free(w);
+        free(tris);
+        return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u node boxes", c.count);
+    }
+    for (uint32_t n = 0; n < c.count; n++) decode_boxes(&w[n], boxes + (size_t)n * RTP_WIDE_BOX_FLOATS);
     out->nodes = w;
     out->node_count = c.count;
     out->tris = tris;
     out->tri_count = tri_count;
+    out->boxes = boxes;
     return RTP_OK;
 }
 
@@ -245,15 +274,8 @@ void rtp_wide_free(rtp_wide *w)
     if (!w) return;
     free(w->nodes);
     free(w->tris);
+    free(w->boxes);
     memset(w, 0, sizeof *w);
-}
-
-static void decode(const rtp_wide_node *n, int i, float lo[3], float hi[3])
-{
-    for (int k = 0; k < 3; k++) {
-        lo[k] = fmaf((float)n->qlo[k][i], n->scale[k], n->origin[k]);
-        hi[k] = fmaf((float)n->qhi[k][i], n->scale[k], n->origin[k]);
-    }
 }
 
 /* Bounds of triangles [first, first + count) into lo/hi (grown). */
@@ -301,7 +323,7 @@ rtp_status rtp_wide_check(const rtp_wide *w, const float *positions, uint32_t ve
      * match the triangles it copies. */
     const rtp_wide_node *wide = w->nodes;
     const uint32_t wide_count = w->node_count;
-    if (!wide || !wide_count || !w->tris) return rtp_fail(err, RTP_ERR_INVALID, "wide tree: empty");
+    if (!wide || !wide_count || !w->tris || !w->boxes) return rtp_fail(err, RTP_ERR_INVALID, "wide tree: empty");
     if (w->tri_count != tri_count)
         return rtp_fail(err, RTP_ERR_INVALID, "wide tree: %u triangles, expected %u", w->tri_count, tri_count);
     uint8_t *seen = calloc((size_t)tri_count + 1, 1);
@@ -313,6 +335,12 @@ rtp_status rtp_wide_check(const rtp_wide *w, const float *positions, uint32_t ve
             st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: nchild %u", n, nd->nchild);
         for (int r = 0; r < 15 && st == RTP_OK; r++)
             if (nd->reserved[r]) st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: reserved byte %d", n, r);
+        if (st == RTP_OK && w->boxes) {
+            float b[RTP_WIDE_BOX_FLOATS];
+            decode_boxes(nd, b);
+            if (memcmp(b, w->boxes + (size_t)n * RTP_WIDE_BOX_FLOATS, sizeof b))
+                st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: decoded boxes differ from the node", n);
+        }
         for (int i = nd->nchild; i < RTP_WIDE_WIDTH && st == RTP_OK; i++)
             if (nd->child[i] || nd->count[i] || nd->qlo[0][i] || nd->qhi[0][i] || nd->qlo[1][i] || nd->qhi[1][i] ||
                 nd->qlo[2][i] || nd->qhi[2][i])
@@ -378,21 +406,18 @@ typedef struct wentry {
     float t;
 } wentry;
 
-/* Slab tests of one node's children; returns the hit mask, entry distances
- * in tn (8 floats). */
-static inline unsigned node_test(const rtp_wide_node *nd, const rtp_ray_pre *p, const size_t noff[3],
-                                 const size_t foff[3], float tmin, float tmax, float *tn)
+/* Slab tests of one node's children (b: its rtp_wide.boxes rows); returns
+ * the hit mask, entry distances in tn (8 floats). near[k] / far[k]: the row
+ * of axis k's near and far planes for this ray's direction signs. */
+static inline unsigned node_test(const rtp_wide_node *nd, const float *b, const rtp_ray_pre *p, const int near[3],
+                                 const int far[3], float tmin, float tmax, float *tn)
 {
 #ifdef WIDE_AVX2
-    const uint8_t *base = (const uint8_t *)nd;
     __m256 t0 = _mm256_set1_ps(tmin), t1 = _mm256_set1_ps(tmax);
     for (int k = 0; k < 3; k++) {
-        const __m256 s = _mm256_broadcast_ss(&nd->scale[k]), o = _mm256_broadcast_ss(&nd->origin[k]);
-        const __m256 qn = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64((const __m128i *)(base + noff[k]))));
-        const __m256 qf = _mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64((const __m128i *)(base + foff[k]))));
         const __m256 ro = _mm256_set1_ps(p->org[k]), ri = _mm256_set1_ps(p->inv[k]);
-        const __m256 tnk = _mm256_mul_ps(_mm256_sub_ps(_mm256_fmadd_ps(qn, s, o), ro), ri);
-        const __m256 tfk = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_fmadd_ps(qf, s, o), ro), ri),
+        const __m256 tnk = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(b + 8 * near[k]), ro), ri);
+        const __m256 tfk = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(b + 8 * far[k]), ro), ri),
                                          _mm256_set1_ps(RTP_FAR_SCALE));
         t0 = _mm256_max_ps(tnk, t0); /* NaN in tnk: returns t0 */
         t1 = _mm256_min_ps(tfk, t1);
@@ -407,9 +432,8 @@ static inline unsigned node_test(const rtp_wide_node *nd, const rtp_ray_pre *p, 
     for (int i = 0; i < nd->nchild; i++) {
         float t0 = tmin, t1 = tmax;
         for (int k = 0; k < 3; k++) {
-            const uint8_t qn = *((const uint8_t *)nd + noff[k] + i), qf = *((const uint8_t *)nd + foff[k] + i);
-            float tnk = (fmaf((float)qn, nd->scale[k], nd->origin[k]) - p->org[k]) * p->inv[k];
-            float tfk = (fmaf((float)qf, nd->scale[k], nd->origin[k]) - p->org[k]) * p->inv[k] * RTP_FAR_SCALE;
+            const float tnk = (b[8 * near[k] + i] - p->org[k]) * p->inv[k];
+            const float tfk = (b[8 * far[k] + i] - p->org[k]) * p->inv[k] * RTP_FAR_SCALE;
             t0 = tnk > t0 ? tnk : t0;
             t1 = tfk < t1 ? tfk : t1;
         }
@@ -542,18 +566,16 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
     hit->t = ray->tmax;
     hit->u = hit->v = 0;
     hit->prim = RTP_NO_HIT;
-    if (!w || !w->nodes || !rtp_ray_valid(ray)) return 0;
+    if (!w || !w->nodes || !w->boxes || !rtp_ray_valid(ray)) return 0;
     const rtp_wide_node *nodes = w->nodes;
     const float *tris = w->tris;
     rtp_ray_pre p;
     rtp_ray_prepare(ray, &p);
     const float tmin = ray->tmin;
-    size_t noff[3], foff[3];
+    int near[3], far[3]; /* rows of rtp_wide.boxes: 0..2 lower bounds, 3..5 upper */
     for (int k = 0; k < 3; k++) {
-        const size_t lo = offsetof(rtp_wide_node, qlo) + (size_t)k * RTP_WIDE_WIDTH;
-        const size_t hi = offsetof(rtp_wide_node, qhi) + (size_t)k * RTP_WIDE_WIDTH;
-        noff[k] = p.neg[k] ? hi : lo;
-        foff[k] = p.neg[k] ? lo : hi;
+        near[k] = p.neg[k] ? 3 + k : k;
+        far[k] = p.neg[k] ? k : 3 + k;
     }
 #ifdef WIDE_AVX2
     wray wr;
@@ -568,7 +590,8 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
         if (cnt == 0) {
             const rtp_wide_node *nd = &nodes[ref];
             float tn[8];
-            unsigned bits = node_test(nd, &p, noff, foff, tmin, hit->t * RTP_CULL_SCALE, tn);
+            unsigned bits = node_test(nd, w->boxes + (size_t)ref * RTP_WIDE_BOX_FLOATS, &p, near, far, tmin,
+                                      hit->t * RTP_CULL_SCALE, tn);
             if (bits) {
                 unsigned i = (unsigned)__builtin_ctz(bits);
                 bits &= bits - 1;

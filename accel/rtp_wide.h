@@ -68,6 +68,16 @@ typedef struct rtp_wide_node {
     uint8_t reserved[15];
 } rtp_wide_node;
 
+/* Decoded child boxes (rtp_wide.boxes, memory only): node i's at
+ * boxes + RTP_WIDE_BOX_FLOATS * i, 64-byte aligned, as six rows of eight
+ * floats: lo x, lo y, lo z, hi x, hi y, hi z, slot j in lane j, each value
+ * the decoding expression above bit for bit (unused slots decode their zero
+ * bytes). The single-ray traversal reads these instead of decoding: 18
+ * fewer operations per node (a widening, a conversion and an FMA per
+ * row), for 192 bytes per node (grid1m: 7.2 MB beside 4.8 MB of nodes);
+ * packets decode the node once for all their rays and do not need them. */
+#define RTP_WIDE_BOX_FLOATS 48
+
 RTP_STATIC_ASSERT(sizeof(rtp_wide_node) == 128, "wide node is 128 bytes");
 RTP_STATIC_ASSERT(offsetof(rtp_wide_node, child) == 24, "layout");
 RTP_STATIC_ASSERT(offsetof(rtp_wide_node, count) == 56, "layout");
@@ -80,6 +90,7 @@ typedef struct rtp_wide {
     uint32_t node_count;
     float *tris;          /* triangle blocks (above), 9 * tri_count floats */
     uint32_t tri_count;
+    float *boxes;         /* decoded child boxes (below), RTP_WIDE_BOX_FLOATS per node */
 } rtp_wide;
 
 /* Collapses a validated BVH2 (node_count > 0) into a BVH8 and copies the
