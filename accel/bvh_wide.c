@@ -566,11 +566,11 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
     hit->t = ray->tmax;
     hit->u = hit->v = 0;
     hit->prim = RTP_NO_HIT;
-    if (!w || !w->nodes || !w->boxes || !rtp_ray_valid(ray)) return 0;
+    if (!w || !w->nodes || !w->boxes || !rtp_ray_valid_i(ray)) return 0;
     const rtp_wide_node *nodes = w->nodes;
     const float *tris = w->tris;
     rtp_ray_pre p;
-    rtp_ray_prepare(ray, &p);
+    rtp_ray_prepare_i(ray, &p);
     const float tmin = ray->tmin;
     int near[3], far[3]; /* rows of rtp_wide.boxes: 0..2 lower bounds, 3..5 upper */
     for (int k = 0; k < 3; k++) {

@@ -20,9 +20,9 @@ static int traverse(const rtp_bvh_node *nodes, const float *pos, const uint32_t 
     hit->t = ray->tmax;
     hit->u = hit->v = 0;
     hit->prim = RTP_NO_HIT;
-    if (!nodes || !rtp_ray_valid(ray)) return 0;
+    if (!nodes || !rtp_ray_valid_i(ray)) return 0;
     rtp_ray_pre p;
-    rtp_ray_prepare(ray, &p);
+    rtp_ray_prepare_i(ray, &p);
     const float tmin = ray->tmin;
     stack_entry stack[RTP_STACK_SIZE];
     int sp = 0;

@@ -51,9 +51,9 @@ static int traverse(const rtp_skd_node *nodes, const float bmin[3], const float 
     hit->t = ray->tmax;
     hit->u = hit->v = 0;
     hit->prim = RTP_NO_HIT;
-    if (!nodes || !rtp_ray_valid(ray)) return 0;
+    if (!nodes || !rtp_ray_valid_i(ray)) return 0;
     rtp_ray_pre p;
-    rtp_ray_prepare(ray, &p);
+    rtp_ray_prepare_i(ray, &p);
     const float tmin = ray->tmin;
     float t0, t1;
     if (!rtp_skd_root_interval(&p, bmin, bmax, tmin, hit->t, &t0, &t1)) return 0;
