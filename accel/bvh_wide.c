@@ -3,10 +3,9 @@
  * (rtp_wide.h documents the node, the encoding and the blocks).
  *
  * Traversal: one node = eight child slab tests on eight AVX2 lanes. Child
- * bounds are read from rtp_wide.boxes, decoded at build time with the
- * encoder's fmaf (q * scale + origin), so a node costs no widening or
- * conversions (12% faster on the cloth than decoding per visit, 4% on
- * grid1m, one thread); the slab test is the BVH2's (rtp_slab: (b - o) * inv, far
+ * bounds are read from the float nodes (rtp_wide.fnodes), decoded at build
+ * time with the encoder's fmaf (q * scale + origin), so a node costs no
+ * widening or conversions; the slab test is the BVH2's (rtp_slab: (b - o) * inv, far
  * distance times 1 + 2 gamma(3), NaN-keeping max/min with the accumulator
  * as the second operand of max_ps/min_ps, which is the operand returned on
  * NaN). Closest hit: hit children go on the stack sorted by entry distance,
@@ -44,13 +43,18 @@ static void decode(const rtp_wide_node *n, int i, float lo[3], float hi[3])
     }
 }
 
-/* All eight child boxes of n as the rows of rtp_wide.boxes. */
-static void decode_boxes(const rtp_wide_node *n, float *b)
+/* n with its boxes decoded (rtp_wide_fnode). */
+static void decode_node(const rtp_wide_node *n, rtp_wide_fnode *f)
 {
+    memset(f, 0, sizeof *f);
     for (int i = 0; i < RTP_WIDE_WIDTH; i++) {
         float lo[3], hi[3];
         decode(n, i, lo, hi);
-        for (int k = 0; k < 3; k++) b[8 * k + i] = lo[k], b[24 + 8 * k + i] = hi[k];
+        for (int k = 0; k < 3; k++) {
+            f->lo[k][i] = i < n->nchild ? lo[k] : INFINITY;
+            f->hi[k][i] = i < n->nchild ? hi[k] : -INFINITY;
+        }
+        if (i < n->nchild) f->child[i] = n->child[i], f->count[i] = n->count[i];
     }
 }
 
@@ -254,18 +258,18 @@ rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const 
         free(w);
         w = fit;
     }
-    float *boxes = aligned_alloc(64, (size_t)c.count * RTP_WIDE_BOX_FLOATS * sizeof(float));
-    if (!boxes) {
+    rtp_wide_fnode *fn = aligned_alloc(64, (size_t)c.count * sizeof *fn);
+    if (!fn) {
         free(w);
         free(tris);
-        return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u node boxes", c.count);
+        return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u nodes", c.count);
     }
-    for (uint32_t n = 0; n < c.count; n++) decode_boxes(&w[n], boxes + (size_t)n * RTP_WIDE_BOX_FLOATS);
+    for (uint32_t n = 0; n < c.count; n++) decode_node(&w[n], &fn[n]);
     out->nodes = w;
     out->node_count = c.count;
     out->tris = tris;
     out->tri_count = tri_count;
-    out->boxes = boxes;
+    out->fnodes = fn;
     return RTP_OK;
 }
 
@@ -274,7 +278,7 @@ void rtp_wide_free(rtp_wide *w)
     if (!w) return;
     free(w->nodes);
     free(w->tris);
-    free(w->boxes);
+    free(w->fnodes);
     memset(w, 0, sizeof *w);
 }
 
@@ -323,7 +327,7 @@ rtp_status rtp_wide_check(const rtp_wide *w, const float *positions, uint32_t ve
      * match the triangles it copies. */
     const rtp_wide_node *wide = w->nodes;
     const uint32_t wide_count = w->node_count;
-    if (!wide || !wide_count || !w->tris || !w->boxes) return rtp_fail(err, RTP_ERR_INVALID, "wide tree: empty");
+    if (!wide || !wide_count || !w->tris || !w->fnodes) return rtp_fail(err, RTP_ERR_INVALID, "wide tree: empty");
     if (w->tri_count != tri_count)
         return rtp_fail(err, RTP_ERR_INVALID, "wide tree: %u triangles, expected %u", w->tri_count, tri_count);
     uint8_t *seen = calloc((size_t)tri_count + 1, 1);
@@ -335,11 +339,11 @@ rtp_status rtp_wide_check(const rtp_wide *w, const float *positions, uint32_t ve
             st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: nchild %u", n, nd->nchild);
         for (int r = 0; r < 15 && st == RTP_OK; r++)
             if (nd->reserved[r]) st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: reserved byte %d", n, r);
-        if (st == RTP_OK && w->boxes) {
-            float b[RTP_WIDE_BOX_FLOATS];
-            decode_boxes(nd, b);
-            if (memcmp(b, w->boxes + (size_t)n * RTP_WIDE_BOX_FLOATS, sizeof b))
-                st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: decoded boxes differ from the node", n);
+        if (st == RTP_OK) {
+            rtp_wide_fnode f;
+            decode_node(nd, &f);
+            if (memcmp(&f, &w->fnodes[n], sizeof f))
+                st = rtp_fail(err, RTP_ERR_INVALID, "wide node %u: float node differs from the quantized one", n);
         }
         for (int i = nd->nchild; i < RTP_WIDE_WIDTH && st == RTP_OK; i++)
             if (nd->child[i] || nd->count[i] || nd->qlo[0][i] || nd->qhi[0][i] || nd->qlo[1][i] || nd->qhi[1][i] ||
@@ -406,34 +410,33 @@ typedef struct wentry {
     float t;
 } wentry;
 
-/* Slab tests of one node's children (b: its rtp_wide.boxes rows); returns
- * the hit mask, entry distances in tn (8 floats). near[k] / far[k]: the row
- * of axis k's near and far planes for this ray's direction signs. */
-static inline unsigned node_test(const rtp_wide_node *nd, const float *b, const rtp_ray_pre *p, const int near[3],
-                                 const int far[3], float tmin, float tmax, float *tn)
+/* Slab tests of one node's children; returns the hit mask (unused slots
+ * hold empty boxes and never hit), entry distances in tn (8 floats).
+ * near[k] / far[k]: axis k's near and far row (0..2 lo, 3..5 hi) for this
+ * ray's direction signs. */
+static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p, const int near[3], const int far[3],
+                                 float tmin, float tmax, float *tn)
 {
+    const float *rows = &nd->lo[0][0];
 #ifdef WIDE_AVX2
     __m256 t0 = _mm256_set1_ps(tmin), t1 = _mm256_set1_ps(tmax);
     for (int k = 0; k < 3; k++) {
         const __m256 ro = _mm256_set1_ps(p->org[k]), ri = _mm256_set1_ps(p->inv[k]);
-        const __m256 tnk = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(b + 8 * near[k]), ro), ri);
-        const __m256 tfk = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(b + 8 * far[k]), ro), ri),
+        const __m256 tnk = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(rows + 8 * near[k]), ro), ri);
+        const __m256 tfk = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(rows + 8 * far[k]), ro), ri),
                                          _mm256_set1_ps(RTP_FAR_SCALE));
         t0 = _mm256_max_ps(tnk, t0); /* NaN in tnk: returns t0 */
         t1 = _mm256_min_ps(tfk, t1);
     }
-    const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
-    const __m256 valid = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32(nd->nchild), lane));
-    const __m256 hitm = _mm256_and_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), valid);
     _mm256_storeu_ps(tn, t0);
-    return (unsigned)_mm256_movemask_ps(hitm);
+    return (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ));
 #else
     unsigned bits = 0;
-    for (int i = 0; i < nd->nchild; i++) {
+    for (int i = 0; i < RTP_WIDE_WIDTH; i++) {
         float t0 = tmin, t1 = tmax;
         for (int k = 0; k < 3; k++) {
-            const float tnk = (b[8 * near[k] + i] - p->org[k]) * p->inv[k];
-            const float tfk = (b[8 * far[k] + i] - p->org[k]) * p->inv[k] * RTP_FAR_SCALE;
+            const float tnk = (rows[8 * near[k] + i] - p->org[k]) * p->inv[k];
+            const float tfk = (rows[8 * far[k] + i] - p->org[k]) * p->inv[k] * RTP_FAR_SCALE;
             t0 = tnk > t0 ? tnk : t0;
             t1 = tfk < t1 ? tfk : t1;
         }
@@ -566,13 +569,13 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
     hit->t = ray->tmax;
     hit->u = hit->v = 0;
     hit->prim = RTP_NO_HIT;
-    if (!w || !w->nodes || !w->boxes || !rtp_ray_valid_i(ray)) return 0;
-    const rtp_wide_node *nodes = w->nodes;
+    if (!w || !w->fnodes || !rtp_ray_valid_i(ray)) return 0;
+    const rtp_wide_fnode *nodes = w->fnodes;
     const float *tris = w->tris;
     rtp_ray_pre p;
     rtp_ray_prepare_i(ray, &p);
     const float tmin = ray->tmin;
-    int near[3], far[3]; /* rows of rtp_wide.boxes: 0..2 lower bounds, 3..5 upper */
+    int near[3], far[3]; /* rows of a float node: 0..2 lower bounds, 3..5 upper */
     for (int k = 0; k < 3; k++) {
         near[k] = p.neg[k] ? 3 + k : k;
         far[k] = p.neg[k] ? k : 3 + k;
@@ -588,10 +591,9 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
     uint32_t ref = 0, cnt = 0;
     for (;;) {
         if (cnt == 0) {
-            const rtp_wide_node *nd = &nodes[ref];
+            const rtp_wide_fnode *nd = &nodes[ref];
             float tn[8];
-            unsigned bits = node_test(nd, w->boxes + (size_t)ref * RTP_WIDE_BOX_FLOATS, &p, near, far, tmin,
-                                      hit->t * RTP_CULL_SCALE, tn);
+            unsigned bits = node_test(nd, &p, near, far, tmin, hit->t * RTP_CULL_SCALE, tn);
             if (bits) {
                 unsigned i = (unsigned)__builtin_ctz(bits);
                 bits &= bits - 1;

@@ -68,16 +68,6 @@ typedef struct rtp_wide_node {
     uint8_t reserved[15];
 } rtp_wide_node;
 
-/* Decoded child boxes (rtp_wide.boxes, memory only): node i's at
- * boxes + RTP_WIDE_BOX_FLOATS * i, 64-byte aligned, as six rows of eight
- * floats: lo x, lo y, lo z, hi x, hi y, hi z, slot j in lane j, each value
- * the decoding expression above bit for bit (unused slots decode their zero
- * bytes). The single-ray traversal reads these instead of decoding: 18
- * fewer operations per node (a widening, a conversion and an FMA per
- * row), for 192 bytes per node (grid1m: 7.2 MB beside 4.8 MB of nodes);
- * packets decode the node once for all their rays and do not need them. */
-#define RTP_WIDE_BOX_FLOATS 48
-
 RTP_STATIC_ASSERT(sizeof(rtp_wide_node) == 128, "wide node is 128 bytes");
 RTP_STATIC_ASSERT(offsetof(rtp_wide_node, child) == 24, "layout");
 RTP_STATIC_ASSERT(offsetof(rtp_wide_node, count) == 56, "layout");
@@ -85,12 +75,33 @@ RTP_STATIC_ASSERT(offsetof(rtp_wide_node, qlo) == 64, "layout");
 RTP_STATIC_ASSERT(offsetof(rtp_wide_node, qhi) == 88, "layout");
 RTP_STATIC_ASSERT(offsetof(rtp_wide_node, nchild) == 112, "layout");
 
+/* The same node with decoded boxes (rtp_wide.fnodes, memory only; 256
+ * bytes, four cache lines, 64-byte aligned), fnodes[i] for nodes[i]: rows
+ * lo[k] / hi[k] hold slot j's bounds in lane j, each the decoding
+ * expression above bit for bit; unused slots hold the empty box lo = +inf,
+ * hi = -inf (every slab test misses it, so no slot count is read) and zero
+ * child and count. Single rays traverse these: no widening, conversion or
+ * FMA per row, and one node is four adjacent lines where the quantized
+ * node's two lines plus decoding cost more on the cloth (12%) and no less
+ * on grid1m; 256 bytes per node (grid1m: 9.6 MB beside 4.8 MB of quantized
+ * nodes and 36 MB of blocks). Packets decode a quantized node once for all
+ * their rays. */
+typedef struct rtp_wide_fnode {
+    float lo[3][RTP_WIDE_WIDTH];
+    float hi[3][RTP_WIDE_WIDTH];
+    uint32_t child[RTP_WIDE_WIDTH];
+    uint8_t count[RTP_WIDE_WIDTH];
+    uint8_t reserved[24];
+} rtp_wide_fnode;
+
+RTP_STATIC_ASSERT(sizeof(rtp_wide_fnode) == 256, "float wide node is 256 bytes");
+
 typedef struct rtp_wide {
     rtp_wide_node *nodes; /* 64-byte aligned; free with rtp_wide_free */
     uint32_t node_count;
     float *tris;          /* triangle blocks (above), 9 * tri_count floats */
     uint32_t tri_count;
-    float *boxes;         /* decoded child boxes (below), RTP_WIDE_BOX_FLOATS per node */
+    rtp_wide_fnode *fnodes; /* the nodes with decoded boxes (above), node_count of them */
 } rtp_wide;
 
 /* Collapses a validated BVH2 (node_count > 0) into a BVH8 and copies the
