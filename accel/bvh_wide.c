@@ -14,7 +14,8 @@
  * ends); a node's leaf children are tested at once, since each may end the
  * ray, and only its inner children go on the stack.
  *
- * Leaves: up to eight triangles of a block at once, lane by lane the very
+ * Leaves: up to eight triangles of a block at once (rtp_wide_block.h, also
+ * used lane by lane by the large-packet kernel), lane by lane the very
  * operations of rtp_tri_test (separate mul/sub intrinsics, and ISO C11
  * builds do not contract them into FMAs). Lanes where an edge function is
  * exactly zero take the scalar rtp_tri_test instead, so its double-precision
@@ -25,14 +26,10 @@
  * in two leaves, gives the BVH2's answer bit for bit. */
 #include "rtp_accel_internal.h"
 #include "rtp_wide.h"
+#include "rtp_wide_block.h" /* WIDE_AVX2, the block test */
 
 #include <stdlib.h>
 #include <string.h>
-
-#if !defined(RTPACK_NO_SIMD) && defined(__AVX2__) && defined(__FMA__)
-#define WIDE_AVX2 1
-#include <immintrin.h>
-#endif
 
 /* Child i's box: the encoder's (and the format's) decoding expression. */
 static void decode(const rtp_wide_node *n, int i, float lo[3], float hi[3])
@@ -56,6 +53,7 @@ static void decode_node(const rtp_wide_node *n, rtp_wide_fnode *f)
         }
         if (i < n->nchild) f->child[i] = n->child[i], f->count[i] = n->count[i];
     }
+    f->nchild = n->nchild;
 }
 
 /* ---------------------------------------------------------------- build */
@@ -448,36 +446,14 @@ static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p,
 }
 
 #ifdef WIDE_AVX2
-/* The block test's per-ray constants, broadcast once: origin and shear in
- * kx, ky, kz order. */
-typedef struct wray {
-    __m256 o[3], s[3];
-    int k[3];
-} wray;
 #define WRAY_ARG , &wr
 #else
 #define WRAY_ARG
 #endif
 
-/* Lane j of block blk (m triangles, first one `prim`) with the scalar
- * test: the NO_SIMD path for every lane, the AVX2 path for lanes that need
- * the double-precision edge functions. */
-static int lane_scalar(const rtp_ray_pre *p, float tmin, const float *blk, uint32_t m, uint32_t j, uint32_t prim,
-                       rtp_hit *hit)
-{
-    float v[3][3], t, u, w;
-    for (int i = 0; i < 3; i++)
-        for (int k = 0; k < 3; k++) v[i][k] = blk[(size_t)(i * 3 + k) * m + j];
-    if (!rtp_tri_test(p, tmin, hit->t, v[0], v[1], v[2], &t, &u, &w) || !rtp_hit_better(t, prim, hit)) return 0;
-    hit->t = t;
-    hit->u = u;
-    hit->v = w;
-    hit->prim = prim;
-    return 1;
-}
-
-/* Triangles [first, first + cnt) of a leaf child; 1 when hit improved (any:
- * as soon as something is hit). */
+/* Triangles [first, first + cnt) of a leaf child, block by block
+ * (rtp_wide_block.h); 1 when hit improved (any: as soon as something is
+ * hit). */
 static inline int leaf_test(const float *tris, uint32_t first, uint32_t cnt, const rtp_ray_pre *p,
 #ifdef WIDE_AVX2
                             const wray *r,
@@ -489,73 +465,21 @@ static inline int leaf_test(const float *tris, uint32_t first, uint32_t cnt, con
         const uint32_t m = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
         const float *blk = tris + (size_t)s * 9;
 #ifdef WIDE_AVX2
-        const __m256i lm = _mm256_cmpgt_epi32(_mm256_set1_epi32((int)m), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7));
-#define ROW(v, kk) _mm256_maskload_ps(blk + (size_t)((v) * 3 + r->k[kk]) * m, lm)
-        /* rtp_tri_test, operation for operation. */
-        const __m256 ax = _mm256_sub_ps(ROW(0, 0), r->o[0]), ay = _mm256_sub_ps(ROW(0, 1), r->o[1]),
-                     az = _mm256_sub_ps(ROW(0, 2), r->o[2]);
-        const __m256 bx = _mm256_sub_ps(ROW(1, 0), r->o[0]), by = _mm256_sub_ps(ROW(1, 1), r->o[1]),
-                     bz = _mm256_sub_ps(ROW(1, 2), r->o[2]);
-        const __m256 cx = _mm256_sub_ps(ROW(2, 0), r->o[0]), cy = _mm256_sub_ps(ROW(2, 1), r->o[1]),
-                     cz = _mm256_sub_ps(ROW(2, 2), r->o[2]);
-#undef ROW
-        const __m256 Ax = _mm256_sub_ps(ax, _mm256_mul_ps(r->s[0], az)), Ay = _mm256_sub_ps(ay, _mm256_mul_ps(r->s[1], az));
-        const __m256 Bx = _mm256_sub_ps(bx, _mm256_mul_ps(r->s[0], bz)), By = _mm256_sub_ps(by, _mm256_mul_ps(r->s[1], bz));
-        const __m256 Cx = _mm256_sub_ps(cx, _mm256_mul_ps(r->s[0], cz)), Cy = _mm256_sub_ps(cy, _mm256_mul_ps(r->s[1], cz));
-        const __m256 U = _mm256_sub_ps(_mm256_mul_ps(Cx, By), _mm256_mul_ps(Cy, Bx));
-        const __m256 V = _mm256_sub_ps(_mm256_mul_ps(Ax, Cy), _mm256_mul_ps(Ay, Cx));
-        const __m256 W = _mm256_sub_ps(_mm256_mul_ps(Bx, Ay), _mm256_mul_ps(By, Ax));
-        const __m256 zero = _mm256_setzero_ps(), live = _mm256_castsi256_ps(lm);
-        const __m256 edge0 = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(U, zero, _CMP_EQ_OQ), _mm256_cmp_ps(V, zero, _CMP_EQ_OQ)),
-                                          _mm256_cmp_ps(W, zero, _CMP_EQ_OQ));
-        const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(U, zero, _CMP_LT_OQ), _mm256_cmp_ps(V, zero, _CMP_LT_OQ)),
-                                        _mm256_cmp_ps(W, zero, _CMP_LT_OQ));
-        const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(U, zero, _CMP_GT_OQ), _mm256_cmp_ps(V, zero, _CMP_GT_OQ)),
-                                        _mm256_cmp_ps(W, zero, _CMP_GT_OQ));
-        const unsigned slow = (unsigned)_mm256_movemask_ps(_mm256_and_ps(edge0, live));
-        /* Lanes still in the running: live, no zero edge, not both signs. */
-        const __m256 inside = _mm256_andnot_ps(_mm256_or_ps(edge0, _mm256_and_ps(neg, pos)), live);
-        if (_mm256_movemask_ps(inside)) {
-            const __m256 det = _mm256_add_ps(_mm256_add_ps(U, V), W);
-            const __m256 T = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(U, _mm256_mul_ps(r->s[2], az)),
-                                                         _mm256_mul_ps(V, _mm256_mul_ps(r->s[2], bz))),
-                                           _mm256_mul_ps(W, _mm256_mul_ps(r->s[2], cz)));
-            const __m256 rcp = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
-            const __m256 t = _mm256_mul_ps(T, rcp);
-            const __m256 ok = _mm256_and_ps(
-                _mm256_and_ps(inside, _mm256_cmp_ps(det, zero, _CMP_NEQ_UQ)),
-                _mm256_and_ps(_mm256_cmp_ps(t, _mm256_set1_ps(tmin), _CMP_GE_OQ),
-                              _mm256_cmp_ps(t, _mm256_set1_ps(hit->t), _CMP_LE_OQ)));
-            unsigned bits = (unsigned)_mm256_movemask_ps(ok);
-            if (bits) {
-                if (any) return 1;
-                float tv[8], uv[8], vv[8];
-                _mm256_storeu_ps(tv, t);
-                _mm256_storeu_ps(uv, _mm256_mul_ps(V, rcp));
-                _mm256_storeu_ps(vv, _mm256_mul_ps(W, rcp));
-                do {
-                    const unsigned j = (unsigned)__builtin_ctz(bits);
-                    bits &= bits - 1;
-                    if (rtp_hit_better(tv[j], s + j, hit)) {
-                        hit->t = tv[j];
-                        hit->u = uv[j];
-                        hit->v = vv[j];
-                        hit->prim = s + j;
-                        found = 1;
-                    }
-                } while (bits);
-            }
+        unsigned slow;
+        if (block_test(blk, m, s, r, tmin, hit, any, &slow)) {
+            if (any) return 1;
+            found = 1;
         }
-        for (unsigned bits = slow; bits; bits &= bits - 1) {
-            const unsigned j = (unsigned)__builtin_ctz(bits);
-            if (lane_scalar(p, tmin, blk, m, j, s + j, hit)) {
+        for (; slow; slow &= slow - 1) {
+            const unsigned j = (unsigned)__builtin_ctz(slow);
+            if (block_lane(p, tmin, blk, m, j, s + j, hit)) {
                 if (any) return 1;
                 found = 1;
             }
         }
 #else
         for (uint32_t j = 0; j < m; j++)
-            if (lane_scalar(p, tmin, blk, m, j, s + j, hit)) {
+            if (block_lane(p, tmin, blk, m, j, s + j, hit)) {
                 if (any) return 1;
                 found = 1;
             }

@@ -73,6 +73,16 @@ static inline int frustum_cull(const pctx *c, const float bmin[3], const float b
 #endif
 }
 
+/* Lane i's kx, ky, kz (rtp_ray_prepare's axis permutation) from its masks. */
+static inline void lane_axes(const pctx *c, uint32_t i, int k[3])
+{
+    for (int a = 0; a < 3; a++) {
+        uint32_t m;
+        memcpy(&m, &c->km[2 * a][i], 4);
+        k[a] = m ? 0 : (memcpy(&m, &c->km[2 * a + 1][i], 4), m ? 1 : 2);
+    }
+}
+
 /* Lane i as the scalar precomputation (for the double-precision fallback). */
 static inline void lane_pre(const pctx *c, uint32_t i, rtp_ray_pre *p)
 {
@@ -83,13 +93,9 @@ static inline void lane_pre(const pctx *c, uint32_t i, rtp_ray_pre *p)
         memcpy(&m, &c->negm[k][i], 4);
         p->neg[k] = m != 0;
     }
-    uint32_t m;
-    memcpy(&m, &c->km[0][i], 4);
-    p->kx = m ? 0 : (memcpy(&m, &c->km[1][i], 4), m ? 1 : 2);
-    memcpy(&m, &c->km[2][i], 4);
-    p->ky = m ? 0 : (memcpy(&m, &c->km[3][i], 4), m ? 1 : 2);
-    memcpy(&m, &c->km[4][i], 4);
-    p->kz = m ? 0 : (memcpy(&m, &c->km[5][i], 4), m ? 1 : 2);
+    int k[3];
+    lane_axes(c, i, k);
+    p->kx = k[0], p->ky = k[1], p->kz = k[2];
     p->sx = c->sh[0][i], p->sy = c->sh[1][i], p->sz = c->sh[2][i];
 }
 

@@ -79,8 +79,8 @@ RTP_STATIC_ASSERT(offsetof(rtp_wide_node, nchild) == 112, "layout");
  * bytes, four cache lines, 64-byte aligned), fnodes[i] for nodes[i]: rows
  * lo[k] / hi[k] hold slot j's bounds in lane j, each the decoding
  * expression above bit for bit; unused slots hold the empty box lo = +inf,
- * hi = -inf (every slab test misses it, so no slot count is read) and zero
- * child and count. Single rays traverse these: no widening, conversion or
+ * hi = -inf (every slab test misses it, so single rays read no slot
+ * count) and zero child and count; nchild as in the quantized node. Single rays traverse these: no widening, conversion or
  * FMA per row, and one node is four adjacent lines where the quantized
  * node's two lines plus decoding cost more on the cloth (12%) and no less
  * on grid1m; 256 bytes per node (grid1m: 9.6 MB beside 4.8 MB of quantized
@@ -91,7 +91,8 @@ typedef struct rtp_wide_fnode {
     float hi[3][RTP_WIDE_WIDTH];
     uint32_t child[RTP_WIDE_WIDTH];
     uint8_t count[RTP_WIDE_WIDTH];
-    uint8_t reserved[24];
+    uint8_t nchild;
+    uint8_t reserved[23];
 } rtp_wide_fnode;
 
 RTP_STATIC_ASSERT(sizeof(rtp_wide_fnode) == 256, "float wide node is 256 bytes");
@@ -122,9 +123,14 @@ int rtp_wide_intersect1(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit);
 int rtp_wide_occluded1(const rtp_wide *w, const rtp_ray *ray);
 
 /* Closest hits of a packet (rtp_accel.h) on the wide tree, the same
- * answers as rtp_bvh_intersect_packet. Built for 2x2 packets: four rays
- * share every node's decode (a larger packet is traced four rays at a
- * time). The scalar build traces single rays. */
+ * answers as rtp_bvh_intersect_packet (bit for bit those of
+ * rtp_bvh_intersect1 on the BVH2). Up to four rays (2x2): each node's
+ * decode is shared by the four rays, triangles come from positions and
+ * indices. Larger packets (8x8, 16x16): the rays in groups of eight AVX2
+ * lanes with the BVH2 packet kernel's ranges of active groups, each node's
+ * eight children decoded once and culled at once by the packet's frustum
+ * (common origin only), triangles from the tree's blocks (traverse_packet.c
+ * documents the kernel). The scalar build traces single rays. */
 uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, const uint32_t *indices,
                                    const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats);
 

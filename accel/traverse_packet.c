@@ -14,7 +14,24 @@
  *    boxes are picked once per node instead of per lane.
  *  - 2x2 on the BVH8 (rtp_wide_intersect_packet, wide_quad): a node's
  *    eight child boxes are decoded once and tested by each ray on eight
- *    lanes; larger packets there run as their runs of four rays.
+ *    lanes.
+ *  - larger packets on the BVH8 (wide_packet): the groups and ranges of
+ *    the BVH2 kernel below, on a tree with 30x fewer nodes (grid1m: 37k
+ *    nodes of 128 bytes for 1M nodes of 32 bytes, whose fetches were a
+ *    third of a 16x16 packet's time). A popped node decodes its eight child
+ *    boxes once, the frustum culls all eight at once (children in lanes),
+ *    and each inner survivor gets its first and last group inside the
+ *    node's range; a leaf child keeps the node's range (its groups are
+ *    slab-tested when it is popped anyway, so a range search would only
+ *    test them twice). Survivors go on the stack by the nearest corner
+ *    along the packet's mean direction (front to back), and their node or
+ *    triangle blocks are prefetched while the nearer ones are traced. In a
+ *    leaf, each group reaching its box tests either each triangle on its
+ *    lanes (tri8s, read from the block rows) or, when fewer lanes than
+ *    triangles are left (pixel-sized triangles), each lane on the blocks,
+ *    eight triangles at once (rtp_wide_block.h, the single-ray BVH8 test;
+ *    block rows relative to the origin are shared by the lanes of a
+ *    primary packet).
  *  - everything else: rays in groups of eight AVX2 lanes; a traversal step
  *    tests one node against the groups of the packet. Large packets (more
  *    than one group) follow Wald's "first active ray" scheme, with the last
@@ -39,7 +56,8 @@
  *    planes plus the plane through the origin perpendicular to k bound every
  *    ray, and a box entirely outside one of them is skipped for the whole
  *    packet before any lane is tested (the five planes on five lanes: this
- *    test is paid at every node). Otherwise the packet is traced with
+ *    test is paid at every node; on the BVH8 a node's eight children on
+ *    eight lanes, plane after plane). Otherwise the packet is traced with
  *    per-lane box tests only (stats->no_frustum).
  *  - skd: inverse frustum culling (Reshetov, Soupikov, Hurley 2005): in a
  *    leaf, the frustum's four corner rays are tested against the planes
@@ -66,6 +84,7 @@
 #include "rtp_packet_internal.h"
 #include "rtp_skd.h"
 #include "rtp_wide.h"
+#include "rtp_wide_block.h"
 
 #include <stdlib.h>
 #include <string.h>
@@ -270,7 +289,9 @@ static int setup(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask, rtp_pa
         const __m256 dkx = pick3(kx0, kx1, d[0], d[1], d[2]), dky = pick3(ky0, ky1, d[0], d[1], d[2]);
         _mm256_store_ps(c->sh[0] + i0, _mm256_div_ps(dkx, dkz));
         _mm256_store_ps(c->sh[1] + i0, _mm256_div_ps(dky, dkz));
-        _mm256_store_ps(c->sh[2] + i0, _mm256_div_ps(one, dkz));
+        const __m256 inv[3] = {_mm256_div_ps(one, d[0]), _mm256_div_ps(one, d[1]), _mm256_div_ps(one, d[2])};
+        /* 1 / d[kz] is inv[kz]: the same division */
+        _mm256_store_ps(c->sh[2] + i0, pick3(kz0, kz1, inv[0], inv[1], inv[2]));
         _mm256_store_ps(c->op[0] + i0, pick3(kx0, kx1, o[0], o[1], o[2]));
         _mm256_store_ps(c->op[1] + i0, pick3(ky0, ky1, o[0], o[1], o[2]));
         _mm256_store_ps(c->op[2] + i0, pick3(kz0, kz1, o[0], o[1], o[2]));
@@ -278,7 +299,7 @@ static int setup(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask, rtp_pa
         for (int j = 0; j < 6; j++) _mm256_store_ps(c->km[j] + i0, km[j]);
         for (int k = 0; k < 3; k++) {
             _mm256_store_ps(c->o[k] + i0, o[k]);
-            _mm256_store_ps(c->inv[k] + i0, _mm256_div_ps(one, d[k])); /* +-inf for +-0: the slab test handles it */
+            _mm256_store_ps(c->inv[k] + i0, inv[k]); /* +-inf for +-0: the slab test handles it */
             _mm256_store_ps(c->negm[k] + i0, _mm256_castsi256_ps(_mm256_srai_epi32(_mm256_castps_si256(d[k]), 31)));
         }
         _mm256_store_ps(c->tmin + i0, tmin);
@@ -447,31 +468,33 @@ static int shared_rays(pctx *c, const rtp_ray_packet *pk)
     return 1;
 }
 
-static inline __m256 sel3(const float *p, const pctx *c, int a, uint32_t g)
+static inline __m256 sel3(const float *p, uint32_t cs, const pctx *c, int a, uint32_t g)
 {
     /* p[k_a] per lane: k_a == 0 ? x : k_a == 1 ? y : z */
-    const __m256 x = _mm256_set1_ps(p[0]), y = _mm256_set1_ps(p[1]), z = _mm256_set1_ps(p[2]);
+    const __m256 x = _mm256_set1_ps(p[0]), y = _mm256_set1_ps(p[cs]), z = _mm256_set1_ps(p[2 * cs]);
     return _mm256_blendv_ps(_mm256_blendv_ps(z, y, L(c->km[2 * a + 1], g)), x, L(c->km[2 * a], g));
 }
 
 /* rtp_tri_test + rtp_hit_better on the lanes `m` of group g, for leaf-order
- * triangle prim. */
-static inline void tri8(pctx *c, uint32_t g, unsigned m, const float *p0, const float *p1, const float *p2,
-                        uint32_t prim)
+ * triangle prim whose vertex v has coordinate k at pv[k * cs]: cs = 1 for
+ * the indexed mesh, the block's triangle count for a triangle of a BVH8
+ * block (one row per coordinate, rtp_wide.h). */
+static inline void tri8s(pctx *c, uint32_t g, unsigned m, const float *p0, const float *p1, const float *p2,
+                         uint32_t cs, uint32_t prim)
 {
     __m256 P0[3], P1[3], P2[3];
     const int8_t *pm = c->perm[g];
     if (pm[0] >= 0) {
         for (int a = 0; a < 3; a++) {
-            P0[a] = _mm256_set1_ps(p0[pm[a]]);
-            P1[a] = _mm256_set1_ps(p1[pm[a]]);
-            P2[a] = _mm256_set1_ps(p2[pm[a]]);
+            P0[a] = _mm256_set1_ps(p0[pm[a] * cs]);
+            P1[a] = _mm256_set1_ps(p1[pm[a] * cs]);
+            P2[a] = _mm256_set1_ps(p2[pm[a] * cs]);
         }
     } else {
         for (int a = 0; a < 3; a++) {
-            P0[a] = sel3(p0, c, a, g);
-            P1[a] = sel3(p1, c, a, g);
-            P2[a] = sel3(p2, c, a, g);
+            P0[a] = sel3(p0, cs, c, a, g);
+            P1[a] = sel3(p1, cs, c, a, g);
+            P2[a] = sel3(p2, cs, c, a, g);
         }
     }
     const __m256 ox = L(c->op[0], g), oy = L(c->op[1], g), oz = L(c->op[2], g);
@@ -527,11 +550,17 @@ static inline void tri8(pctx *c, uint32_t g, unsigned m, const float *p0, const 
             }
         }
     }
-    for (unsigned z = zm; z;) { /* an edge function was 0: the scalar test decides in double */
-        const unsigned l = (unsigned)__builtin_ctz(z);
-        z &= z - 1;
-        lane_tri(c, 8 * g + l, p0, p1, p2, prim);
+    if (zm) { /* an edge function was 0: the scalar test decides in double */
+        float v[3][3];
+        for (int k = 0; k < 3; k++) v[0][k] = p0[k * cs], v[1][k] = p1[k * cs], v[2][k] = p2[k * cs];
+        for (unsigned z = zm; z; z &= z - 1) lane_tri(c, 8 * g + (unsigned)__builtin_ctz(z), v[0], v[1], v[2], prim);
     }
+}
+
+static inline void tri8(pctx *c, uint32_t g, unsigned m, const float *p0, const float *p1, const float *p2,
+                        uint32_t prim)
+{
+    tri8s(c, g, m, p0, p1, p2, 1, prim);
 }
 
 static inline void leaf(pctx *c, uint32_t g0, uint32_t e, unsigned m0, const float bmin[3], const float bmax[3],
@@ -805,32 +834,33 @@ static uint32_t count_hits(const rtp_ray_packet *pk, const rtp_packet_hits *hits
     return n;
 }
 
-/* The hit arrays are the working set and need whole groups: trace into a
- * padded copy when the caller's size is not a multiple of 8. */
-uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positions, const uint32_t *indices,
-                                  const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
+/* The working set of a packet for the group kernels (every size on the
+ * BVH2, more than four rays on the BVH8): setup, then for a large packet
+ * its frustum and whether its rays share origin and signs. The hit arrays
+ * are the working set and need whole groups: the kernel traces into *pad
+ * when the caller's size is not a multiple of 8 (packet_end copies back).
+ * Returns 0 when there is nothing to trace (hits already filled in). */
+static int packet_begin(pctx *c, const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_hits *pad, int have_tree,
+                        rtp_packet_stats *stats)
 {
-    stats_add_packet(stats);
-    if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
-    pctx c;
-    rtp_packet_hits pad, *h = pk->size % 8 ? &pad : hits;
-    if (!setup(&c, pk, pk->active, h, stats) || !nodes) {
+    if (!setup(c, pk, pk->active, pk->size % 8 ? pad : hits, stats) || !have_tree) {
         for (uint32_t i = 0; i < pk->size; i++) hits->prim[i] = RTP_NO_HIT, hits->t[i] = pk->tmax[i], hits->u[i] = hits->v[i] = 0;
         return 0;
     }
-    if (c.G > 1) {
-        c.frustum = build_frustum(&c, pk);
-        c.shared = shared_rays(&c, pk);
+    if (c->G > 1) {
+        c->frustum = build_frustum(c, pk);
+        c->shared = shared_rays(c, pk);
         if (stats) {
-            if (c.frustum) stats->frustum++;
+            if (c->frustum) stats->frustum++;
             else stats->no_frustum++;
         }
     }
-    if (pk->size <= 4) bvh_quad(&c, nodes, positions, indices);
-#ifdef RTPACK_AVX512
-    else if (c.G > 1 && simd() == 2) rtp_bvh_packet_avx512(&c, nodes, positions, indices);
-#endif
-    else bvh_packet(&c, nodes, positions, indices);
+    return 1;
+}
+
+static uint32_t packet_end(const pctx *c, const rtp_ray_packet *pk, rtp_packet_hits *hits)
+{
+    const rtp_packet_hits *h = c->h;
     if (h != hits) {
         memcpy(hits->t, h->t, pk->size * 4), memcpy(hits->u, h->u, pk->size * 4);
         memcpy(hits->v, h->v, pk->size * 4), memcpy(hits->prim, h->prim, pk->size * 4);
@@ -838,21 +868,42 @@ uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positi
     return count_hits(pk, hits);
 }
 
-/* 2x2 packets over the BVH8: a node's eight child boxes are decoded once
- * (bvh_wide.c's single fmaf per bound) and tested by each of the four
- * rays on eight lanes, so the rays share the decode and the node fetch, and
+uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positions, const uint32_t *indices,
+                                  const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
+{
+    stats_add_packet(stats);
+    if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
+    pctx c;
+    rtp_packet_hits pad;
+    if (!packet_begin(&c, pk, hits, &pad, nodes != NULL, stats)) return 0;
+    if (pk->size <= 4) bvh_quad(&c, nodes, positions, indices);
+#ifdef RTPACK_AVX512
+    else if (c.G > 1 && simd() == 2) rtp_bvh_packet_avx512(&c, nodes, positions, indices);
+#endif
+    else bvh_packet(&c, nodes, positions, indices);
+    return packet_end(&c, pk, hits);
+}
+
+/* 2x2 packets over the BVH8: a node's eight child boxes (float nodes) are
+ * loaded once and tested by each of the four rays on eight lanes, so the
+ * rays share the node fetch, and
  * the four tests are independent work for the core where the BVH2 kernel
  * waits on one node after the other. Hit children go on the stack with the
  * rays that reached them and those rays' entry distances, sorted by the
  * smallest of them (closest on top); a pop keeps the rays that still enter
  * before their closest hit, ray by ray what rtp_wide_intersect1 does. */
+static inline void wide_boxes(const rtp_wide_fnode *nd, __m256 lo[3], __m256 hi[3])
+{
+    for (int k = 0; k < 3; k++) lo[k] = _mm256_load_ps(nd->lo[k]), hi[k] = _mm256_load_ps(nd->hi[k]);
+}
+
 typedef struct wqentry {
     _Alignas(16) float tn[4];
     uint32_t ref, cnt, m; /* cnt 0: inner node ref; else triangles [ref, ref + cnt) */
     float key;
 } wqentry;
 
-static void wide_quad(pctx *c, const rtp_wide_node *nodes, const float *pos, const uint32_t *idx)
+static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *pos, const uint32_t *idx)
 {
     const unsigned act = c->act[0] & 0xFu;
     wqentry stack[RTP_WIDE_STACK_SIZE];
@@ -864,15 +915,9 @@ static void wide_quad(pctx *c, const rtp_wide_node *nodes, const float *pos, con
     for (int l = 0; l < 4; l++) _mm256_store_ps(tn[l], inf);
     for (;;) {
         if (cnt == 0) {
-            const rtp_wide_node *nd = &nodes[ref];
+            const rtp_wide_fnode *nd = &nodes[ref];
             __m256 lo[3], hi[3];
-            for (int k = 0; k < 3; k++) {
-                const __m256 sc = _mm256_broadcast_ss(&nd->scale[k]), o = _mm256_broadcast_ss(&nd->origin[k]);
-                lo[k] = _mm256_fmadd_ps(_mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64((const __m128i *)nd->qlo[k]))), sc, o);
-                hi[k] = _mm256_fmadd_ps(_mm256_cvtepi32_ps(_mm256_cvtepu8_epi32(_mm_loadl_epi64((const __m128i *)nd->qhi[k]))), sc, o);
-            }
-            const __m256 valid = _mm256_castsi256_ps(
-                _mm256_cmpgt_epi32(_mm256_set1_epi32(nd->nchild), _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7)));
+            wide_boxes(nd, lo, hi); /* unused slots: empty boxes, never hit */
             __m256 key = inf;
             uint32_t cm = 0; /* nibble j: the rays reaching child j */
             unsigned any = 0;
@@ -890,7 +935,7 @@ static void wide_quad(pctx *c, const rtp_wide_node *nodes, const float *pos, con
                     t0 = _mm256_max_ps(tnk, t0); /* NaN in tnk: returns t0 */
                     t1 = _mm256_min_ps(tfk, t1);
                 }
-                const __m256 hm = _mm256_and_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ), valid);
+                const __m256 hm = _mm256_cmp_ps(t0, t1, _CMP_LE_OQ);
                 const unsigned bits = (unsigned)_mm256_movemask_ps(hm);
                 _mm256_store_ps(tn[l], t0);
                 key = _mm256_min_ps(_mm256_blendv_ps(inf, t0, hm), key);
@@ -941,7 +986,7 @@ static void wide_quad(pctx *c, const rtp_wide_node *nodes, const float *pos, con
 }
 
 /* Up to four rays. */
-static void wide_packet4(const rtp_wide_node *nodes, const float *positions, const uint32_t *indices,
+static void wide_packet4(const rtp_wide_fnode *nodes, const float *positions, const uint32_t *indices,
                          const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
 {
     pctx c;
@@ -955,33 +1000,237 @@ static void wide_packet4(const rtp_wide_node *nodes, const float *positions, con
     memcpy(hits->v, pad.v, pk->size * 4), memcpy(hits->prim, pad.prim, pk->size * 4);
 }
 
-/* A packet larger than 2x2 is traced as its runs of four rays. */
+/* ------------------------------------------------ large packets, BVH8 */
+
+/* frustum_cull for a node's eight children at once (children in lanes,
+ * the five planes one after the other): the same sums in the same order
+ * and the same margin; terms of a zero plane coefficient add exact zeros
+ * and are skipped. Returns the culled children's bits. */
+static inline unsigned frustum_cull8(const pctx *c, const __m256 lo[3], const __m256 hi[3])
+{
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    __m256 out = _mm256_setzero_ps();
+    for (int i = 0; i < 5; i++) {
+        __m256 d = _mm256_setzero_ps(), m = d;
+        for (int k = 0; k < 3; k++) {
+            const float n = c->fn[i][k];
+            if (n == 0) continue;
+            const __m256 p = _mm256_mul_ps(_mm256_set1_ps(n), _mm256_sub_ps(n >= 0 ? hi[k] : lo[k], _mm256_set1_ps(c->fo[k])));
+            d = _mm256_add_ps(d, p);
+            m = _mm256_add_ps(m, _mm256_andnot_ps(sign, p));
+        }
+        out = _mm256_or_ps(out, _mm256_cmp_ps(d, _mm256_mul_ps(_mm256_set1_ps(-1e-5f), m), _CMP_LT_OQ));
+    }
+    return (unsigned)_mm256_movemask_ps(out);
+}
+
+/* A pending child of a large BVH8 packet: the groups [g, e) that may reach
+ * it, its box (a leaf's groups are tested against it when it is popped)
+ * and its order key. */
+typedef struct wpentry {
+    uint32_t ref, cnt; /* cnt 0: inner node ref; else triangles [ref, ref + cnt) */
+    uint32_t g, e;
+    float lo[3], hi[3];
+    float key;
+} wpentry;
+
+/* Lane i against one block whose rows (block_rows) it shares. */
+static inline void lane_block(pctx *c, uint32_t i, const __m256 d[9], const float *blk, uint32_t bm, uint32_t s)
+{
+    const __m256 sh[3] = {_mm256_set1_ps(c->sh[0][i]), _mm256_set1_ps(c->sh[1][i]), _mm256_set1_ps(c->sh[2][i])};
+    const float tmin = c->tmin[i];
+    rtp_hit hit = {c->h->t[i], c->h->u[i], c->h->v[i], c->h->prim[i]};
+    unsigned slow;
+    block_hit(d, bm, s, sh, tmin, &hit, 0, &slow);
+    if (slow) { /* a zero edge function: the scalar test decides in double */
+        rtp_ray_pre p;
+        lane_pre(c, i, &p);
+        for (; slow; slow &= slow - 1) {
+            const unsigned j = (unsigned)__builtin_ctz(slow);
+            block_lane(&p, tmin, blk, bm, j, s + j, &hit);
+        }
+    }
+    c->h->t[i] = hit.t, c->h->u[i] = hit.u, c->h->v[i] = hit.v, c->h->prim[i] = hit.prim;
+}
+
+/* The lanes m of group g one by one against the leaf's blocks, eight
+ * triangles on eight lanes (rtp_wide_block.h, the single-ray BVH8 test):
+ * cheaper than tri8 per triangle when few lanes of the group reach the
+ * leaf. When the lanes share origin and axis order (a primary packet), a
+ * block's vertices relative to the origin are taken once for all of them. */
+static void leaf_lanes(pctx *c, uint32_t g, unsigned m, const float *tris, uint32_t first, uint32_t cnt)
+{
+    const int uniform = c->perm[g][0] >= 0, common = uniform && c->shared;
+    int k[3] = {0, 1, 2};
+    if (uniform)
+        for (int a = 0; a < 3; a++) k[a] = c->perm[g][a];
+    for (uint32_t s = first, e = first + cnt; s < e; s += RTP_WIDE_BLOCK) {
+        const uint32_t bm = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
+        const float *blk = tris + (size_t)s * 9;
+        __m256 d[9], o[3];
+        if (common) {
+            const uint32_t i0 = 8 * g + (unsigned)__builtin_ctz(m);
+            for (int a = 0; a < 3; a++) o[a] = _mm256_set1_ps(c->op[a][i0]);
+            block_rows(blk, bm, k, o, d);
+            for (unsigned b = m; b; b &= b - 1) lane_block(c, 8 * g + (unsigned)__builtin_ctz(b), d, blk, bm, s);
+            continue;
+        }
+        for (unsigned b = m; b; b &= b - 1) {
+            const uint32_t i = 8 * g + (unsigned)__builtin_ctz(b);
+            if (!uniform) lane_axes(c, i, k);
+            for (int a = 0; a < 3; a++) o[a] = _mm256_set1_ps(c->op[a][i]);
+            block_rows(blk, bm, k, o, d);
+            lane_block(c, i, d, blk, bm, s);
+        }
+    }
+}
+
+/* A leaf child, group by group: the lanes reaching its box, then either
+ * each triangle on those lanes (tri8s, straight from the block rows) or,
+ * when fewer lanes than triangles are left, each lane on the blocks. Both
+ * are rtp_tri_test's operations, so the choice never changes an answer. */
+static void wide_leaf(pctx *c, const float *tris, const wpentry *en)
+{
+    const sbox sb = c->shared ? shared_box(c, en->lo, en->hi) : (sbox){{0, 0, 0}, {0, 0, 0}};
+    const uint32_t nblk = (en->cnt + RTP_WIDE_BLOCK - 1) / RTP_WIDE_BLOCK;
+    for (uint32_t g = en->g; g < en->e; g++) {
+        const unsigned m = c->shared ? slab8s(c, g, &sb) : slab8(c, g, en->lo, en->hi);
+        if (!m) continue;
+        if ((uint32_t)__builtin_popcount(m) * nblk < en->cnt) {
+            leaf_lanes(c, g, m, tris, en->ref, en->cnt);
+            continue;
+        }
+        for (uint32_t s = en->ref, e = en->ref + en->cnt; s < e; s += RTP_WIDE_BLOCK) {
+            const uint32_t bm = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
+            const float *blk = tris + (size_t)s * 9;
+            for (uint32_t j = 0; j < bm; j++) tri8s(c, g, m, blk + j, blk + 3 * bm + j, blk + 6 * bm + j, bm, s + j);
+        }
+    }
+}
+
+/* A pushed child's node or triangle blocks, fetched while its nearer
+ * siblings are traced (the blocks are 36 bytes a triangle, mostly not in
+ * any cache when a packet first reaches them). */
+static inline void wide_prefetch(const rtp_wide *w, uint32_t ref, uint32_t cnt)
+{
+    if (!cnt) {
+        const char *p = (const char *)&w->fnodes[ref];
+        for (int l = 0; l < 4; l++) _mm_prefetch(p + 64 * l, _MM_HINT_T0);
+        return;
+    }
+    const char *p = (const char *)(w->tris + (size_t)ref * 9), *e = (const char *)(w->tris + (size_t)(ref + cnt) * 9);
+    for (p = (const char *)((uintptr_t)p & ~(uintptr_t)63); p < e; p += 64) _mm_prefetch(p, _MM_HINT_T0);
+}
+
+/* An inner node reached by groups [g, e): its children's boxes decoded
+ * once, culled at once by the frustum, then each survivor's first and last
+ * group (first_group / last_group inside [g, e)); the survivors go on the
+ * stack sorted by key, the nearest on top. The key is the box's nearest
+ * corner along the packet's mean direction `dir`: front to back for a
+ * coherent packet, and only an order (any order gives the same answers). */
+static void wide_node(pctx *c, const rtp_wide *w, uint32_t ref, uint32_t g, uint32_t e, const float dir[3],
+                      wpentry *stack, int *sp)
+{
+    const rtp_wide_fnode *nd = &w->fnodes[ref];
+    if (*sp + RTP_WIDE_WIDTH > RTP_WIDE_STACK_SIZE) return; /* refused trees only */
+    __m256 lo[3], hi[3];
+    wide_boxes(nd, lo, hi);
+    unsigned live = (1u << nd->nchild) - 1;
+    if (c->frustum) {
+        const unsigned cull = frustum_cull8(c, lo, hi) & live;
+        if (cull && c->st) c->st->frustum_culled += (uint64_t)__builtin_popcount(cull);
+        live &= ~cull;
+        if (!live) return;
+    }
+    _Alignas(32) float bl[3][8], bh[3][8], kv[8];
+    __m256 key = _mm256_setzero_ps();
+    for (int k = 0; k < 3; k++) {
+        _mm256_store_ps(bl[k], lo[k]), _mm256_store_ps(bh[k], hi[k]);
+        key = _mm256_fmadd_ps(_mm256_set1_ps(dir[k]), dir[k] >= 0 ? lo[k] : hi[k], key);
+    }
+    _mm256_store_ps(kv, key);
+    const int base = *sp;
+    for (; live; live &= live - 1) {
+        const unsigned j = (unsigned)__builtin_ctz(live);
+        wpentry en;
+        for (int k = 0; k < 3; k++) en.lo[k] = bl[k][j], en.hi[k] = bh[k][j];
+        en.ref = nd->child[j], en.cnt = nd->count[j], en.key = kv[j];
+        if (en.cnt) {
+            en.g = g, en.e = e;
+        } else {
+            unsigned m;
+            en.g = first_group(c, g, e, en.lo, en.hi, &m);
+            if (en.g >= e) continue;
+            en.e = last_group(c, en.g, e, en.lo, en.hi);
+        }
+        wide_prefetch(w, en.ref, en.cnt);
+        int i = (*sp)++; /* insertion into [base, sp), descending key */
+        while (i > base && stack[i - 1].key < en.key) {
+            stack[i] = stack[i - 1];
+            i--;
+        }
+        stack[i] = en;
+    }
+}
+
+/* The sum of the active rays' directions (only an order key; padding and
+ * inactive lanes masked off). */
+static void mean_dir(const pctx *c, const rtp_ray_packet *pk, float dir[3])
+{
+    _Alignas(32) static const uint32_t bits[8] = {1, 2, 4, 8, 16, 32, 64, 128};
+    const __m256i bv = _mm256_load_si256((const __m256i *)bits);
+    __m256 sx = _mm256_setzero_ps(), sy = sx, sz = sx;
+    for (uint32_t g = 0; g < c->G; g++) {
+        const __m256 on = _mm256_castsi256_ps(_mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(c->act[g]), bv), bv));
+        sx = _mm256_add_ps(sx, _mm256_and_ps(LU(pk->dx, g), on));
+        sy = _mm256_add_ps(sy, _mm256_and_ps(LU(pk->dy, g), on));
+        sz = _mm256_add_ps(sz, _mm256_and_ps(LU(pk->dz, g), on));
+    }
+    _Alignas(32) float v[3][8];
+    _mm256_store_ps(v[0], sx), _mm256_store_ps(v[1], sy), _mm256_store_ps(v[2], sz);
+    for (int k = 0; k < 3; k++) {
+        dir[k] = 0;
+        for (int l = 0; l < 8; l++) dir[k] += v[k][l];
+    }
+}
+
+static void wide_packet(pctx *c, const rtp_wide *w, const float dir[3])
+{
+    wpentry stack[RTP_WIDE_STACK_SIZE];
+    int sp = 0;
+    uint32_t ref = 0, g = 0, e = c->G;
+    for (;;) {
+        wide_node(c, w, ref, g, e, dir, stack, &sp);
+        for (;;) {
+            if (sp == 0) return;
+            const wpentry *en = &stack[--sp];
+            if (!en->cnt) {
+                ref = en->ref, g = en->g, e = en->e;
+                break;
+            }
+            wide_leaf(c, w->tris, en);
+        }
+    }
+}
+
+/* 2x2 and smaller: wide_quad; larger packets: the group kernel above. */
 uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, const uint32_t *indices,
                                    const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
 {
-    const rtp_wide_node *nodes = w ? w->nodes : NULL;
+    const rtp_wide_fnode *nodes = w ? w->fnodes : NULL;
     stats_add_packet(stats);
     if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
     if (pk->size <= 4) {
         wide_packet4(nodes, positions, indices, pk, hits, stats);
         return count_hits(pk, hits);
     }
-    _Alignas(64) rtp_ray_packet sub;
-    _Alignas(64) rtp_packet_hits sh;
-    memset(sub.active, 0, sizeof sub.active);
-    for (uint32_t b = 0; b < pk->size; b += 4) {
-        sub.size = pk->size - b < 4 ? pk->size - b : 4;
-        sub.active[0] = (pk->active[b >> 5] >> (b & 31)) & 0xFu;
-        for (uint32_t j = 0; j < sub.size; j++) {
-            sub.ox[j] = pk->ox[b + j], sub.oy[j] = pk->oy[b + j], sub.oz[j] = pk->oz[b + j];
-            sub.dx[j] = pk->dx[b + j], sub.dy[j] = pk->dy[b + j], sub.dz[j] = pk->dz[b + j];
-            sub.tmin[j] = pk->tmin[b + j], sub.tmax[j] = pk->tmax[b + j];
-        }
-        wide_packet4(nodes, positions, indices, &sub, &sh, stats);
-        for (uint32_t j = 0; j < sub.size; j++)
-            hits->t[b + j] = sh.t[j], hits->u[b + j] = sh.u[j], hits->v[b + j] = sh.v[j], hits->prim[b + j] = sh.prim[j];
-    }
-    return count_hits(pk, hits);
+    pctx c;
+    rtp_packet_hits pad;
+    if (!packet_begin(&c, pk, hits, &pad, nodes && w->tris, stats)) return 0;
+    float dir[3];
+    mean_dir(&c, pk, dir);
+    wide_packet(&c, w, dir);
+    return packet_end(&c, pk, hits);
 }
 
 static void merge(const rtp_ray_packet *pk, const uint32_t *mask, const rtp_packet_hits *from, rtp_packet_hits *to)

@@ -870,6 +870,120 @@ static void test_packet_avx512(void **state)
     test_packet_sizes(state);
 }
 
+/* Large packets on the BVH8 (their own kernel: ranged groups, the
+ * frustum culling eight children at once, per-lane block tests or tri8 per
+ * triangle): every active lane against rtp_bvh_intersect1 bit for bit (t,
+ * u, v, leaf-order prim), masked lanes reported as misses at their tmax,
+ * lanes past the size untouched. Runs of rays with a common origin (the
+ * frustum path) and without one (per-lane tests only). */
+static void wide_packets_match(const accel *a, const rtp_ray *rays, uint32_t n, rtp_packet_stats *st)
+{
+    static const uint32_t sizes[] = {256, 64, 100, 24};
+    rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
+    rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
+    assert_non_null(pk);
+    assert_non_null(ph);
+    rng_state = 17;
+    for (size_t si = 0; si < sizeof sizes / sizeof sizes[0]; si++) {
+        const uint32_t ps = sizes[si];
+        for (uint32_t b = 0; b + ps <= n; b += ps) {
+            memset(pk, 0, sizeof *pk);
+            pk->size = ps;
+            for (uint32_t i = 0; i < ps; i++) {
+                rtp_packet_set(pk, i, &rays[b + i]);
+                if (rnd() < 0.1) pk->active[i >> 5] &= ~(1u << (i & 31));
+            }
+            memset(ph, 0xAB, sizeof *ph);
+            uint32_t hits = rtp_wide_intersect_packet(&a->wide, a->m->pos, a->bidx, pk, ph, st), ref_hits = 0;
+            for (uint32_t i = ps; i < RTP_PACKET_MAX; i++) assert_int_equal(ph->prim[i], 0xABABABABu);
+            for (uint32_t i = 0; i < ps; i++) {
+                if (!((pk->active[i >> 5] >> (i & 31)) & 1u)) {
+                    assert_int_equal(ph->prim[i], RTP_NO_HIT);
+#ifndef RTPACK_NO_SIMD /* as on the BVH2 (the scalar build's single rays report t = 0) */
+                    assert_true(ph->t[i] == rays[b + i].tmax && ph->u[i] == 0 && ph->v[i] == 0);
+#endif
+                    continue;
+                }
+                rtp_hit h;
+                ref_hits += (uint32_t)rtp_bvh_intersect1(a->bvh.nodes, a->m->pos, a->bidx, &rays[b + i], &h);
+                if (h.prim != ph->prim[i] || memcmp(&h.t, &ph->t[i], 4) || memcmp(&h.u, &ph->u[i], 4) ||
+                    memcmp(&h.v, &ph->v[i], 4))
+                    fail_msg("wide8 size %u ray %u: bvh2 prim %u t %.9g u %.9g v %.9g, packet prim %u t %.9g u %.9g v %.9g",
+                             ps, b + i, h.prim, (double)h.t, (double)h.u, (double)h.v, ph->prim[i], (double)ph->t[i],
+                             (double)ph->u[i], (double)ph->v[i]);
+            }
+            assert_int_equal(hits, ref_hits);
+        }
+    }
+    free(pk);
+    free(ph);
+}
+
+static void test_wide_packets(void **state)
+{
+    (void)state;
+    mesh sp, so, m = sphere_and_soup(32, 64, 8000, 23, &sp, &so);
+    accel a;
+    accel_build(&a, &m);
+    rtp_packet_stats fr = {0}, nf = {0};
+    /* pinhole views (16x16 tiles: a packet is a tile or a run of rows of
+     * one) from outside, close up, and from inside over all octants */
+    const float eyes[3][3] = {{3.5f, 2.0f, 4.0f}, {0.4f, 0.3f, 2.0f}, {0.1f, 0.2f, 0.05f}};
+    for (int e = 0; e < 3; e++) {
+        rtp_ray *r = camera_rays(eyes[e], (float[3]){0, 0, 0}, e == 2 ? 120.0f : 50.0f, 128, 128);
+        wide_packets_match(&a, r, 128 * 128, &fr);
+        uint32_t nb;
+        rtp_ray *bo = bounce_rays(&a, r, 128 * 128, &nb); /* origins differ: no frustum */
+        wide_packets_match(&a, bo, nb, &nf);
+        free(bo);
+        free(r);
+    }
+    accel_free(&a);
+    mesh_free(&m);
+    mesh_free(&sp);
+    mesh_free(&so);
+    /* A flat integer lattice, every triangle twice, seen from a common
+     * integer origin through its vertices and edge midpoints: the shear is
+     * exact, so edge functions are exactly zero (the double-precision
+     * fallback decides, in both leaf paths) and duplicates tie exactly
+     * (the smaller leaf-order index must win). */
+    const uint32_t G = 24;
+    mesh lat;
+    mesh_alloc(&lat, (G + 1) * (G + 1), 4 * G * G);
+    for (uint32_t j = 0; j <= G; j++)
+        for (uint32_t i = 0; i <= G; i++) {
+            float *v = lat.pos + 3 * (size_t)(j * (G + 1) + i);
+            v[0] = (float)i, v[1] = (float)j, v[2] = 0;
+        }
+    uint32_t t = 0;
+    for (int copy = 0; copy < 2; copy++)
+        for (uint32_t j = 0; j < G; j++)
+            for (uint32_t i = 0; i < G; i++, t += 2) {
+                const uint32_t q = j * (G + 1) + i, q6[6] = {q, q + 1, q + G + 2, q, q + G + 2, q + G + 1};
+                memcpy(lat.idx + 3 * (size_t)t, q6, sizeof q6);
+            }
+    accel_build(&a, &lat);
+    const uint32_t nr = 16 * 16 * 4;
+    rtp_ray *r = malloc(nr * sizeof *r);
+    assert_non_null(r);
+    for (uint32_t k = 0; k < nr; k++) {
+        const uint32_t tile = k / 256, i = k % 16, j = (k / 16) % 16;
+        const float step = 1.0f / (float)(1u << tile), x0 = tile & 1 ? 4.0f : 2.0f; /* dense steps: tri8 per triangle */
+        r[k] = (rtp_ray){{12, 12, 4}, 0, {x0 + step * (float)i - 12, x0 + step * (float)j - 12, -4}, INFINITY};
+    }
+    rtp_packet_stats zl = {0};
+    wide_packets_match(&a, r, nr, &zl);
+    free(r);
+    accel_free(&a);
+    mesh_free(&lat);
+#ifndef RTPACK_NO_SIMD
+    /* the kernel ran (2x2 packets never count a frustum) on both paths */
+    assert_true(fr.frustum > 0 && fr.frustum_culled > 0);
+    assert_true(nf.no_frustum > 0 && nf.frustum == 0);
+    assert_true(zl.frustum > 0);
+#endif
+}
+
 /* The wide BVH's triangle blocks, ray by ray against the BVH2, bit for bit
  * (t, u, v, prim, occlusion): leaves of every block size and of several
  * blocks (max_leaf_size up to 40), lattice rays through shared vertices
@@ -993,7 +1107,7 @@ int main(void)
         cmocka_unit_test(test_axis_parallel), cmocka_unit_test(test_refused),
         cmocka_unit_test(test_self_intersection), cmocka_unit_test(test_deep_tree),
         cmocka_unit_test(test_packet_sizes), cmocka_unit_test(test_packet_avx512),
-        cmocka_unit_test(test_wide_blocks),
+        cmocka_unit_test(test_wide_blocks), cmocka_unit_test(test_wide_packets),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

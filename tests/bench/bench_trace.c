@@ -4,7 +4,8 @@
  * grid, the PLY scans of <shared>/static): primary rays at WxH (default
  * 1024x1024) from a camera framing the mesh, traced
  *   single ray on BVH2, wide BVH8 and skd; 2x2, 8x8 and 16x16 packets on
- *   BVH2 and skd; 2x2 packets on the BVH8 (mode 13, listed last);
+ *   BVH2 and skd; 2x2, 8x8 and 16x16 packets on the BVH8 (modes 13, 14, 15,
+ *   listed last so older mode numbers stay valid);
  * then one cosine-distributed ambient-occlusion ray per primary hit (origin
  * moved off the surface with rtp_offset_ray_origin), traced as any-hit
  * single rays and as closest-hit packets. Every mode's answer is compared
@@ -13,8 +14,11 @@
  * mismatch count is printed per mode. With RTPACK_WITH_EMBREE also Embree 3
  * (default scene flags, MEDIUM build) rtcIntersect1 / 4 (2x2) / 8 (4x2) /
  * 16 (4x4) and rtcOccluded1 on the same rays and threads, the ratios
- * rtpack/Embree and Embree's hit agreement (fraction of rays whose hit
- * primitive, or miss, matches the reference).
+ * rtpack/Embree (best large: the fastest 8x8 / 16x16 mode of the three
+ * structures; then wide8 8x8 and 16x16 each against rtcIntersect16, and
+ * wide8 16x16 against bvh2 16x16) and Embree's hit agreement (fraction of
+ * rays whose hit primitive, or miss, matches the reference). Ratios use
+ * the CPU-time estimate (cpu-est).
  *
  * Mrays/s = rays / wall time of the best of --reps passes over the image
  * (OpenMP, 16x16 tiles, dynamic schedule, --threads threads).
@@ -211,12 +215,13 @@ static inline void primary(const scene *s, uint32_t x, uint32_t y, rtp_ray *r)
 
 enum {
     M_BVH1, M_WIDE1, M_SKD1, M_BVH4, M_BVH64, M_BVH256, M_SKD4, M_SKD64, M_SKD256,
-    M_E1, M_E4, M_E8, M_E16, M_WIDE4, M_COUNT
+    M_E1, M_E4, M_E8, M_E16, M_WIDE4, M_WIDE64, M_WIDE256, M_COUNT
 };
 static const char *mode_name[M_COUNT] = {"bvh2 single", "wide8 single", "skd single", "bvh2 2x2", "bvh2 8x8",
                                          "bvh2 16x16", "skd 2x2", "skd 8x8", "skd 16x16", "embree rtcIntersect1",
                                          "embree rtcIntersect4 2x2", "embree rtcIntersect8 4x2",
-                                         "embree rtcIntersect16 4x4", "wide8 2x2"};
+                                         "embree rtcIntersect16 4x4", "wide8 2x2",
+                                         "wide8 8x8", "wide8 16x16"};
 
 typedef struct rays {
     /* Ray list in tile order: ray k belongs to pixel px[k]; packets take
@@ -262,13 +267,14 @@ static void trace_packet(const scene *s, int mode, const rays *R, const uint32_t
         }
         rtp_packet_set(pk, i, &R->r[k]);
     }
-    if (mode == M_WIDE4)
+    const int wide = mode == M_WIDE4 || mode == M_WIDE64 || mode == M_WIDE256;
+    if (wide)
         rtp_wide_intersect_packet(&s->wide, s->m.pos, s->bidx, pk, ph, st);
     else if (mode <= M_BVH256)
         rtp_bvh_intersect_packet(s->bvh.nodes, s->m.pos, s->bidx, pk, ph, st);
     else
         rtp_skd_intersect_packet(s->skd.nodes, s->skd.bmin, s->skd.bmax, s->m.pos, s->sidx, pk, ph, st);
-    const uint32_t *order = mode <= M_BVH256 || mode == M_WIDE4 ? s->bvh.prim_order : s->skd.prim_order;
+    const uint32_t *order = mode <= M_BVH256 || wide ? s->bvh.prim_order : s->skd.prim_order;
     for (uint32_t i = 0; i < n; i++) {
         uint32_t k = ks[i];
         out->prim[k] = to_input(order, ph->prim[i]);
@@ -409,6 +415,7 @@ static double run(const scene *s, int mode, int occ, const rays *R, result *out,
                 break;
             case M_BVH64:
             case M_SKD64:
+            case M_WIDE64:
                 for (uint32_t b = 0; b < 4; b++) {
                     sub_block(k0, 8, b, ks);
                     trace_packet(s, mode, R, ks, 64, out, pk, ph, &st);
@@ -416,6 +423,7 @@ static double run(const scene *s, int mode, int occ, const rays *R, result *out,
                 break;
             case M_BVH256:
             case M_SKD256:
+            case M_WIDE256:
                 sub_block(k0, 16, 0, ks);
                 trace_packet(s, mode, R, ks, 256, out, pk, ph, &st);
                 break;
@@ -617,7 +625,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
 #ifndef RTPACK_WITH_EMBREE
             if (m >= M_E1) continue;
 #endif
-            if ((m == M_WIDE1 || m == M_WIDE4) && skip_wide) continue;
+            if ((m == M_WIDE1 || m >= M_WIDE4) && skip_wide) continue;
             if (m != M_BVH1 && !mode_on(m)) continue;
             if (occ && (m == M_E4 || m == M_E8 || m == M_E16)) continue;
             rtp_packet_stats st;
@@ -636,7 +644,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
             snprintf(label, sizeof label, "%s%s", mode_name[m], occ_mode ? " (occluded)" : "");
             printf("   %-30s %9.2f %9.2f %8.1f %10llu %12.6f", label, nrays / best * 1e-6, nrays / secs[m] * 1e-6, best * 1e3,
                    (unsigned long long)mism, agree);
-            if ((m >= M_BVH4 && m <= M_SKD256) || m == M_WIDE4)
+            if ((m >= M_BVH4 && m <= M_SKD256) || m >= M_WIDE4)
                 printf("  [packets %llu frustum %llu no_frustum %llu octant_split %llu->%llu small_fallback %llu culled %llu]",
                        (unsigned long long)st.packets, (unsigned long long)st.frustum,
                        (unsigned long long)st.no_frustum, (unsigned long long)st.octant_split,
@@ -652,13 +660,17 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
         printf("   ratios rtpack/embree:");
         if (!occ) {
             double best_single = secs[M_BVH1] < secs[M_WIDE1] || skip_wide ? secs[M_BVH1] : secs[M_WIDE1];
-            double best_large = secs[M_BVH64];
-            const int large[] = {M_BVH256, M_SKD64, M_SKD256};
-            for (int i = 0; i < 3; i++) best_large = secs[large[i]] < best_large ? secs[large[i]] : best_large;
+            /* best large: the fastest of the large-packet modes that ran (0 s = not run) */
+            double best_large = 1e30;
+            const int large[] = {M_BVH64, M_BVH256, M_SKD64, M_SKD256, M_WIDE64, M_WIDE256};
+            for (int i = 0; i < 6; i++)
+                if (secs[large[i]] > 0 && secs[large[i]] < best_large) best_large = secs[large[i]];
             printf(" single(best of bvh2/wide8)/rtcIntersect1 %.2f  bvh2 2x2/rtcIntersect4 %.2f  skd 2x2/rtcIntersect4 %.2f"
                    "  wide8 2x2/rtcIntersect4 %.2f  best large/rtcIntersect16 %.2f  best large/rtcIntersect8 %.2f\n",
                    secs[M_E1] / best_single, secs[M_E4] / secs[M_BVH4], secs[M_E4] / secs[M_SKD4],
                    secs[M_E4] / secs[M_WIDE4], secs[M_E16] / best_large, secs[M_E8] / best_large);
+            printf("   wide8 8x8/rtcIntersect16 %.2f  wide8 16x16/rtcIntersect16 %.2f  wide8 16x16/bvh2 16x16 %.2f\n",
+                   secs[M_E16] / secs[M_WIDE64], secs[M_E16] / secs[M_WIDE256], secs[M_BVH256] / secs[M_WIDE256]);
         } else {
             double best_single = secs[M_BVH1] < secs[M_WIDE1] || skip_wide ? secs[M_BVH1] : secs[M_WIDE1];
             printf(" occluded single(best of bvh2/wide8)/rtcOccluded1 %.2f  skd/rtcOccluded1 %.2f\n",
