@@ -884,6 +884,78 @@ uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positi
     return packet_end(&c, pk, hits);
 }
 
+/* ------------------------------------------------- BVH8 leaves */
+
+/* Lane i against one block whose rows (block_rows) it shares. */
+static inline void lane_block(pctx *c, uint32_t i, const __m256 d[9], const float *blk, uint32_t bm, uint32_t s)
+{
+    const __m256 sh[3] = {_mm256_set1_ps(c->sh[0][i]), _mm256_set1_ps(c->sh[1][i]), _mm256_set1_ps(c->sh[2][i])};
+    const float tmin = c->tmin[i];
+    rtp_hit hit = {c->h->t[i], c->h->u[i], c->h->v[i], c->h->prim[i]};
+    unsigned slow;
+    block_hit(d, bm, s, sh, tmin, &hit, 0, &slow);
+    if (slow) { /* a zero edge function: the scalar test decides in double */
+        rtp_ray_pre p;
+        lane_pre(c, i, &p);
+        for (; slow; slow &= slow - 1) {
+            const unsigned j = (unsigned)__builtin_ctz(slow);
+            block_lane(&p, tmin, blk, bm, j, s + j, &hit);
+        }
+    }
+    c->h->t[i] = hit.t, c->h->u[i] = hit.u, c->h->v[i] = hit.v, c->h->prim[i] = hit.prim;
+}
+
+/* The lanes m of group g one by one against the leaf's blocks, eight
+ * triangles on eight lanes (rtp_wide_block.h, the single-ray BVH8 test):
+ * cheaper than tri8 per triangle when few lanes of the group reach the
+ * leaf. When the lanes share origin and axis order (a primary packet), a
+ * block's vertices relative to the origin are taken once for all of them. */
+static void leaf_lanes(pctx *c, uint32_t g, unsigned m, const float *tris, uint32_t first, uint32_t cnt)
+{
+    const int uniform = c->perm[g][0] >= 0, common = uniform && c->shared;
+    int k[3] = {0, 1, 2};
+    if (uniform)
+        for (int a = 0; a < 3; a++) k[a] = c->perm[g][a];
+    for (uint32_t s = first, e = first + cnt; s < e; s += RTP_WIDE_BLOCK) {
+        const uint32_t bm = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
+        const float *blk = tris + (size_t)s * 9;
+        __m256 d[9], o[3];
+        if (common) {
+            const uint32_t i0 = 8 * g + (unsigned)__builtin_ctz(m);
+            for (int a = 0; a < 3; a++) o[a] = _mm256_set1_ps(c->op[a][i0]);
+            block_rows(blk, bm, k, o, d);
+            for (unsigned b = m; b; b &= b - 1) lane_block(c, 8 * g + (unsigned)__builtin_ctz(b), d, blk, bm, s);
+            continue;
+        }
+        for (unsigned b = m; b; b &= b - 1) {
+            const uint32_t i = 8 * g + (unsigned)__builtin_ctz(b);
+            if (!uniform) lane_axes(c, i, k);
+            for (int a = 0; a < 3; a++) o[a] = _mm256_set1_ps(c->op[a][i]);
+            block_rows(blk, bm, k, o, d);
+            lane_block(c, i, d, blk, bm, s);
+        }
+    }
+}
+
+/* Triangles [first, first + cnt) of a BVH8 leaf on the lanes m of group
+ * g: each lane on the blocks (leaf_lanes) when fewer lanes than triangles
+ * are left, else each triangle on those lanes (tri8s, straight from the
+ * block rows). Both are rtp_tri_test's operations, so the choice never
+ * changes an answer. */
+static inline void leaf_group(pctx *c, uint32_t g, unsigned m, const float *tris, uint32_t first, uint32_t cnt)
+{
+    const uint32_t nblk = (cnt + RTP_WIDE_BLOCK - 1) / RTP_WIDE_BLOCK;
+    if ((uint32_t)__builtin_popcount(m) * nblk < cnt) {
+        leaf_lanes(c, g, m, tris, first, cnt);
+        return;
+    }
+    for (uint32_t s = first, e = first + cnt; s < e; s += RTP_WIDE_BLOCK) {
+        const uint32_t bm = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
+        const float *blk = tris + (size_t)s * 9;
+        for (uint32_t j = 0; j < bm; j++) tri8s(c, g, m, blk + j, blk + 3 * bm + j, blk + 6 * bm + j, bm, s + j);
+    }
+}
+
 /* 2x2 packets over the BVH8: a node's eight child boxes (float nodes) are
  * loaded once and tested by each of the four rays on eight lanes, so the
  * rays share the node fetch, and
@@ -903,7 +975,7 @@ typedef struct wqentry {
     float key;
 } wqentry;
 
-static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *pos, const uint32_t *idx)
+static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *tris)
 {
     const unsigned act = c->act[0] & 0xFu;
     wqentry stack[RTP_WIDE_STACK_SIZE];
@@ -966,10 +1038,7 @@ static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *pos, co
                 continue;
             }
         } else {
-            for (uint32_t i = ref, e = ref + cnt; i < e; i++) {
-                const uint32_t *t = idx + (size_t)i * 3;
-                tri8(c, 0, m, pos + (size_t)t[0] * 3, pos + (size_t)t[1] * 3, pos + (size_t)t[2] * 3, i);
-            }
+            leaf_group(c, 0, m, tris, ref, cnt);
         }
     pop:
         for (;;) {
@@ -986,16 +1055,15 @@ static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *pos, co
 }
 
 /* Up to four rays. */
-static void wide_packet4(const rtp_wide_fnode *nodes, const float *positions, const uint32_t *indices,
-                         const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
+static void wide_packet4(const rtp_wide *w, const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats)
 {
     pctx c;
     rtp_packet_hits pad;
-    if (!setup(&c, pk, pk->active, &pad, stats) || !nodes) {
+    if (!setup(&c, pk, pk->active, &pad, stats) || !w || !w->fnodes || !w->tris) {
         for (uint32_t i = 0; i < pk->size; i++) hits->prim[i] = RTP_NO_HIT, hits->t[i] = pk->tmax[i], hits->u[i] = hits->v[i] = 0;
         return;
     }
-    wide_quad(&c, nodes, positions, indices);
+    wide_quad(&c, w->fnodes, w->tris);
     memcpy(hits->t, pad.t, pk->size * 4), memcpy(hits->u, pad.u, pk->size * 4);
     memcpy(hits->v, pad.v, pk->size * 4), memcpy(hits->prim, pad.prim, pk->size * 4);
 }
@@ -1034,57 +1102,6 @@ typedef struct wpentry {
     float key;
 } wpentry;
 
-/* Lane i against one block whose rows (block_rows) it shares. */
-static inline void lane_block(pctx *c, uint32_t i, const __m256 d[9], const float *blk, uint32_t bm, uint32_t s)
-{
-    const __m256 sh[3] = {_mm256_set1_ps(c->sh[0][i]), _mm256_set1_ps(c->sh[1][i]), _mm256_set1_ps(c->sh[2][i])};
-    const float tmin = c->tmin[i];
-    rtp_hit hit = {c->h->t[i], c->h->u[i], c->h->v[i], c->h->prim[i]};
-    unsigned slow;
-    block_hit(d, bm, s, sh, tmin, &hit, 0, &slow);
-    if (slow) { /* a zero edge function: the scalar test decides in double */
-        rtp_ray_pre p;
-        lane_pre(c, i, &p);
-        for (; slow; slow &= slow - 1) {
-            const unsigned j = (unsigned)__builtin_ctz(slow);
-            block_lane(&p, tmin, blk, bm, j, s + j, &hit);
-        }
-    }
-    c->h->t[i] = hit.t, c->h->u[i] = hit.u, c->h->v[i] = hit.v, c->h->prim[i] = hit.prim;
-}
-
-/* The lanes m of group g one by one against the leaf's blocks, eight
- * triangles on eight lanes (rtp_wide_block.h, the single-ray BVH8 test):
- * cheaper than tri8 per triangle when few lanes of the group reach the
- * leaf. When the lanes share origin and axis order (a primary packet), a
- * block's vertices relative to the origin are taken once for all of them. */
-static void leaf_lanes(pctx *c, uint32_t g, unsigned m, const float *tris, uint32_t first, uint32_t cnt)
-{
-    const int uniform = c->perm[g][0] >= 0, common = uniform && c->shared;
-    int k[3] = {0, 1, 2};
-    if (uniform)
-        for (int a = 0; a < 3; a++) k[a] = c->perm[g][a];
-    for (uint32_t s = first, e = first + cnt; s < e; s += RTP_WIDE_BLOCK) {
-        const uint32_t bm = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
-        const float *blk = tris + (size_t)s * 9;
-        __m256 d[9], o[3];
-        if (common) {
-            const uint32_t i0 = 8 * g + (unsigned)__builtin_ctz(m);
-            for (int a = 0; a < 3; a++) o[a] = _mm256_set1_ps(c->op[a][i0]);
-            block_rows(blk, bm, k, o, d);
-            for (unsigned b = m; b; b &= b - 1) lane_block(c, 8 * g + (unsigned)__builtin_ctz(b), d, blk, bm, s);
-            continue;
-        }
-        for (unsigned b = m; b; b &= b - 1) {
-            const uint32_t i = 8 * g + (unsigned)__builtin_ctz(b);
-            if (!uniform) lane_axes(c, i, k);
-            for (int a = 0; a < 3; a++) o[a] = _mm256_set1_ps(c->op[a][i]);
-            block_rows(blk, bm, k, o, d);
-            lane_block(c, i, d, blk, bm, s);
-        }
-    }
-}
-
 /* A leaf child, group by group: the lanes reaching its box, then either
  * each triangle on those lanes (tri8s, straight from the block rows) or,
  * when fewer lanes than triangles are left, each lane on the blocks. Both
@@ -1092,19 +1109,9 @@ static void leaf_lanes(pctx *c, uint32_t g, unsigned m, const float *tris, uint3
 static void wide_leaf(pctx *c, const float *tris, const wpentry *en)
 {
     const sbox sb = c->shared ? shared_box(c, en->lo, en->hi) : (sbox){{0, 0, 0}, {0, 0, 0}};
-    const uint32_t nblk = (en->cnt + RTP_WIDE_BLOCK - 1) / RTP_WIDE_BLOCK;
     for (uint32_t g = en->g; g < en->e; g++) {
         const unsigned m = c->shared ? slab8s(c, g, &sb) : slab8(c, g, en->lo, en->hi);
-        if (!m) continue;
-        if ((uint32_t)__builtin_popcount(m) * nblk < en->cnt) {
-            leaf_lanes(c, g, m, tris, en->ref, en->cnt);
-            continue;
-        }
-        for (uint32_t s = en->ref, e = en->ref + en->cnt; s < e; s += RTP_WIDE_BLOCK) {
-            const uint32_t bm = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
-            const float *blk = tris + (size_t)s * 9;
-            for (uint32_t j = 0; j < bm; j++) tri8s(c, g, m, blk + j, blk + 3 * bm + j, blk + 6 * bm + j, bm, s + j);
-        }
+        if (m) leaf_group(c, g, m, tris, en->ref, en->cnt);
     }
 }
 
@@ -1221,7 +1228,7 @@ uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, co
     stats_add_packet(stats);
     if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
     if (pk->size <= 4) {
-        wide_packet4(nodes, positions, indices, pk, hits, stats);
+        wide_packet4(w, pk, hits, stats);
         return count_hits(pk, hits);
     }
     pctx c;
