@@ -32,6 +32,7 @@ typedef struct pctx {
     int neg[3]; /* traversal order: the sign of the first active ray */
     int frustum;
     int shared; /* common origin so[] and the direction signs neg[] on every active lane */
+    int uperm;  /* shared, and one axis order perm[] on every group with active lanes */
     float so[3];
     float fo[3];
     float fn[5][3];     /* inward plane normals (4 sides, then the origin plane) */

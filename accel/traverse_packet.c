@@ -840,6 +840,19 @@ static uint32_t count_hits(const rtp_ray_packet *pk, const rtp_packet_hits *hits
  * are the working set and need whole groups: the kernel traces into *pad
  * when the caller's size is not a multiple of 8 (packet_end copies back).
  * Returns 0 when there is nothing to trace (hits already filled in). */
+/* Do all groups with active lanes have the same uniform axis order? */
+static int uniform_perm(const pctx *c)
+{
+    int first = -1;
+    for (uint32_t g = 0; g < c->G; g++) {
+        if (!c->act[g]) continue;
+        if (c->perm[g][0] < 0) return 0;
+        if (first < 0) first = (int)g;
+        else if (memcmp(c->perm[g], c->perm[first], 3)) return 0;
+    }
+    return 1;
+}
+
 static int packet_begin(pctx *c, const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_hits *pad, int have_tree,
                         rtp_packet_stats *stats)
 {
@@ -850,6 +863,7 @@ static int packet_begin(pctx *c, const rtp_ray_packet *pk, rtp_packet_hits *hits
     if (c->G > 1) {
         c->frustum = build_frustum(c, pk);
         c->shared = shared_rays(c, pk);
+        c->uperm = c->shared && uniform_perm(c);
         if (stats) {
             if (c->frustum) stats->frustum++;
             else stats->no_frustum++;
@@ -1109,9 +1123,28 @@ typedef struct wpentry {
 static void wide_leaf(pctx *c, const float *tris, const wpentry *en)
 {
     const sbox sb = c->shared ? shared_box(c, en->lo, en->hi) : (sbox){{0, 0, 0}, {0, 0, 0}};
+    /* A one-block leaf of a packet with one origin and one axis order:
+     * the block's rows relative to the origin are the same for every lane
+     * of every group, so they are taken once (on first use) for the leaf. */
+    const int once = c->uperm && en->cnt <= RTP_WIDE_BLOCK;
+    const float *blk = tris + (size_t)en->ref * 9;
+    __m256 d[9];
+    int have = 0;
     for (uint32_t g = en->g; g < en->e; g++) {
         const unsigned m = c->shared ? slab8s(c, g, &sb) : slab8(c, g, en->lo, en->hi);
-        if (m) leaf_group(c, g, m, tris, en->ref, en->cnt);
+        if (!m) continue;
+        if (!once || (uint32_t)__builtin_popcount(m) >= en->cnt) {
+            leaf_group(c, g, m, tris, en->ref, en->cnt);
+            continue;
+        }
+        if (!have) {
+            int k[3];
+            __m256 o[3];
+            for (int a = 0; a < 3; a++) k[a] = c->perm[g][a], o[a] = _mm256_set1_ps(c->so[k[a]]);
+            block_rows(blk, en->cnt, k, o, d);
+            have = 1;
+        }
+        for (unsigned b = m; b; b &= b - 1) lane_block(c, 8 * g + (unsigned)__builtin_ctz(b), d, blk, en->cnt, en->ref);
     }
 }
 
