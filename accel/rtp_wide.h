@@ -79,15 +79,23 @@ RTP_STATIC_ASSERT(offsetof(rtp_wide_node, nchild) == 112, "layout");
  * bytes, four cache lines, 64-byte aligned), fnodes[i] for nodes[i]: rows
  * lo[k] / hi[k] hold slot j's bounds in lane j, each the decoding
  * expression above bit for bit; unused slots hold the empty box lo = +inf,
- * hi = -inf (every slab test misses it, so single rays read no slot
- * count) and zero child and count; nchild as in the quantized node. Single rays traverse these: no widening, conversion or
- * FMA per row, and one node is four adjacent lines where the quantized
- * node's two lines plus decoding cost more on the cloth (12%) and no less
- * on grid1m; 256 bytes per node (grid1m: 9.6 MB beside 4.8 MB of quantized
- * nodes and 36 MB of blocks). Packets decode a quantized node once for all
- * their rays. */
+ * hi = -inf and zero child and count, and nchild is the quantized node's.
+ * Traversals still mask hits with nchild: under denormals-are-zero a huge
+ * direction's reciprocal reads as 0 and an empty box's slab becomes NaN,
+ * which the slab test keeps as a hit. Every traversal (single rays and
+ * packets) reads these: no widening, conversion or FMA per row, and one
+ * node is four adjacent lines where the quantized node's two lines plus
+ * decoding cost more on the cloth (12%) and no less on grid1m; 256 bytes
+ * per node (grid1m: 9.6 MB beside 4.8 MB of quantized nodes and 36 MB of
+ * blocks). The quantized nodes remain the compact form (and the proposed
+ * on-disk one) from which these are made. */
+#ifdef __cplusplus
+#define RTP_ALIGN64 alignas(64)
+#else
+#define RTP_ALIGN64 _Alignas(64)
+#endif
 typedef struct rtp_wide_fnode {
-    float lo[3][RTP_WIDE_WIDTH];
+    RTP_ALIGN64 float lo[3][RTP_WIDE_WIDTH]; /* rows are read with aligned 32-byte loads */
     float hi[3][RTP_WIDE_WIDTH];
     uint32_t child[RTP_WIDE_WIDTH];
     uint8_t count[RTP_WIDE_WIDTH];
@@ -125,12 +133,13 @@ int rtp_wide_occluded1(const rtp_wide *w, const rtp_ray *ray);
 /* Closest hits of a packet (rtp_accel.h) on the wide tree, the same
  * answers as rtp_bvh_intersect_packet (bit for bit those of
  * rtp_bvh_intersect1 on the BVH2). Up to four rays (2x2): each node's
- * decode is shared by the four rays, triangles come from positions and
- * indices. Larger packets (8x8, 16x16): the rays in groups of eight AVX2
- * lanes with the BVH2 packet kernel's ranges of active groups, each node's
- * eight children decoded once and culled at once by the packet's frustum
- * (common origin only), triangles from the tree's blocks (traverse_packet.c
- * documents the kernel). The scalar build traces single rays. */
+ * fetch is shared by the four rays. Larger packets (8x8, 16x16): the rays
+ * in groups of eight AVX2 lanes with the BVH2 packet kernel's ranges of
+ * active groups, each node's eight children loaded once and culled at once
+ * by the packet's frustum (common origin only). Triangles always come from
+ * the tree's blocks (so, as for single rays, rebuild the tree after a
+ * refit); positions and indices are not read (traverse_packet.c documents
+ * the kernels). The scalar build traces single rays. */
 uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, const uint32_t *indices,
                                    const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats);
 

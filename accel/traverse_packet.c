@@ -13,12 +13,12 @@
  *    four rays share their direction signs the near and far planes of both
  *    boxes are picked once per node instead of per lane.
  *  - 2x2 on the BVH8 (rtp_wide_intersect_packet, wide_quad): a node's
- *    eight child boxes are decoded once and tested by each ray on eight
- *    lanes.
+ *    eight child boxes (float nodes, rtp_wide_fnode) are loaded once and
+ *    tested by each ray on eight lanes; leaves as below (leaf_group).
  *  - larger packets on the BVH8 (wide_packet): the groups and ranges of
- *    the BVH2 kernel below, on a tree with 30x fewer nodes (grid1m: 37k
- *    nodes of 128 bytes for 1M nodes of 32 bytes, whose fetches were a
- *    third of a 16x16 packet's time). A popped node decodes its eight child
+ *    the BVH2 kernel below, on a tree with 27x fewer nodes (grid1m: 37k
+ *    nodes of 256 bytes for 1M nodes of 32 bytes, whose fetches were a
+ *    third of a 16x16 packet's time). A popped node loads its eight child
  *    boxes once, the frustum culls all eight at once (children in lanes),
  *    and each inner survivor gets its first and last group inside the
  *    node's range; a leaf child keeps the node's range (its groups are
@@ -27,11 +27,11 @@
  *    along the packet's mean direction (front to back), and their node or
  *    triangle blocks are prefetched while the nearer ones are traced. In a
  *    leaf, each group reaching its box tests either each triangle on its
- *    lanes (tri8s, read from the block rows) or, when fewer lanes than
- *    triangles are left (pixel-sized triangles), each lane on the blocks,
- *    eight triangles at once (rtp_wide_block.h, the single-ray BVH8 test;
- *    block rows relative to the origin are shared by the lanes of a
- *    primary packet).
+ *    lanes (tri8s, read from the block rows) or, when lanes x blocks is
+ *    less than the triangles (pixel-sized triangles), each lane on the
+ *    blocks, eight triangles at once (rtp_wide_block.h, the single-ray
+ *    BVH8 test; a primary packet's block rows relative to its origin are
+ *    taken once per leaf).
  *  - everything else: rays in groups of eight AVX2 lanes; a traversal step
  *    tests one node against the groups of the packet. Large packets (more
  *    than one group) follow Wald's "first active ray" scheme, with the last
@@ -89,7 +89,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#if !defined(RTPACK_NO_SIMD) && defined(__AVX2__)
+#if !defined(RTPACK_NO_SIMD) && defined(__AVX2__) && defined(__FMA__) && defined(__BMI2__)
 #define PACKET_AVX2 1
 #include <immintrin.h>
 #include <stdatomic.h>
@@ -245,7 +245,7 @@ static int setup(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask, rtp_pa
     c->G = (n + 7) / 8;
     c->h = hits;
     c->st = st;
-    c->frustum = c->shared = 0;
+    c->frustum = c->shared = c->uperm = 0; /* packet_begin sets them for more than one group */
     int first = -1;
     const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f), inf = _mm256_set1_ps(INFINITY);
     for (uint32_t g = 0; g < c->G; g++) {
@@ -952,9 +952,9 @@ static void leaf_lanes(pctx *c, uint32_t g, unsigned m, const float *tris, uint3
 }
 
 /* Triangles [first, first + cnt) of a BVH8 leaf on the lanes m of group
- * g: each lane on the blocks (leaf_lanes) when fewer lanes than triangles
- * are left, else each triangle on those lanes (tri8s, straight from the
- * block rows). Both are rtp_tri_test's operations, so the choice never
+ * g: each lane on the blocks (leaf_lanes) when lanes x blocks is less than
+ * the triangles (fewer tests), else each triangle on those lanes (tri8s,
+ * straight from the block rows). Both are rtp_tri_test's operations, so the choice never
  * changes an answer. */
 static inline void leaf_group(pctx *c, uint32_t g, unsigned m, const float *tris, uint32_t first, uint32_t cnt)
 {
@@ -1003,7 +1003,8 @@ static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *tris)
         if (cnt == 0) {
             const rtp_wide_fnode *nd = &nodes[ref];
             __m256 lo[3], hi[3];
-            wide_boxes(nd, lo, hi); /* unused slots: empty boxes, never hit */
+            wide_boxes(nd, lo, hi);
+            const unsigned used = (1u << nd->nchild) - 1;
             __m256 key = inf;
             uint32_t cm = 0; /* nibble j: the rays reaching child j */
             unsigned any = 0;
@@ -1022,7 +1023,7 @@ static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *tris)
                     t1 = _mm256_min_ps(tfk, t1);
                 }
                 const __m256 hm = _mm256_cmp_ps(t0, t1, _CMP_LE_OQ);
-                const unsigned bits = (unsigned)_mm256_movemask_ps(hm);
+                const unsigned bits = (unsigned)_mm256_movemask_ps(hm) & used; /* node_test in bvh_wide.c: why */
                 _mm256_store_ps(tn[l], t0);
                 key = _mm256_min_ps(_mm256_blendv_ps(inf, t0, hm), key);
                 cm |= _pdep_u32(bits, 0x11111111u) << l;
@@ -1158,8 +1159,11 @@ static inline void wide_prefetch(const rtp_wide *w, uint32_t ref, uint32_t cnt)
         for (int l = 0; l < 4; l++) _mm_prefetch(p + 64 * l, _MM_HINT_T0);
         return;
     }
-    const char *p = (const char *)(w->tris + (size_t)ref * 9), *e = (const char *)(w->tris + (size_t)(ref + cnt) * 9);
-    for (p = (const char *)((uintptr_t)p & ~(uintptr_t)63); p < e; p += 64) _mm_prefetch(p, _MM_HINT_T0);
+    /* Addresses as integers: rounding down to the line, or stepping past
+     * the end, would be out-of-object pointer arithmetic. */
+    const uintptr_t e = (uintptr_t)(w->tris + (size_t)(ref + cnt) * 9);
+    for (uintptr_t a = (uintptr_t)(w->tris + (size_t)ref * 9) & ~(uintptr_t)63; a < e; a += 64)
+        _mm_prefetch((const char *)a, _MM_HINT_T0);
 }
 
 /* An inner node reached by groups [g, e): its children's boxes decoded

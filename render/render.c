@@ -382,7 +382,7 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                 if (g->skd_nodes)
                     rtp_skd_intersect_packet(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, pk, ph,
                                              &local);
-                else if (g->wide) /* 2x2: one decode of a node per packet; 8x8 / 16x16: the BVH8 group kernel */
+                else if (g->wide) /* 2x2: one node fetch per packet; 8x8 / 16x16: the BVH8 group kernel */
                     rtp_wide_intersect_packet(g->wide, g->positions, g->triangles, pk, ph, &local);
                 else
                     rtp_bvh_intersect_packet(g->nodes, g->positions, g->triangles, pk, ph, &local);

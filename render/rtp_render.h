@@ -50,7 +50,7 @@ typedef struct rtp_geometry {
     uint32_t node_count;
     const rtp_skd_node *skd_nodes; /* skd-tree instead of the BVH */
     const struct rtp_wide *wide;   /* BVH8 collapsed from `nodes` over `positions`: used
-                                      for single and secondary rays (packets use `nodes`) */
+                                      for every ray and packet when set */
     float skd_bmin[3], skd_bmax[3];/* its root region */
     const float *positions;
     const uint32_t *triangles;

@@ -13,6 +13,7 @@
 #include "rtp_skd.h"
 #include "rtp_wide.h"
 
+#include <immintrin.h> /* _mm_getcsr / _mm_setcsr: x86-64 has SSE in every build */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -994,9 +995,12 @@ static void test_wide_packets(void **state)
 static void test_wide_blocks(void **state)
 {
     (void)state;
-    const uint32_t G = 24, lat = 2 * G * G, tiny = 64;
+    /* heap: one lattice triangle 20 more times (one centroid, so a leaf of
+     * 20 where leaves may hold 40: a wide leaf of three blocks, 8 + 8 + 4,
+     * all ties broken by the primitive index) */
+    const uint32_t G = 24, lat = 2 * G * G, tiny = 64, heap = 20;
     mesh m;
-    mesh_alloc(&m, (G + 1) * (G + 1) + 3 * tiny, 2 * lat + tiny);
+    mesh_alloc(&m, (G + 1) * (G + 1) + 3 * tiny, 2 * lat + tiny + heap);
     for (uint32_t j = 0; j <= G; j++)
         for (uint32_t i = 0; i <= G; i++) {
             float *v = m.pos + 3 * (size_t)(j * (G + 1) + i);
@@ -1019,6 +1023,10 @@ static void test_wide_blocks(void **state)
             for (int a = 0; a < 3; a++) p[a] = (float)((rnd() - 0.5) * 1e-22) + (a == 2 ? -40.0f : 0.0f);
             m.idx[3 * (size_t)t + v] = vt + 3 * k + v;
         }
+    for (uint32_t k = 0; k < heap; k++, t++) {
+        const uint32_t a = 5 * (G + 1) + 5, q[3] = {a, a + 1, a + G + 2};
+        memcpy(m.idx + 3 * (size_t)t, q, sizeof q);
+    }
     assert_int_equal(t, m.nt);
     const uint32_t nr = 6000;
     rtp_ray *rays = malloc(nr * sizeof *rays);
@@ -1041,7 +1049,8 @@ static void test_wide_blocks(void **state)
                 y->dir[0] = px - y->org[0], y->dir[1] = py - y->org[1], y->dir[2] = (float)rnd() * 0.5f - y->org[2];
                 break;
             }
-            /* oblique through a lattice vertex, dyadic so the shear is exact */
+            /* oblique through a lattice vertex: dyadic steps, so the origin is
+             * exact and the ray passes exactly through the vertex */
             const float dx = (float)((int)(r % 5) - 2) * 0.125f, dy = (float)((int)(r % 3) - 1) * 0.25f;
             const float h = 4.0f;
             y->org[0] = li - dx * h, y->org[1] = lj - dy * h, y->org[2] = h;
@@ -1064,6 +1073,10 @@ static void test_wide_blocks(void **state)
             break;
         }
     }
+    rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
+    rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
+    assert_non_null(pk);
+    assert_non_null(ph);
     const uint32_t leaf[4] = {1, 4, 13, 40};
     for (int li = 0; li < 4; li++) {
         rtp_build_options opt = {RTP_BUILDER_SAH, leaf[li], 1};
@@ -1089,6 +1102,28 @@ static void test_wide_blocks(void **state)
             hits += (uint64_t)hb;
         }
         assert_true(hits > nr / 2);
+        /* the leaves of several blocks exist where leaves may be large */
+        uint32_t most = 0;
+        for (uint32_t n = 0; n < w.node_count; n++)
+            for (int j = 0; j < w.nodes[n].nchild; j++) most = w.nodes[n].count[j] > most ? w.nodes[n].count[j] : most;
+        if (leaf[li] >= heap) assert_true(most > RTP_WIDE_BLOCK);
+        /* packets of every kernel on the same rays, bit for bit */
+        static const uint32_t psz[] = {256, 64, 100, 13, 4};
+        for (int si = 0; si < 5; si++)
+            for (uint32_t b = 0; b + psz[si] <= nr; b += psz[si]) {
+                memset(pk, 0, sizeof *pk);
+                pk->size = psz[si];
+                for (uint32_t i = 0; i < psz[si]; i++) rtp_packet_set(pk, i, &rays[b + i]);
+                rtp_wide_intersect_packet(&w, m.pos, bidx, pk, ph, NULL);
+                for (uint32_t i = 0; i < psz[si]; i++) {
+                    rtp_hit h;
+                    rtp_bvh_intersect1(bvh.nodes, m.pos, bidx, &rays[b + i], &h);
+                    if (h.prim != ph->prim[i] || memcmp(&h.t, &ph->t[i], 4) || memcmp(&h.u, &ph->u[i], 4) ||
+                        memcmp(&h.v, &ph->v[i], 4))
+                        fail_msg("leaf %u packet %u ray %u: bvh2 prim %u t %.9g, packet prim %u t %.9g", leaf[li],
+                                 psz[si], b + i, h.prim, (double)h.t, ph->prim[i], (double)ph->t[i]);
+                }
+            }
         /* a copy that disagrees with the mesh must be caught */
         w.tris[9 * (size_t)(m.nt / 2) + 1] += 1.0f;
         assert_int_equal(rtp_wide_check(&w, m.pos, m.nv, bidx, m.nt, &err), RTP_ERR_INVALID);
@@ -1096,8 +1131,61 @@ static void test_wide_blocks(void **state)
         rtp_bvh_free(&bvh);
         free(bidx);
     }
+    free(pk);
+    free(ph);
     free(rays);
     mesh_free(&m);
+}
+
+/* With denormals-are-zero (callers of Embree are told to set it) the
+ * reciprocal of a huge direction reads as 0, every slab product is NaN and
+ * the slab test keeps its interval: an unused BVH8 slot (an empty box) then
+ * "hit" and pushed the root again, forever. Every traversal must end, and
+ * agree, on such rays. */
+static void test_wide_daz(void **state)
+{
+    (void)state;
+    const float pos[] = {0, 0, 0, 1, 0, 0, 0, 1, 0, 5, 5, 5, 6, 5, 5, 5, 6, 5, -5, -5, -5, -4, -5, -5, -5, -4, -5};
+    const uint32_t idx[] = {0, 1, 2, 3, 4, 5, 6, 7, 8};
+    rtp_build_options opt = {RTP_BUILDER_SAH, 1, 1};
+    rtp_bvh bvh;
+    rtp_error err = {0};
+    assert_int_equal(rtp_bvh_build(pos, 9, idx, 3, &opt, &bvh, &err), RTP_OK);
+    uint32_t bidx[9];
+    for (uint32_t i = 0; i < 3; i++) memcpy(bidx + 3 * i, idx + 3 * bvh.prim_order[i], 12);
+    rtp_wide w;
+    assert_int_equal(rtp_wide_build(bvh.nodes, bvh.node_count, pos, bidx, &w, &err), RTP_OK);
+    assert_true(w.nodes[0].nchild < RTP_WIDE_WIDTH); /* unused slots exist */
+    rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
+    rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
+    assert_non_null(pk);
+    assert_non_null(ph);
+    const rtp_ray rays[3] = {
+        {{-3e38f, -3e38f, -3e38f}, 0, {1e38f, 1e38f, 1e38f}, INFINITY},
+        {{0.2f, 0.2f, 3e38f}, 0, {2e38f, 3e38f, -3e38f}, INFINITY},
+        {{0.25f, 0.25f, 1}, 0, {0, 0, -1}, INFINITY},
+    };
+    const unsigned csr = _mm_getcsr();
+    _mm_setcsr(csr | 0x8040u); /* FTZ | DAZ */
+    for (int r = 0; r < 3; r++) {
+        rtp_hit h, g;
+        const int hb = rtp_bvh_intersect1(bvh.nodes, pos, bidx, &rays[r], &h);
+        assert_int_equal(rtp_wide_intersect1(&w, &rays[r], &g), hb);
+        assert_int_equal(g.prim, h.prim);
+        assert_int_equal(rtp_wide_occluded1(&w, &rays[r]), rtp_bvh_occluded1(bvh.nodes, pos, bidx, &rays[r]));
+        for (uint32_t size = 4; size <= 64; size += 60) {
+            memset(pk, 0, sizeof *pk);
+            pk->size = size;
+            for (uint32_t i = 0; i < size; i++) rtp_packet_set(pk, i, &rays[r]);
+            rtp_wide_intersect_packet(&w, pos, bidx, pk, ph, NULL);
+            for (uint32_t i = 0; i < size; i++) assert_int_equal(ph->prim[i], h.prim);
+        }
+    }
+    _mm_setcsr(csr);
+    free(pk);
+    free(ph);
+    rtp_wide_free(&w);
+    rtp_bvh_free(&bvh);
 }
 
 int main(void)
@@ -1108,6 +1196,9 @@ int main(void)
         cmocka_unit_test(test_self_intersection), cmocka_unit_test(test_deep_tree),
         cmocka_unit_test(test_packet_sizes), cmocka_unit_test(test_packet_avx512),
         cmocka_unit_test(test_wide_blocks), cmocka_unit_test(test_wide_packets),
+        cmocka_unit_test(test_wide_daz),
     };
+    /* RTP_TEST_FILTER=test_packet_sizes (a cmocka pattern) runs a subset */
+    if (getenv("RTP_TEST_FILTER")) cmocka_set_test_filter(getenv("RTP_TEST_FILTER"));
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

@@ -524,6 +524,16 @@ static void result_free(result *r)
     free(r->occ);
 }
 
+#ifdef RTPACK_WITH_EMBREE
+/* num / den as "%.2f", or "n/a" when either side did not run (0 s). */
+static const char *ratio_str(char buf[16], double num, double den)
+{
+    if (!(num > 0) || !(den > 0)) return "n/a";
+    snprintf(buf, 16, "%.2f", num / den);
+    return buf;
+}
+#endif
+
 static void compare(const result *ref, const result *got, uint32_t n, const uint8_t *valid, int occ, double *agree,
                     uint64_t *mismatch)
 {
@@ -611,6 +621,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
     for (int m = 0; m < M_COUNT; m++) result_alloc(&res[m], P.n), secs[m] = 0;
     for (int pass = 0; pass < (g_no_ao ? 1 : 2); pass++) {
         const int occ = pass == 1;
+        for (int m = 0; m < M_COUNT; m++) secs[m] = 0; /* this pass's times only */
         rays A;
         const rays *R = &P;
         if (occ) {
@@ -657,25 +668,31 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
             }
         }
 #ifdef RTPACK_WITH_EMBREE
+        /* Ratios of CPU-time estimates; "n/a" where a side did not run
+         * (secs 0: skipped by --modes, --no-wide or the occlusion pass). */
+        char rb[8][16];
+#define RATIO(i, num, den) ratio_str(rb[i], secs[num], (den))
         printf("   ratios rtpack/embree:");
+        double best_single = 0;
+        if (secs[M_BVH1] > 0) best_single = secs[M_BVH1];
+        if (secs[M_WIDE1] > 0 && (best_single == 0 || secs[M_WIDE1] < best_single)) best_single = secs[M_WIDE1];
         if (!occ) {
-            double best_single = secs[M_BVH1] < secs[M_WIDE1] || skip_wide ? secs[M_BVH1] : secs[M_WIDE1];
-            /* best large: the fastest of the large-packet modes that ran (0 s = not run) */
-            double best_large = 1e30;
+            /* best large: the fastest of the large-packet modes that ran */
+            double best_large = 0;
             const int large[] = {M_BVH64, M_BVH256, M_SKD64, M_SKD256, M_WIDE64, M_WIDE256};
             for (int i = 0; i < 6; i++)
-                if (secs[large[i]] > 0 && secs[large[i]] < best_large) best_large = secs[large[i]];
-            printf(" single(best of bvh2/wide8)/rtcIntersect1 %.2f  bvh2 2x2/rtcIntersect4 %.2f  skd 2x2/rtcIntersect4 %.2f"
-                   "  wide8 2x2/rtcIntersect4 %.2f  best large/rtcIntersect16 %.2f  best large/rtcIntersect8 %.2f\n",
-                   secs[M_E1] / best_single, secs[M_E4] / secs[M_BVH4], secs[M_E4] / secs[M_SKD4],
-                   secs[M_E4] / secs[M_WIDE4], secs[M_E16] / best_large, secs[M_E8] / best_large);
-            printf("   wide8 8x8/rtcIntersect16 %.2f  wide8 16x16/rtcIntersect16 %.2f  wide8 16x16/bvh2 16x16 %.2f\n",
-                   secs[M_E16] / secs[M_WIDE64], secs[M_E16] / secs[M_WIDE256], secs[M_BVH256] / secs[M_WIDE256]);
+                if (secs[large[i]] > 0 && (best_large == 0 || secs[large[i]] < best_large)) best_large = secs[large[i]];
+            printf(" single(best of bvh2/wide8)/rtcIntersect1 %s  bvh2 2x2/rtcIntersect4 %s  skd 2x2/rtcIntersect4 %s"
+                   "  wide8 2x2/rtcIntersect4 %s  best large/rtcIntersect16 %s  best large/rtcIntersect8 %s\n",
+                   RATIO(0, M_E1, best_single), RATIO(1, M_E4, secs[M_BVH4]), RATIO(2, M_E4, secs[M_SKD4]),
+                   RATIO(3, M_E4, secs[M_WIDE4]), RATIO(4, M_E16, best_large), RATIO(5, M_E8, best_large));
+            printf("   wide8 8x8/rtcIntersect16 %s  wide8 16x16/rtcIntersect16 %s  wide8 16x16/bvh2 16x16 %s\n",
+                   RATIO(0, M_E16, secs[M_WIDE64]), RATIO(1, M_E16, secs[M_WIDE256]), RATIO(2, M_BVH256, secs[M_WIDE256]));
         } else {
-            double best_single = secs[M_BVH1] < secs[M_WIDE1] || skip_wide ? secs[M_BVH1] : secs[M_WIDE1];
-            printf(" occluded single(best of bvh2/wide8)/rtcOccluded1 %.2f  skd/rtcOccluded1 %.2f\n",
-                   secs[M_E1] / best_single, secs[M_E1] / secs[M_SKD1]);
+            printf(" occluded single(best of bvh2/wide8)/rtcOccluded1 %s  skd/rtcOccluded1 %s\n",
+                   RATIO(0, M_E1, best_single), RATIO(1, M_E1, secs[M_SKD1]));
         }
+#undef RATIO
 #endif
         if (occ) {
             free(A.r);
