@@ -397,7 +397,7 @@ static int play(int argc, char **argv)
         cj_str(&j, "file", path);
         cj_arr(&j, "per_frame");
     }
-    double sum_decode = 0, sum_refit = 0, sum_trace = 0, sum_write = 0, ready_ms = -1, first_frame_ms = -1;
+    double sum_load = 0, sum_decode = 0, sum_refit = 0, sum_trace = 0, sum_write = 0, ready_ms = -1, first_frame_ms = -1;
     double worst_psnr = INFINITY, worst_abs = 0, sum_psnr = 0, max_cost_ratio = 0;
     uint64_t rays = 0;
     uint32_t rebuilds = 0;
@@ -414,7 +414,7 @@ static int play(int argc, char **argv)
     topo_mesh topo;
     memset(&topo, 0, sizeof topo);
     for (uint32_t f = first; f <= last; f++) {
-        double t0 = cli_now_ms(), t_dec = 0, t_ref = 0, cost_ratio = 1;
+        double t0 = cli_now_ms(), t_load = 0, t_dec = 0, t_ref = 0, cost_ratio = 1;
         int hf = rtp_pack_find_hierarchy(p, accel, f);
         if (hf >= 0 && hf != cur_h && (use_keyframes || cur_h < 0)) {
             /* A keyframe hierarchy starts here (or this is the first frame). */
@@ -425,6 +425,12 @@ static int play(int argc, char **argv)
                 rc = cli_report(TOOL, &err);
                 break;
             }
+            /* Copying a keyframe hierarchy out of the mapping (first-touch
+             * page faults of both sides, several ms on the cloth in a VM)
+             * is load time, reported apart from the frame's decode. */
+            const double tl = cli_now_ms();
+            t_load = tl - t0;
+            t0 = tl;
         }
         const float *fpos = rtp_pack_base_positions(p);
         if (animated) {
@@ -561,6 +567,7 @@ static int play(int argc, char **argv)
         }
         if (first_frame_ms < 0) first_frame_ms = cli_since_start_ms();
         sum_decode += t_dec;
+        sum_load += t_load;
         sum_refit += t_ref;
         sum_trace += rs.trace_ms;
         sum_write += t_write;
@@ -576,6 +583,7 @@ static int play(int argc, char **argv)
         if (json) {
             cj_obj(&j, NULL);
             cj_int(&j, "frame", f);
+            cj_num(&j, "load_ms", t_load);
             cj_num(&j, "decode_ms", t_dec);
             cj_num(&j, "refit_ms", t_ref);
             cj_num(&j, "trace_ms", rs.trace_ms);
@@ -605,6 +613,7 @@ static int play(int argc, char **argv)
         cj_int(&j, "frames", rc ? 0 : done);
         cj_num(&j, "ready_ms", ready_ms);
         cj_num(&j, "first_frame_ms", first_frame_ms);
+        cj_num(&j, "load_ms", sum_load);
         cj_num(&j, "decode_ms", sum_decode / done);
         cj_num(&j, "refit_ms", sum_refit / done);
         cj_num(&j, "trace_ms", sum_trace / done);

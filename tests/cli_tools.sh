@@ -86,7 +86,7 @@ check '[ -f "$T/img/frame_0003.png" ] && [ -f "$T/img/frame_0005.png" ] && [ ! -
 check '[ -z "$(ls "$T/img" | grep tmp)" ]' "no temporary image files left"
 expect 0 "rtplay exr" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/frame_%04d.exr" --frames 0 --size 32x24
 expect 0 "rtplay --json" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/j_%04d.png" --frames 0-1 --size 32x24 --json
-check 'python3 -c "import json; s=json.load(open(\"$T/out\"))[\"summary\"]; assert s[\"frames\"]==2 and all(k in s for k in (\"ready_ms\",\"first_frame_ms\",\"decode_ms\",\"refit_ms\",\"trace_ms\",\"mrays_per_s\",\"peak_rss_bytes\"))"' "rtplay --json summary fields"
+check 'python3 -c "import json; s=json.load(open(\"$T/out\"))[\"summary\"]; assert s[\"frames\"]==2 and all(k in s for k in (\"ready_ms\",\"load_ms\",\"first_frame_ms\",\"decode_ms\",\"refit_ms\",\"trace_ms\",\"mrays_per_s\",\"peak_rss_bytes\"))"' "rtplay --json summary fields"
 expect 1 "rtplay bad range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-99
 expect 1 "rtplay reversed range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-3
 expect 1 "rtplay unknown camera" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --camera nosuchcam
