@@ -413,6 +413,7 @@ static int play(int argc, char **argv)
     const uint32_t topo_n = rtp_pack_topology_object_count(p);
     topo_mesh topo;
     memset(&topo, 0, sizeof topo);
+    int borrowed = 0; /* live is the mapped hierarchy cur_h, at its start frame */
     for (uint32_t f = first; f <= last; f++) {
         double t0 = cli_now_ms(), t_load = 0, t_dec = 0, t_ref = 0, cost_ratio = 1;
         int hf = rtp_pack_find_hierarchy(p, accel, f);
@@ -420,14 +421,27 @@ static int play(int argc, char **argv)
             /* A keyframe hierarchy starts here (or this is the first frame). */
             cur_h = hf;
             rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)hf);
-            if (!animated) rtp_live_borrow(&live, &hv);
+            /* At its start frame a stored hierarchy is exact as it is (the
+             * compiler built it on that frame's decoded positions), so it
+             * is traced from the mapping; the copy that later frames refit
+             * is made when the next frame needs it. That copy costs first-
+             * touch page faults on both sides (the cloth's 2.2 MB: ~10 ms
+             * in a VM), which a first frame would otherwise wait for. */
+            borrowed = animated && f == hv.rec->start_frame;
+            if (!animated || borrowed) rtp_live_borrow(&live, &hv);
             else if (rtp_live_load(&live, &hv, &err)) {
                 rc = cli_report(TOOL, &err);
                 break;
             }
-            /* Copying a keyframe hierarchy out of the mapping (first-touch
-             * page faults of both sides, several ms on the cloth in a VM)
-             * is load time, reported apart from the frame's decode. */
+        } else if (borrowed) {
+            rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)cur_h);
+            borrowed = 0;
+            if (rtp_live_load(&live, &hv, &err)) {
+                rc = cli_report(TOOL, &err);
+                break;
+            }
+        }
+        { /* the hierarchy's load, reported apart from the frame's decode */
             const double tl = cli_now_ms();
             t_load = tl - t0;
             t0 = tl;
@@ -442,7 +456,7 @@ static int play(int argc, char **argv)
             }
             double t1 = cli_now_ms();
             t_dec = t1 - t0;
-            rtp_live_refit(&live, pos);
+            if (!borrowed) rtp_live_refit(&live, pos);
             if (!use_keyframes) {
                 double cost = policy.kind == RTP_REBUILD_AUTO ? rtp_live_cost(&live) : 0;
                 if (f == first) rtp_rebuild_note_built(&policy, f, live.built_cost);

@@ -87,6 +87,14 @@ check '[ -z "$(ls "$T/img" | grep tmp)" ]' "no temporary image files left"
 expect 0 "rtplay exr" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/frame_%04d.exr" --frames 0 --size 32x24
 expect 0 "rtplay --json" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/j_%04d.png" --frames 0-1 --size 32x24 --json
 check 'python3 -c "import json; s=json.load(open(\"$T/out\"))[\"summary\"]; assert s[\"frames\"]==2 and all(k in s for k in (\"ready_ms\",\"load_ms\",\"first_frame_ms\",\"decode_ms\",\"refit_ms\",\"trace_ms\",\"mrays_per_s\",\"peak_rss_bytes\"))"' "rtplay --json summary fields"
+# The stored hierarchy is traced from the mapping at its start frame and
+# copied for refit on the next: frames 1-2 reached that way must trace
+# exactly as when play starts at frame 1 (hierarchy copied and refitted).
+expect 0 "rtplay frames 0-2" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/b_%04d.ppm" --frames 0-2 --size 64x48 --json
+cp "$T/out" "$T/from0.json"
+expect 0 "rtplay frames 1-2" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/c_%04d.ppm" --frames 1-2 --size 64x48 --json
+check 'python3 -c "import json; a=json.load(open(\"$T/from0.json\"))[\"per_frame\"]; b=json.load(open(\"$T/out\"))[\"per_frame\"]; k=lambda f: (f[\"frame\"], f[\"hits\"], f[\"sah_cost_ratio\"]); assert [k(f) for f in a[1:]] == [k(f) for f in b], (a, b)"' "borrowed start frame, then copy: same hits and SAH ratios"
+check 'cmp -s "$T/img/b_0001.ppm" "$T/img/c_0001.ppm" && cmp -s "$T/img/b_0002.ppm" "$T/img/c_0002.ppm"' "borrowed start frame, then copy: same images"
 expect 1 "rtplay bad range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-99
 expect 1 "rtplay reversed range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-3
 expect 1 "rtplay unknown camera" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --camera nosuchcam
