@@ -9,6 +9,8 @@ static size_t node_size(rtp_hier_kind k) { return k == RTP_HIER_SKD ? sizeof(rtp
 void rtp_live_borrow(rtp_live *l, const rtp_hierarchy_view *h)
 {
     int want = l->want_wide;
+    free(l->nodes); /* a copy of the previous hierarchy, if any */
+    free(l->triangles);
     rtp_wide_free(&l->wide);
     memset(l, 0, sizeof *l);
     l->want_wide = want;

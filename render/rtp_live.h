@@ -31,7 +31,8 @@ typedef struct rtp_live {
 
 /* Copies the stored hierarchy (to be refitted). */
 rtp_status rtp_live_load(rtp_live *l, const rtp_hierarchy_view *h, rtp_error *err);
-/* Uses the stored hierarchy in place (static scenes). */
+/* Uses the stored hierarchy in place (static scenes, and an animated one at
+ * its start frame, which it was built for); frees a copy l held before. */
 void rtp_live_borrow(rtp_live *l, const rtp_hierarchy_view *h);
 void rtp_live_free(rtp_live *l);
 

@@ -95,6 +95,12 @@ cp "$T/out" "$T/from0.json"
 expect 0 "rtplay frames 1-2" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/c_%04d.ppm" --frames 1-2 --size 64x48 --json
 check 'python3 -c "import json; a=json.load(open(\"$T/from0.json\"))[\"per_frame\"]; b=json.load(open(\"$T/out\"))[\"per_frame\"]; k=lambda f: (f[\"frame\"], f[\"hits\"], f[\"sah_cost_ratio\"]); assert [k(f) for f in a[1:]] == [k(f) for f in b], (a, b)"' "borrowed start frame, then copy: same hits and SAH ratios"
 check 'cmp -s "$T/img/b_0001.ppm" "$T/img/c_0001.ppm" && cmp -s "$T/img/b_0002.ppm" "$T/img/c_0002.ppm"' "borrowed start frame, then copy: same images"
+# Keyframes (0-3, 4-7, 8-10, 11 here): each start frame is traced from the mapping,
+# the frames after it from a copy; switching frees that copy (the sanitizer
+# build fails the run on a leak).
+expect 0 "compile rigid, several keyframes" "$RTPACK" compile "$input" -o "$T/rigidk.rtpack" --rebuild-threshold 1.02 --json
+check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"hierarchies\"][0][\"keyframes\"] >= 2, d[\"hierarchies\"]"' "keyframes at K 1.02"
+expect 0 "rtplay through keyframe switches" "$RTPLAY" "$T/rigidk.rtpack" -o "$T/img/k_%04d.ppm" --size 32x24
 expect 1 "rtplay bad range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-99
 expect 1 "rtplay reversed range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-3
 expect 1 "rtplay unknown camera" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --camera nosuchcam
