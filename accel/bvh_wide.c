@@ -409,11 +409,7 @@ typedef struct wentry {
 } wentry;
 
 /* Slab tests of one node's children; returns the hit mask of the used
- * slots, entry distances in tn (8 floats). The empty boxes of unused slots
- * miss under IEEE arithmetic, but not when the caller runs with
- * denormals-are-zero (Embree asks for it): a huge direction's 1 / d reads
- * as 0 there, every product is NaN and the slab keeps [tmin, tmax], so an
- * unused slot "hit" pushed node 0 again, forever. Hence the nchild mask.
+ * slots (rtp_wide_used: why), entry distances in tn (8 floats).
  * near[k] / far[k]: axis k's near and far row (0..2 lo, 3..5 hi) for this
  * ray's direction signs. */
 static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p, const int near[3], const int far[3],
@@ -431,7 +427,7 @@ static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p,
         t1 = _mm256_min_ps(tfk, t1);
     }
     _mm256_storeu_ps(tn, t0);
-    return (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)) & ((1u << nd->nchild) - 1);
+    return (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)) & rtp_wide_used(nd);
 #else
     unsigned bits = 0;
     for (int i = 0; i < RTP_WIDE_WIDTH; i++) {
@@ -445,7 +441,7 @@ static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p,
         tn[i] = t0;
         if (t0 <= t1) bits |= 1u << i;
     }
-    return bits & ((1u << nd->nchild) - 1);
+    return bits & rtp_wide_used(nd);
 #endif
 }
 

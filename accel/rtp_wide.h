@@ -79,10 +79,8 @@ RTP_STATIC_ASSERT(offsetof(rtp_wide_node, nchild) == 112, "layout");
  * bytes, four cache lines, 64-byte aligned), fnodes[i] for nodes[i]: rows
  * lo[k] / hi[k] hold slot j's bounds in lane j, each the decoding
  * expression above bit for bit; unused slots hold the empty box lo = +inf,
- * hi = -inf and zero child and count, and nchild is the quantized node's.
- * Traversals still mask hits with nchild: under denormals-are-zero a huge
- * direction's reciprocal reads as 0 and an empty box's slab becomes NaN,
- * which the slab test keeps as a hit. Every traversal (single rays and
+ * hi = -inf and zero child and count, and nchild is the quantized node's
+ * (traversals still mask hits with it: rtp_wide_used). Every traversal (single rays and
  * packets) reads these: no widening, conversion or FMA per row, and one
  * node is four adjacent lines where the quantized node's two lines plus
  * decoding cost more on the cloth (12%) and no less on grid1m; 256 bytes
@@ -104,6 +102,12 @@ typedef struct rtp_wide_fnode {
 } rtp_wide_fnode;
 
 RTP_STATIC_ASSERT(sizeof(rtp_wide_fnode) == 256, "float wide node is 256 bytes");
+
+/* Bits of a node's used slots. Every slab test's hits are masked with it:
+ * under denormals-are-zero (Embree asks callers for it) a huge direction's
+ * 1 / d reads as 0, an empty box's slab products are NaN and the test keeps
+ * [tmin, tmax], so an unused slot would "hit" (and push node 0, forever). */
+static inline unsigned rtp_wide_used(const rtp_wide_fnode *n) { return (1u << n->nchild) - 1; }
 
 typedef struct rtp_wide {
     rtp_wide_node *nodes; /* 64-byte aligned; free with rtp_wide_free */

@@ -1004,7 +1004,7 @@ static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *tris)
             const rtp_wide_fnode *nd = &nodes[ref];
             __m256 lo[3], hi[3];
             wide_boxes(nd, lo, hi);
-            const unsigned used = (1u << nd->nchild) - 1;
+            const unsigned used = rtp_wide_used(nd);
             __m256 key = inf;
             uint32_t cm = 0; /* nibble j: the rays reaching child j */
             unsigned any = 0;
@@ -1023,7 +1023,7 @@ static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *tris)
                     t1 = _mm256_min_ps(tfk, t1);
                 }
                 const __m256 hm = _mm256_cmp_ps(t0, t1, _CMP_LE_OQ);
-                const unsigned bits = (unsigned)_mm256_movemask_ps(hm) & used; /* node_test in bvh_wide.c: why */
+                const unsigned bits = (unsigned)_mm256_movemask_ps(hm) & used;
                 _mm256_store_ps(tn[l], t0);
                 key = _mm256_min_ps(_mm256_blendv_ps(inf, t0, hm), key);
                 cm |= _pdep_u32(bits, 0x11111111u) << l;
@@ -1179,7 +1179,7 @@ static void wide_node(pctx *c, const rtp_wide *w, uint32_t ref, uint32_t g, uint
     if (*sp + RTP_WIDE_WIDTH > RTP_WIDE_STACK_SIZE) return; /* refused trees only */
     __m256 lo[3], hi[3];
     wide_boxes(nd, lo, hi);
-    unsigned live = (1u << nd->nchild) - 1;
+    unsigned live = rtp_wide_used(nd);
     if (c->frustum) {
         const unsigned cull = frustum_cull8(c, lo, hi) & live;
         if (cull && c->st) c->st->frustum_culled += (uint64_t)__builtin_popcount(cull);

@@ -417,25 +417,23 @@ static int play(int argc, char **argv)
     for (uint32_t f = first; f <= last; f++) {
         double t0 = cli_now_ms(), t_load = 0, t_dec = 0, t_ref = 0, cost_ratio = 1;
         int hf = rtp_pack_find_hierarchy(p, accel, f);
+        /* At its start frame a stored hierarchy is exact as it is (the
+         * compiler built it on that frame's decoded positions), so it is
+         * traced from the mapping; the copy that later frames refit is made
+         * when the next frame needs it. That copy costs first-touch page
+         * faults on both sides (the cloth's 2.2 MB: ~10 ms in a VM), which
+         * a first frame would otherwise wait for. */
+        int copy = borrowed; /* the frame after a borrowed start frame */
         if (hf >= 0 && hf != cur_h && (use_keyframes || cur_h < 0)) {
             /* A keyframe hierarchy starts here (or this is the first frame). */
             cur_h = hf;
             rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)hf);
-            /* At its start frame a stored hierarchy is exact as it is (the
-             * compiler built it on that frame's decoded positions), so it
-             * is traced from the mapping; the copy that later frames refit
-             * is made when the next frame needs it. That copy costs first-
-             * touch page faults on both sides (the cloth's 2.2 MB: ~10 ms
-             * in a VM), which a first frame would otherwise wait for. */
-            borrowed = animated && f == hv.rec->start_frame;
-            if (!animated || borrowed) rtp_live_borrow(&live, &hv);
-            else if (rtp_live_load(&live, &hv, &err)) {
-                rc = cli_report(TOOL, &err);
-                break;
-            }
-        } else if (borrowed) {
+            copy = animated && f != hv.rec->start_frame;
+            if (!copy) rtp_live_borrow(&live, &hv);
+        }
+        borrowed = animated && cur_h >= 0 && !copy && live.nodes == NULL; /* traced from the mapping this frame */
+        if (copy) {
             rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)cur_h);
-            borrowed = 0;
             if (rtp_live_load(&live, &hv, &err)) {
                 rc = cli_report(TOOL, &err);
                 break;

@@ -8,12 +8,7 @@ static size_t node_size(rtp_hier_kind k) { return k == RTP_HIER_SKD ? sizeof(rtp
 
 void rtp_live_borrow(rtp_live *l, const rtp_hierarchy_view *h)
 {
-    int want = l->want_wide;
-    free(l->nodes); /* a copy of the previous hierarchy, if any */
-    free(l->triangles);
-    rtp_wide_free(&l->wide);
-    memset(l, 0, sizeof *l);
-    l->want_wide = want;
+    rtp_live_free(l); /* a copy of the previous hierarchy, if any */
     l->kind = (rtp_hier_kind)h->rec->kind;
     l->view_nodes = h->nodes;
     l->node_count = h->rec->node_count;
@@ -26,8 +21,7 @@ void rtp_live_borrow(rtp_live *l, const rtp_hierarchy_view *h)
 
 rtp_status rtp_live_load(rtp_live *l, const rtp_hierarchy_view *h, rtp_error *err)
 {
-    rtp_live_free(l);
-    rtp_live_borrow(l, h);
+    rtp_live_borrow(l, h); /* releases what l held */
     size_t nb = (size_t)l->node_count * node_size(l->kind), tb = (size_t)l->triangle_count * 12;
     l->nodes = malloc(nb + 1);
     l->triangles = malloc(tb + 1);

@@ -877,15 +877,16 @@ static void test_packet_avx512(void **state)
  * u, v, leaf-order prim), masked lanes reported as misses at their tmax,
  * lanes past the size untouched. Runs of rays with a common origin (the
  * frustum path) and without one (per-lane tests only). */
-static void wide_packets_match(const accel *a, const rtp_ray *rays, uint32_t n, rtp_packet_stats *st)
+static void wide_match(const char *what, const rtp_bvh_node *nodes, const rtp_wide *w, const float *pos,
+                       const uint32_t *bidx, const rtp_ray *rays, uint32_t n, const uint32_t *sizes, size_t nsizes,
+                       rtp_packet_stats *st)
 {
-    static const uint32_t sizes[] = {256, 64, 100, 24};
     rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
     rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
     assert_non_null(pk);
     assert_non_null(ph);
     rng_state = 17;
-    for (size_t si = 0; si < sizeof sizes / sizeof sizes[0]; si++) {
+    for (size_t si = 0; si < nsizes; si++) {
         const uint32_t ps = sizes[si];
         for (uint32_t b = 0; b + ps <= n; b += ps) {
             memset(pk, 0, sizeof *pk);
@@ -895,7 +896,7 @@ static void wide_packets_match(const accel *a, const rtp_ray *rays, uint32_t n, 
                 if (rnd() < 0.1) pk->active[i >> 5] &= ~(1u << (i & 31));
             }
             memset(ph, 0xAB, sizeof *ph);
-            uint32_t hits = rtp_wide_intersect_packet(&a->wide, a->m->pos, a->bidx, pk, ph, st), ref_hits = 0;
+            uint32_t hits = rtp_wide_intersect_packet(w, pos, bidx, pk, ph, st), ref_hits = 0;
             for (uint32_t i = ps; i < RTP_PACKET_MAX; i++) assert_int_equal(ph->prim[i], 0xABABABABu);
             for (uint32_t i = 0; i < ps; i++) {
                 if (!((pk->active[i >> 5] >> (i & 31)) & 1u)) {
@@ -906,11 +907,11 @@ static void wide_packets_match(const accel *a, const rtp_ray *rays, uint32_t n, 
                     continue;
                 }
                 rtp_hit h;
-                ref_hits += (uint32_t)rtp_bvh_intersect1(a->bvh.nodes, a->m->pos, a->bidx, &rays[b + i], &h);
+                ref_hits += (uint32_t)rtp_bvh_intersect1(nodes, pos, bidx, &rays[b + i], &h);
                 if (h.prim != ph->prim[i] || memcmp(&h.t, &ph->t[i], 4) || memcmp(&h.u, &ph->u[i], 4) ||
                     memcmp(&h.v, &ph->v[i], 4))
-                    fail_msg("wide8 size %u ray %u: bvh2 prim %u t %.9g u %.9g v %.9g, packet prim %u t %.9g u %.9g v %.9g",
-                             ps, b + i, h.prim, (double)h.t, (double)h.u, (double)h.v, ph->prim[i], (double)ph->t[i],
+                    fail_msg("%s: wide8 size %u ray %u: bvh2 prim %u t %.9g u %.9g v %.9g, packet prim %u t %.9g u %.9g v %.9g",
+                             what, ps, b + i, h.prim, (double)h.t, (double)h.u, (double)h.v, ph->prim[i], (double)ph->t[i],
                              (double)ph->u[i], (double)ph->v[i]);
             }
             assert_int_equal(hits, ref_hits);
@@ -918,6 +919,12 @@ static void wide_packets_match(const accel *a, const rtp_ray *rays, uint32_t n, 
     }
     free(pk);
     free(ph);
+}
+
+static void wide_packets_match(const accel *a, const rtp_ray *rays, uint32_t n, rtp_packet_stats *st)
+{
+    static const uint32_t sizes[] = {256, 64, 100, 24};
+    wide_match("sphere and soup", a->bvh.nodes, &a->wide, a->m->pos, a->bidx, rays, n, sizes, 4, st);
 }
 
 static void test_wide_packets(void **state)
@@ -1073,10 +1080,6 @@ static void test_wide_blocks(void **state)
             break;
         }
     }
-    rtp_ray_packet *pk = aligned_alloc(64, sizeof *pk);
-    rtp_packet_hits *ph = aligned_alloc(64, sizeof *ph);
-    assert_non_null(pk);
-    assert_non_null(ph);
     const uint32_t leaf[4] = {1, 4, 13, 40};
     for (int li = 0; li < 4; li++) {
         rtp_build_options opt = {RTP_BUILDER_SAH, leaf[li], 1};
@@ -1109,21 +1112,9 @@ static void test_wide_blocks(void **state)
         if (leaf[li] >= heap) assert_true(most > RTP_WIDE_BLOCK);
         /* packets of every kernel on the same rays, bit for bit */
         static const uint32_t psz[] = {256, 64, 100, 13, 4};
-        for (int si = 0; si < 5; si++)
-            for (uint32_t b = 0; b + psz[si] <= nr; b += psz[si]) {
-                memset(pk, 0, sizeof *pk);
-                pk->size = psz[si];
-                for (uint32_t i = 0; i < psz[si]; i++) rtp_packet_set(pk, i, &rays[b + i]);
-                rtp_wide_intersect_packet(&w, m.pos, bidx, pk, ph, NULL);
-                for (uint32_t i = 0; i < psz[si]; i++) {
-                    rtp_hit h;
-                    rtp_bvh_intersect1(bvh.nodes, m.pos, bidx, &rays[b + i], &h);
-                    if (h.prim != ph->prim[i] || memcmp(&h.t, &ph->t[i], 4) || memcmp(&h.u, &ph->u[i], 4) ||
-                        memcmp(&h.v, &ph->v[i], 4))
-                        fail_msg("leaf %u packet %u ray %u: bvh2 prim %u t %.9g, packet prim %u t %.9g", leaf[li],
-                                 psz[si], b + i, h.prim, (double)h.t, ph->prim[i], (double)ph->t[i]);
-                }
-            }
+        char what[32];
+        snprintf(what, sizeof what, "leaf %u", leaf[li]);
+        wide_match(what, bvh.nodes, &w, m.pos, bidx, rays, nr, psz, 5, NULL);
         /* a copy that disagrees with the mesh must be caught */
         w.tris[9 * (size_t)(m.nt / 2) + 1] += 1.0f;
         assert_int_equal(rtp_wide_check(&w, m.pos, m.nv, bidx, m.nt, &err), RTP_ERR_INVALID);
@@ -1131,8 +1122,6 @@ static void test_wide_blocks(void **state)
         rtp_bvh_free(&bvh);
         free(bidx);
     }
-    free(pk);
-    free(ph);
     free(rays);
     mesh_free(&m);
 }

@@ -532,6 +532,15 @@ static const char *ratio_str(char buf[16], double num, double den)
     snprintf(buf, 16, "%.2f", num / den);
     return buf;
 }
+
+/* The least of secs[modes[i]] over the modes that ran (0 s: did not), or 0. */
+static double fastest(const double *secs, const int *modes, int n)
+{
+    double best = 0;
+    for (int i = 0; i < n; i++)
+        if (secs[modes[i]] > 0 && (best == 0 || secs[modes[i]] < best)) best = secs[modes[i]];
+    return best;
+}
 #endif
 
 static void compare(const result *ref, const result *got, uint32_t n, const uint8_t *valid, int occ, double *agree,
@@ -618,7 +627,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
     }
     result res[M_COUNT];
     double secs[M_COUNT];
-    for (int m = 0; m < M_COUNT; m++) result_alloc(&res[m], P.n), secs[m] = 0;
+    for (int m = 0; m < M_COUNT; m++) result_alloc(&res[m], P.n);
     for (int pass = 0; pass < (g_no_ao ? 1 : 2); pass++) {
         const int occ = pass == 1;
         for (int m = 0; m < M_COUNT; m++) secs[m] = 0; /* this pass's times only */
@@ -673,15 +682,11 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
         char rb[8][16];
 #define RATIO(i, num, den) ratio_str(rb[i], secs[num], (den))
         printf("   ratios rtpack/embree:");
-        double best_single = 0;
-        if (secs[M_BVH1] > 0) best_single = secs[M_BVH1];
-        if (secs[M_WIDE1] > 0 && (best_single == 0 || secs[M_WIDE1] < best_single)) best_single = secs[M_WIDE1];
+        const int single[] = {M_BVH1, M_WIDE1};
+        const double best_single = fastest(secs, single, 2);
         if (!occ) {
-            /* best large: the fastest of the large-packet modes that ran */
-            double best_large = 0;
             const int large[] = {M_BVH64, M_BVH256, M_SKD64, M_SKD256, M_WIDE64, M_WIDE256};
-            for (int i = 0; i < 6; i++)
-                if (secs[large[i]] > 0 && (best_large == 0 || secs[large[i]] < best_large)) best_large = secs[large[i]];
+            const double best_large = fastest(secs, large, 6);
             printf(" single(best of bvh2/wide8)/rtcIntersect1 %s  bvh2 2x2/rtcIntersect4 %s  skd 2x2/rtcIntersect4 %s"
                    "  wide8 2x2/rtcIntersect4 %s  best large/rtcIntersect16 %s  best large/rtcIntersect8 %s\n",
                    RATIO(0, M_E1, best_single), RATIO(1, M_E4, secs[M_BVH4]), RATIO(2, M_E4, secs[M_SKD4]),
