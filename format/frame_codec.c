@@ -7,19 +7,28 @@
  *              whole scene, so vertices that coincide in the source coincide
  *              after decoding; decoded p' = rtp_grid_decode(origin, step, q).
  *   LOSSLESS:  the IEEE-754 bit pattern of p (bit-exact round trip).
- * An INTRA block stores the values; a DELTA block stores zigzag(value -
- * previous decoded value) with uint32 wrap-around. Integer arithmetic is
- * exact, so "against the previous decoded frame" and "against the previous
- * source frame" are the same integers: the error of every frame is only its
- * own rounding, it never drifts along a chain. Each block is a meshopt vertex
- * codec stream, wrapped in a zstd frame when that made it at least
- * RTP_ZSTD_GAIN smaller. The stream stores the values at the narrowest width
- * that holds all of them (u32, u16 or u8: 12-, 8- or 4-byte vertices, the
- * narrow ones padded with a zero to the codec's multiple of 4). Deltas of
- * a moving mesh are small, so most blocks are u8 or u16: the vertex codec
+ * An INTRA block stores the values; a DELTA block stores the differences
+ * value - previous decoded value, with uint32 wrap-around: as two's
+ * complement at the block's width, read sign-extended (RTP_FRAME_SIGNED,
+ * what this writer stores), or zigzagged (files written before it). Integer
+ * arithmetic is exact, so "against the previous decoded frame" and "against
+ * the previous source frame" are the same integers: the error of every frame
+ * is only its own rounding, it never drifts along a chain. Each block is a
+ * meshopt vertex codec stream, wrapped in a zstd frame when that made it at
+ * least RTP_ZSTD_GAIN smaller. The stream stores the values at the narrowest
+ * width that holds all of them (u32, u16 or u8: 12-, 8- or 4-byte vertices,
+ * the narrow ones padded with a zero to the codec's multiple of 4). Deltas
+ * of a moving mesh are small, so most blocks are u8 or u16: the vertex codec
  * then decodes a third or two thirds of the bytes, and its streams are
- * smaller before zstd (no all-zero high-byte channels). RAW blocks are
- * float32 xyz, uncoded.
+ * smaller before zstd (no all-zero high-byte channels). Two's complement
+ * rather than zigzag because the codec predicts each byte from the previous
+ * vertex's: the low byte then codes the difference between neighbours'
+ * motions exactly, where zigzag scrambles it whenever the sign changes
+ * (7% smaller files on the cloth, 24% before zstd). A WRAPPED u8 block holds
+ * only the low bytes of 16-bit differences; the decoder recovers the rest
+ * along each axis, since neighbouring vertices move alike (unwrap_u8), so
+ * differences of a few hundred steps still code at one byte.
+ * RAW blocks are float32 xyz, uncoded.
  * FORMAT.md specifies all of this; the constants marked "format" must never
  * change. */
 #include "rtpack_internal.h"
@@ -44,8 +53,11 @@ size_t rtp_frame_block_bound(uint32_t vertex_count, uint32_t stride)
     return stride ? meshopt_encodeVertexBufferBound(vertex_count, stride) : 0;
 }
 
-/* format: zigzag of a wrapped uint32 difference. */
-static inline uint32_t zz_enc(uint32_t d) { return (d << 1) ^ (0u - (d >> 31)); }
+/* How a block's values meet the state: replace it (intra) or add to it
+ * (delta, zigzagged or sign-extended from the block's width). */
+enum { APPLY_INTRA = 0, APPLY_ZIGZAG = 1, APPLY_SIGNED = 2 };
+
+/* format: zigzag of a wrapped uint32 difference (files without SIGNED). */
 static inline uint32_t zz_dec(uint32_t z) { return (z >> 1) ^ (0u - (z & 1u)); }
 
 const char *rtp_frame_encoding_name(uint32_t e)
@@ -170,14 +182,15 @@ static void grid_decode_n(const float org[3], float step, const uint32_t *q, flo
 }
 
 /* Applies a decoded block of narrow vertices (stride 4: u8 x y z pad, 8: u16
- * x y z pad) to the dv * 3 values s: s = value (intra) or s += zz_dec(value)
- * (delta); with out (QUANTIZED), also writes the grid-decoded floats of the
+ * x y z pad) to the dv * 3 values s: s = value (APPLY_INTRA), s +=
+ * zz_dec(value) (APPLY_ZIGZAG) or s += value sign-extended from the width
+ * (APPLY_SIGNED); with out (QUANTIZED), also writes the grid-decoded floats of the
  * new values there. Returns the OR of the pad fields, which must be zero (a hostile
  * stream can decode to anything). The AVX2 path takes 8 vertices a step:
  * drops the pads with byte shuffles, widens the 24 values to three vectors
  * of 8 u32 and adds them to 24 consecutive values of s, so no store overlaps
  * a later load (overlapping ones would stall store forwarding every step). */
-static uint32_t apply_narrow(uint32_t *s, const uint8_t *v, uint32_t dv, uint32_t stride, int delta,
+static uint32_t apply_narrow(uint32_t *s, const uint8_t *v, uint32_t dv, uint32_t stride, int mode,
                              const float org[3], float step, float *out)
 {
     uint32_t pad = 0;
@@ -220,9 +233,9 @@ static uint32_t apply_narrow(uint32_t *s, const uint8_t *v, uint32_t dv, uint32_
             w[1] = _mm_or_si128(_mm_shuffle_epi8(lo, s1a), _mm_shuffle_epi8(hi, s1b));
             w[2] = _mm_shuffle_epi8(hi, s2);
             for (int k = 0; k < 3; k++) {
-                __m256i x = _mm256_cvtepu8_epi32(w[k]);
+                __m256i x = mode == APPLY_SIGNED ? _mm256_cvtepi8_epi32(w[k]) : _mm256_cvtepu8_epi32(w[k]);
                 __m256i *at = (__m256i *)(s + 3 * i + 8 * k);
-                if (delta) x = _mm256_add_epi32(_mm256_loadu_si256(at), zz_dec8(x));
+                if (mode) x = _mm256_add_epi32(_mm256_loadu_si256(at), mode == APPLY_ZIGZAG ? zz_dec8(x) : x);
                 _mm256_storeu_si256(at, x);
                 RTP_EMIT(x, k);
             }
@@ -242,9 +255,9 @@ static uint32_t apply_narrow(uint32_t *s, const uint8_t *v, uint32_t dv, uint32_
             w[1] = _mm_or_si128(_mm_srli_si128(c[1], 4), _mm_slli_si128(c[2], 8));
             w[2] = _mm_or_si128(_mm_srli_si128(c[2], 8), _mm_slli_si128(c[3], 4));
             for (int k = 0; k < 3; k++) {
-                __m256i x = _mm256_cvtepu16_epi32(w[k]);
+                __m256i x = mode == APPLY_SIGNED ? _mm256_cvtepi16_epi32(w[k]) : _mm256_cvtepu16_epi32(w[k]);
                 __m256i *at = (__m256i *)(s + 3 * i + 8 * k);
-                if (delta) x = _mm256_add_epi32(_mm256_loadu_si256(at), zz_dec8(x));
+                if (mode) x = _mm256_add_epi32(_mm256_loadu_si256(at), mode == APPLY_ZIGZAG ? zz_dec8(x) : x);
                 _mm256_storeu_si256(at, x);
                 RTP_EMIT(x, k);
             }
@@ -261,10 +274,84 @@ static uint32_t apply_narrow(uint32_t *s, const uint8_t *v, uint32_t dv, uint32_
             for (int k = 0; k < 4; k++) x[k] = (uint32_t)v[8 * i + 2 * k] | (uint32_t)v[8 * i + 2 * k + 1] << 8;
         }
         pad |= x[3];
-        for (int k = 0; k < 3; k++) s[3 * i + k] = delta ? s[3 * i + k] + zz_dec(x[k]) : x[k];
+        for (int k = 0; k < 3; k++) {
+            const uint32_t sx = stride == 4 ? (x[k] ^ 0x80u) - 0x80u : (x[k] ^ 0x8000u) - 0x8000u; /* sign-extend */
+            s[3 * i + k] = mode == APPLY_INTRA ? x[k] : s[3 * i + k] + (mode == APPLY_ZIGZAG ? zz_dec(x[k]) : sx);
+        }
         if (out) grid_decode_n(org, step, s + 3 * i, out + 3 * i, 3);
     }
     return pad;
+}
+
+/* A WRAPPED u8 block (stride 4) to the u16 block of its 16-bit differences
+ * (stride 8, at out): t_k = t_(k-3) + sext8(b_k - b_(k-3)) mod 2^16 along
+ * each axis, starting from t = 256 h (h the record's wrap_base bytes) and
+ * b = 0 before the first vertex (FORMAT.md "FRAME_DATA"). The pad lane
+ * follows the same rule from 0, so it is zero exactly when every pad byte
+ * is (apply_narrow checks the u16 pads). The AVX2 path takes 4 vertices a
+ * step: byte differences to the previous vertex, widened to 16 bits, then a
+ * prefix sum over the 4 vertices (8 bytes each) plus the running carry. */
+static void unwrap_u8(const uint8_t *v, uint32_t dv, uint32_t base, uint8_t *out)
+{
+    size_t i = 0;
+    uint16_t t[4];
+    uint8_t b[4] = {0, 0, 0, 0};
+    for (int k = 0; k < 4; k++) t[k] = (uint16_t)(((base >> 8 * k) & 0xFFu) << 8);
+#ifdef RTP_CODEC_AVX2
+    if (dv >= 4) {
+        const __m256i zero = _mm256_setzero_si256();
+        __m128i prev = _mm_setzero_si128();
+        uint64_t t64 = 0;
+        for (int k = 0; k < 4; k++) t64 |= (uint64_t)t[k] << 16 * k;
+        __m256i carry = _mm256_set1_epi64x((long long)t64);
+        for (; i + 4 <= dv; i += 4) {
+            const __m128i cur = _mm_loadu_si128((const __m128i *)(v + 4 * i));
+            __m256i x = _mm256_cvtepi8_epi16(_mm_sub_epi8(cur, _mm_alignr_epi8(cur, prev, 12)));
+            prev = cur;
+            x = _mm256_add_epi16(x, _mm256_slli_si256(x, 8)); /* [v0, v0+v1 | v2, v2+v3] */
+            x = _mm256_add_epi16(x, _mm256_blend_epi32(_mm256_permute4x64_epi64(x, 0x50), zero, 0x0F));
+            x = _mm256_add_epi16(x, carry);
+            carry = _mm256_permute4x64_epi64(x, 0xFF);
+            _mm256_storeu_si256((__m256i *)(out + 8 * i), x);
+        }
+        memcpy(b, v + 4 * (i - 1), 4);
+        for (int k = 0; k < 4; k++) t[k] = (uint16_t)(out[8 * (i - 1) + 2 * k] | out[8 * (i - 1) + 2 * k + 1] << 8);
+    }
+#endif
+    for (; i < dv; i++)
+        for (int k = 0; k < 4; k++) {
+            const uint32_t d8 = (uint8_t)(v[4 * i + k] - b[k]);
+            t[k] = (uint16_t)(t[k] + ((d8 ^ 0x80u) - 0x80u));
+            b[k] = v[4 * i + k];
+            out[8 * i + 2 * k] = (uint8_t)t[k];
+            out[8 * i + 2 * k + 1] = (uint8_t)(t[k] >> 8);
+        }
+}
+
+/* Decodes block f into d->vals and hands out its values as the appliers
+ * read them: a WRAPPED u8 block comes back as its u16 block, written behind
+ * the u8 one (vals holds 12 bytes per vertex: 4 + 8). */
+static rtp_status block_values(rtp_frame_decoder *d, uint32_t f, const uint8_t **vals, uint32_t *stride,
+                               rtp_error *err)
+{
+    const rtp_frame_rec *fr = &d->p->frames[f];
+    const uint32_t dv = d->p->meta->deforming_vertex_count;
+    uint32_t vs = rtp_frame_stride((fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT);
+    rtp_status st = decode_block(d, f, d->vals, err);
+    if (st) return st;
+    *vals = d->vals;
+    if (fr->flags & RTP_FRAME_WRAPPED) { /* validated at open: SIGNED, u8 */
+        unwrap_u8(d->vals, dv, fr->wrap_base, d->vals + (size_t)dv * 4);
+        *vals = d->vals + (size_t)dv * 4;
+        vs = 8;
+    }
+    *stride = vs;
+    return RTP_OK;
+}
+
+static int apply_mode(const rtp_frame_rec *fr, int delta)
+{
+    return !delta ? APPLY_INTRA : (fr->flags & RTP_FRAME_SIGNED) ? APPLY_SIGNED : APPLY_ZIGZAG;
 }
 
 /* Decodes block f and applies it to d->state (intra: replaces, delta: adds). */
@@ -272,18 +359,23 @@ static rtp_status apply_block(rtp_frame_decoder *d, uint32_t f, int delta, rtp_e
 {
     const rtp_frame_rec *fr = &d->p->frames[f];
     const uint32_t dv = d->p->meta->deforming_vertex_count;
-    const uint32_t stride = rtp_frame_stride((fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT);
+    uint32_t stride = rtp_frame_stride((fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT);
     uint32_t *s = d->state;
     if (stride == 12 && !delta) return decode_block(d, f, s, err);
-    rtp_status st = decode_block(d, f, d->vals, err);
+    const uint8_t *vals;
+    rtp_status st = block_values(d, f, &vals, &stride, err);
     if (st) return st;
+    const int mode = apply_mode(fr, delta);
     if (stride == 12) {
-        const uint32_t *v = (const uint32_t *)d->vals;
+        const uint32_t *v = (const uint32_t *)vals;
         const size_t n = (size_t)dv * 3;
-        for (size_t i = 0; i < n; i++) s[i] += zz_dec(v[i]);
+        if (mode == APPLY_SIGNED)
+            for (size_t i = 0; i < n; i++) s[i] += v[i];
+        else
+            for (size_t i = 0; i < n; i++) s[i] += zz_dec(v[i]);
         return RTP_OK;
     }
-    if (apply_narrow(s, d->vals, dv, stride, delta, NULL, 0, NULL))
+    if (apply_narrow(s, vals, dv, stride, mode, NULL, 0, NULL))
         return rtp_fail(err, RTP_ERR_INVALID, "FRAME_DATA: frame %u: non-zero vertex pad", f);
     return RTP_OK;
 }
@@ -294,7 +386,7 @@ static rtp_status apply_block(rtp_frame_decoder *d, uint32_t f, int delta, rtp_e
  * object's part of the block is applied first, fused with its grid decode
  * for QUANTIZED. Returns the OR of the block's pads (0 = valid). */
 static uint32_t compose(const rtp_pack *p, uint32_t frame, const void *deform, const uint8_t *vals, uint32_t stride,
-                        int delta, float *out)
+                        int mode, float *out)
 {
     const rtp_meta *m = p->meta;
     uint32_t pad = 0;
@@ -318,7 +410,7 @@ static uint32_t compose(const rtp_pack *p, uint32_t frame, const void *deform, c
                 /* Slots partition [0, deforming_vertex_count) (validated at
                  * open), so every value is applied exactly once. */
                 uint32_t *st = (uint32_t *)deform + (size_t)o->slot * 3;
-                pad |= apply_narrow(st, vals + (size_t)o->slot * stride, o->vertex_count, stride, delta, m->grid_origin,
+                pad |= apply_narrow(st, vals + (size_t)o->slot * stride, o->vertex_count, stride, mode, m->grid_origin,
                                     m->grid_step, quant ? dst : NULL);
                 if (quant) break;
             }
@@ -348,8 +440,10 @@ static rtp_status apply_last(rtp_frame_decoder *d, uint32_t f, int delta, uint32
         if (!st) compose(d->p, frame, d->state, NULL, 0, 0, out);
         return st;
     }
-    if ((st = decode_block(d, f, d->vals, err))) return st;
-    if (compose(d->p, frame, d->state, d->vals, stride, delta, out))
+    const uint8_t *vals;
+    uint32_t vs;
+    if ((st = block_values(d, f, &vals, &vs, err))) return st;
+    if (compose(d->p, frame, d->state, vals, vs, apply_mode(fr, delta), out))
         return rtp_fail(err, RTP_ERR_INVALID, "FRAME_DATA: frame %u: non-zero vertex pad", f);
     return RTP_OK;
 }
@@ -480,14 +574,40 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
             block = (const uint8_t *)cur;
             bsize = usize = n * 4;
         } else if (n) {
-            if (intra) memcpy(vals, cur, n * 4);
-            else
-                for (size_t i = 0; i < n; i++) vals[i] = zz_enc(cur[i] - prev[i]);
             /* The narrowest value width that holds every value (FORMAT.md
-             * "FRAME_TABLE" flags bits 1-2), padded to 4- or 8-byte vertices. */
-            uint32_t all = 0;
-            for (size_t i = 0; i < n; i++) all |= vals[i];
-            const uint32_t width = all < 0x100u ? RTP_FRAME_WIDTH_U8 : all < 0x10000u ? RTP_FRAME_WIDTH_U16 : RTP_FRAME_WIDTH_U32;
+             * "FRAME_TABLE" flags bits 1-2), padded to 4- or 8-byte vertices:
+             * intra values unsigned; delta differences signed, or wrapped u8
+             * when they fit 16 bits and each differs from the previous
+             * vertex's on its axis by an int8 (the decoder's unwrap_u8 then
+             * recovers them exactly). The stored bytes are the low ones. */
+            uint32_t width, wflags = 0;
+            if (intra) {
+                memcpy(vals, cur, n * 4);
+                uint32_t all = 0;
+                for (size_t i = 0; i < n; i++) all |= vals[i];
+                width = all < 0x100u ? RTP_FRAME_WIDTH_U8 : all < 0x10000u ? RTP_FRAME_WIDTH_U16 : RTP_FRAME_WIDTH_U32;
+            } else {
+                int fit8 = 1, fit16 = 1, step8 = 1;
+                int64_t start[3];
+                for (size_t i = 0; i < n; i++) vals[i] = cur[i] - prev[i];
+                for (int k = 0; k < 3; k++) {
+                    /* The chain's start 256 h nearest the first value, h an int8. */
+                    const int64_t h = ((int64_t)(int32_t)vals[k] + 128) >> 8;
+                    start[k] = 256 * (h < -128 ? -128 : h > 127 ? 127 : h);
+                }
+                for (size_t i = 0; i < n; i++) {
+                    const int64_t t = (int32_t)vals[i], c = t - (i >= 3 ? (int32_t)vals[i - 3] : start[i]);
+                    fit8 &= t >= -128 && t <= 127;
+                    fit16 &= t >= -32768 && t <= 32767;
+                    step8 &= c >= -128 && c <= 127;
+                }
+                width = fit8 || (fit16 && step8) ? RTP_FRAME_WIDTH_U8 : fit16 ? RTP_FRAME_WIDTH_U16 : RTP_FRAME_WIDTH_U32;
+                wflags = RTP_FRAME_SIGNED;
+                if (!fit8 && width == RTP_FRAME_WIDTH_U8) {
+                    wflags |= RTP_FRAME_WRAPPED;
+                    for (int k = 0; k < 3; k++) fr->wrap_base |= (uint32_t)(uint8_t)(int8_t)(start[k] / 256) << 8 * k;
+                }
+            }
             const uint32_t stride = rtp_frame_stride(width);
             const void *vin = vals;
             if (stride == 4) {
@@ -506,7 +626,7 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
                 }
                 vin = narrow;
             }
-            fr->flags = width << RTP_FRAME_WIDTH_SHIFT;
+            fr->flags = width << RTP_FRAME_WIDTH_SHIFT | wflags;
             meshopt_encodeVertexVersion(0); /* the stream version readers accept (0xA0); newer libraries default higher */
             usize = meshopt_encodeVertexBuffer(mbuf, bound, vin, dv, stride);
             if (!usize) {

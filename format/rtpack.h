@@ -57,7 +57,10 @@ RTP_STATIC_ASSERT(offsetof(rtp_header, header_checksum) == 56, "layout");
  * without it would refuse those records, so the writer sets it whenever one
  * block is narrow and an older reader names the feature instead. */
 #define RTP_FEATURE_NARROW_FRAMES 1ull
-#define RTP_FEATURE_KNOWN RTP_FEATURE_NARROW_FRAMES
+/* required_features bit 1: DELTA records may set RTP_FRAME_SIGNED and
+ * RTP_FRAME_WRAPPED (FORMAT.md "FRAME_DATA"); set whenever one block does. */
+#define RTP_FEATURE_SIGNED_DELTAS 2ull
+#define RTP_FEATURE_KNOWN (RTP_FEATURE_NARROW_FRAMES | RTP_FEATURE_SIGNED_DELTAS)
 
 typedef enum rtp_section_type {
     RTP_SEC_META = 1,         /* rtp_meta */
@@ -159,7 +162,7 @@ typedef enum rtp_frame_encoding {
 
 typedef enum rtp_frame_type {
     RTP_FRAME_INTRA = 0,      /* decodable alone */
-    RTP_FRAME_DELTA = 1,      /* zigzag(value - previous decoded value) per coordinate */
+    RTP_FRAME_DELTA = 1,      /* value - previous decoded value per coordinate (zigzag or RTP_FRAME_SIGNED) */
     RTP_FRAME_REPEAT = 2,     /* no data: same as frame `ref` (a held pose) */
 } rtp_frame_type;
 
@@ -172,6 +175,14 @@ typedef enum rtp_frame_type {
 #define RTP_FRAME_WIDTH_U32 0u
 #define RTP_FRAME_WIDTH_U16 1u
 #define RTP_FRAME_WIDTH_U8 2u
+/* rtp_frame_rec.flags bit 3 (DELTA only, needs RTP_FEATURE_SIGNED_DELTAS):
+ * the differences are stored as two's complement at the block's width and
+ * read sign-extended, instead of zigzagged. Bit 4 (with SIGNED and u8 only):
+ * the u8 values are the low bytes of 16-bit differences, recovered along
+ * each axis from the previous vertex's, starting from wrap_base
+ * (FORMAT.md "FRAME_DATA"). */
+#define RTP_FRAME_SIGNED 8u
+#define RTP_FRAME_WRAPPED 16u
 
 typedef struct rtp_frame_rec {
     uint64_t offset;          /* in FRAME_DATA, multiple of 4 */
@@ -179,8 +190,8 @@ typedef struct rtp_frame_rec {
     uint32_t usize;           /* bytes after zstd (== size without RTP_FRAME_ZSTD) */
     uint32_t type;            /* rtp_frame_type */
     uint32_t ref;             /* INTRA: itself; DELTA: its intra frame; REPEAT: the frame repeated */
-    uint32_t flags;           /* RTP_FRAME_ZSTD | width << RTP_FRAME_WIDTH_SHIFT */
-    uint32_t reserved;        /* zero */
+    uint32_t flags;           /* RTP_FRAME_ZSTD | width << RTP_FRAME_WIDTH_SHIFT | SIGNED | WRAPPED */
+    uint32_t wrap_base;       /* WRAPPED: bytes 0-2 int8 h per axis, the chain starts at 256 h; else zero */
 } rtp_frame_rec;
 RTP_STATIC_ASSERT(sizeof(rtp_frame_rec) == 32, "frame record is 32 bytes");
 

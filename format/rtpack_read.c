@@ -187,10 +187,12 @@ static rtp_status validate_frames(rtp_pack *p, const char *name, rtp_error *err)
         return BAD("%s: META: rebuild_threshold not a non-negative number", name);
     const uint64_t raw = (uint64_t)dv * 12;
     const int narrow_ok = (p->hdr->required_features & RTP_FEATURE_NARROW_FRAMES) != 0;
+    const int signed_ok = (p->hdr->required_features & RTP_FEATURE_SIGNED_DELTAS) != 0;
     uint32_t last_intra = 0, last_stored = 0, chain = 0, max_usize = 0;
     for (uint32_t f = 0; f < nf; f++) {
         const rtp_frame_rec *fr = &p->frames[f];
-        if (fr->reserved || (fr->flags & ~(RTP_FRAME_ZSTD | RTP_FRAME_WIDTH_MASK)))
+        if ((fr->wrap_base && !(fr->flags & RTP_FRAME_WRAPPED)) || (fr->wrap_base >> 24) ||
+            (fr->flags & ~(RTP_FRAME_ZSTD | RTP_FRAME_WIDTH_MASK | RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED)))
             return BAD("%s: FRAME_TABLE: frame %u: reserved bits set", name, f);
         /* Value width: narrow widths need the feature bit and data to code
          * (RAW blocks and empty blocks have none). */
@@ -198,6 +200,13 @@ static rtp_status validate_frames(rtp_pack *p, const char *name, rtp_error *err)
         if (width && (!narrow_ok || enc == RTP_FRAME_RAW || dv == 0 || !rtp_frame_stride(width)))
             return BAD("%s: FRAME_TABLE: frame %u: value width %u not allowed", name, f, width);
         if (fr->type > RTP_FRAME_REPEAT) return BAD("%s: FRAME_TABLE: frame %u: type %u invalid", name, f, fr->type);
+        /* Signed differences: delta blocks only, with the feature bit;
+         * wrapped ones are signed u8 blocks. */
+        if ((fr->flags & (RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED)) &&
+            (!signed_ok || fr->type != RTP_FRAME_DELTA || !(fr->flags & RTP_FRAME_SIGNED) ||
+             ((fr->flags & RTP_FRAME_WRAPPED) && width != RTP_FRAME_WIDTH_U8)))
+            return BAD("%s: FRAME_TABLE: frame %u: signed/wrapped flags 0x%x not allowed", name, f,
+                       fr->flags & (RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED));
         if (f == 0 && fr->type != RTP_FRAME_INTRA) return BAD("%s: FRAME_TABLE: frame 0 is not intra", name);
         if (fr->type == RTP_FRAME_REPEAT) {
             if (fr->ref != last_stored || fr->offset || fr->size || fr->usize || fr->flags)

@@ -513,12 +513,15 @@ rtp_status rtp_pack_write_prepared(const char *path, const rtp_pack_prepared *pp
         hd.version_major = RTP_VERSION_MAJOR;
         hd.version_minor = RTP_VERSION_MINOR;
         hd.flags = RTP_FLAG_COMPLETE;
-        /* The narrow-frames feature whenever one block uses it (FORMAT.md
-         * "FRAME_TABLE"), so that readers without it refuse by name. */
+        /* The narrow-frames and signed-deltas features whenever one block
+         * uses them (FORMAT.md "FRAME_TABLE"), so that readers without them
+         * refuse by name. */
         hd.required_features = 0;
         const rtp_frame_rec *ft = (const rtp_frame_rec *)pp->secs[S_FTABLE].b.data;
-        for (uint32_t f = 0; ft && f < nf; f++)
+        for (uint32_t f = 0; ft && f < nf; f++) {
             if (ft[f].flags & RTP_FRAME_WIDTH_MASK) hd.required_features |= RTP_FEATURE_NARROW_FRAMES;
+            if (ft[f].flags & RTP_FRAME_SIGNED) hd.required_features |= RTP_FEATURE_SIGNED_DELTAS;
+        }
         hd.directory_offset = pos;
         hd.section_count = count;
         hd.directory_checksum = XXH3_64bits(dir, (size_t)count * sizeof *dir);

@@ -304,6 +304,90 @@ static void test_small_scene_round_trip(void **state)
     }
 }
 
+/* The writer's value widths for delta blocks (FORMAT.md "Blocks"): u8 when
+ * every difference fits an int8, wrapped u8 when large motions are smooth
+ * along the vertex order, u16 and u32 otherwise; all signed. 111 vertices,
+ * so the decoders' 4- and 8-vertex steps end in a tail. Decoded within the
+ * tolerance, sequentially and by random access (check_round_trip); the
+ * NO_SIMD build runs the same test on the scalar paths. */
+static void widths_scene(rtp_scene *sp)
+{
+    const uint32_t nu = 37, nv = 3, nf = 7;
+    rtp_scene_init(sp);
+    sp->frame_count = nf;
+    sp->seconds_per_frame = 1.0 / 24;
+    sp->source = strdup("widths");
+    rtp_object *o = rtp_scene_add_object(sp, "strip");
+    o->vertex_count = nu * nv;
+    o->triangle_count = 2 * (nu - 1) * (nv - 1);
+    o->indices = xmalloc((size_t)o->triangle_count * 12);
+    o->positions = xmalloc((size_t)nf * o->vertex_count * 12);
+    uint32_t *t = o->indices;
+    for (uint32_t j = 0; j + 1 < nv; j++)
+        for (uint32_t i = 0; i + 1 < nu; i++) {
+            uint32_t a = j * nu + i, q[6] = {a, a + nu, a + 1, a + 1, a + nu, a + nu + 1};
+            memcpy(t, q, sizeof q);
+            t += 6;
+        }
+    /* Tolerance 1e-3: grid steps just under 2e-3. Per frame, motion in
+     * steps: 1 a few (u8), 2 +200 with a smooth ripple (wrapped), 3 +-150
+     * alternating between neighbours (u16), 4 +70000 (u32), 5 -300 smooth
+     * (wrapped, negative), 6 a few again. */
+    const double step = 2e-3, shift[7] = {0, 3, 200, 0, 70000, -300, 2};
+    uint32_t lcg = 12345;
+    double off[3] = {0, 0, 0};
+    for (uint32_t f = 0; f < nf; f++) {
+        for (int k = 0; k < 3; k++) off[k] += shift[f] * step * (k == 1 ? -0.5 : 1.0);
+        for (uint32_t v = 0; v < o->vertex_count; v++) {
+            float *p = o->positions + ((size_t)f * o->vertex_count + v) * 3;
+            const uint32_t i = v % nu, j = v / nu;
+            lcg = lcg * 1664525u + 1013904223u;
+            double wob = 0.02 * sin(0.3 * i + 0.7 * f) + 0.001 * (double)(lcg >> 28) * (f == 1 || f == 6);
+            double jag = f == 3 ? ((v & 1) ? 150 : -150) * step : 0;
+            p[0] = (float)(0.05 * i + off[0] + jag);
+            p[1] = (float)(0.05 * j + off[1] + wob);
+            p[2] = (float)(off[2] + 0.5 * wob);
+        }
+    }
+}
+
+static void test_delta_widths(void **state)
+{
+    (void)state;
+    const char *d = rtp_test_tmpdir("format_widths");
+    char path[4300];
+    snprintf(path, sizeof path, "%s/w.rtpack", d);
+    rtp_scene s;
+    widths_scene(&s);
+    const uint32_t nf = s.frame_count;
+    rtp_compile_options co = {.tolerance = 1e-3, .gop = 16};
+    rtp_compile_stats cs;
+    compile_ok(&s, &co, path, &cs);
+    assert_int_equal(cs.class_count[RTP_CLASS_DEFORMING], 1);
+    check_round_trip(&s, path, 1e-3);
+    rtp_pack *p;
+    rtp_error err = {0};
+    assert_int_equal(rtp_pack_open(path, &p, &err), RTP_OK);
+    const uint32_t want[7] = {0, RTP_FRAME_WIDTH_U8, RTP_FRAME_WIDTH_U8, RTP_FRAME_WIDTH_U16, RTP_FRAME_WIDTH_U32,
+                              RTP_FRAME_WIDTH_U8, RTP_FRAME_WIDTH_U8};
+    const int wrapped[7] = {0, 0, 1, 0, 0, 1, 0};
+    for (uint32_t f = 1; f < nf; f++) {
+        const rtp_frame_rec *fr = rtp_pack_frame(p, f);
+        assert_int_equal(fr->type, RTP_FRAME_DELTA);
+        if ((fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT != want[f] ||
+            !!(fr->flags & RTP_FRAME_WRAPPED) != wrapped[f])
+            fprintf(stderr, "frame %u: flags 0x%x\n", f, fr->flags);
+        assert_int_equal((fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT, want[f]);
+        assert_int_equal(!!(fr->flags & RTP_FRAME_WRAPPED), wrapped[f]);
+        assert_true(fr->flags & RTP_FRAME_SIGNED);
+    }
+    rtp_pack_close(p);
+    blob b = read_blob(path);
+    assert_true(hdr(&b)->required_features & RTP_FEATURE_SIGNED_DELTAS);
+    free(b.data);
+    rtp_scene_free(&s);
+}
+
 static void test_samples_round_trip(void **state)
 {
     (void)state;
@@ -1025,7 +1109,12 @@ static void test_hostile_frames(void **state)
         {"offset unaligned", 1, 3, 2},
         {"size outside", 1, 2, 0x7FFFFFFF},
         {"usize huge (zstd)", 1, 4, 0xFFFFFFFF},
-        {"unknown flag", 1, 5, 8},
+        {"unknown flag", 1, 5, 32},
+        {"signed intra", 0, 7, RTP_FRAME_SIGNED},
+        {"wrapped, not signed", 1, 8, RTP_FRAME_WRAPPED},
+        {"wrapped u16", 1, 8, RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED | RTP_FRAME_WIDTH_U16 << RTP_FRAME_WIDTH_SHIFT},
+        {"wrapped u32", 1, 8, RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED},
+        {"signed repeat", 4, 7, RTP_FRAME_SIGNED},
         {"value width 3", 1, 5, 3u << RTP_FRAME_WIDTH_SHIFT},
         {"narrow repeat", 4, 5, RTP_FRAME_WIDTH_U8 << RTP_FRAME_WIDTH_SHIFT},
         {"reserved", 1, 6, 1},
@@ -1042,7 +1131,11 @@ static void test_hostile_frames(void **state)
         case 3: fr->offset = cases[c].value; break;
         case 4: fr->usize = (uint32_t)cases[c].value; fr->flags |= RTP_FRAME_ZSTD; break;
         case 5: fr->flags = (uint32_t)cases[c].value; break;
-        case 6: fr->reserved = (uint32_t)cases[c].value; break;
+        case 6: fr->wrap_base = (uint32_t)cases[c].value; break;
+        case 7: fr->flags |= (uint32_t)cases[c].value; break;
+        case 8: /* the signed/wrapped bits and the width replaced */
+            fr->flags = (fr->flags & RTP_FRAME_ZSTD) | (uint32_t)cases[c].value;
+            break;
         }
         reseal(&b);
         rtp_error err;
@@ -1069,6 +1162,17 @@ static void test_hostile_frames(void **state)
         fr->usize = (uint32_t)meshopt_encodeVertexBufferBound(((const rtp_meta *)sec_data(&b, RTP_SEC_META, 0))->deforming_vertex_count, 4) + 1;
         reseal(&b);
         expect_refused(&b, RTP_ERR_INVALID, "FRAME_TABLE");
+        free(b.data);
+    }
+    /* Signed deltas: the writer stores them (and sets the feature bit);
+     * without the bit they are refused. */
+    {
+        assert_true(hdr(&good)->required_features & RTP_FEATURE_SIGNED_DELTAS);
+        assert_true(gt[1].flags & RTP_FRAME_SIGNED);
+        blob b = blob_copy(&good);
+        hdr(&b)->required_features &= ~RTP_FEATURE_SIGNED_DELTAS;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, "signed/wrapped");
         free(b.data);
     }
     /* Chains longer than META.gop. */
@@ -1295,6 +1399,18 @@ static void test_fuzz_corpus(void **state)
         }
         closedir(dd);
         assert_true(n > 0);
+        /* legacy_zigzag.rtpack is quantized_bvh as written before signed
+         * deltas (zigzagged delta blocks, no SIGNED_DELTAS): still decoded
+         * within its tolerance of its source. */
+        char path[4600];
+        snprintf(path, sizeof path, "%s/legacy_zigzag.rtpack", dir_);
+        blob b = read_blob(path);
+        assert_false(hdr(&b)->required_features & RTP_FEATURE_SIGNED_DELTAS);
+        free(b.data);
+        rtp_scene s;
+        small_scene(&s, 8);
+        check_round_trip(&s, path, -1);
+        rtp_scene_free(&s);
         return;
     }
     mkdir(dir_, 0777);
@@ -1309,15 +1425,18 @@ static void test_fuzz_corpus(void **state)
         {"raw_both", 1e-3, RTP_FRAMES_RAW, RTP_ACCEL_BVH | RTP_ACCEL_SKD, 4, 1},
         {"static_one_frame", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 1, 1},
         {"stored_normals", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 5, 2},
+        {"delta_widths", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 7, 16},
     };
     for (size_t i = 0; i < sizeof seeds / sizeof seeds[0]; i++) {
         rtp_scene s;
         const int normals = strcmp(seeds[i].name, "stored_normals") == 0;
+        const int widths = strcmp(seeds[i].name, "delta_widths") == 0;
         if (normals) normals_scene(&s, seeds[i].frames);
+        else if (widths) widths_scene(&s);
         else small_scene(&s, seeds[i].frames);
         char path[4600];
         snprintf(path, sizeof path, "%s/%s.rtpack", dir_, seeds[i].name);
-        rtp_compile_options co = {.tolerance = seeds[i].tol, .tolerance_relative = 1, .frame_mode = seeds[i].mode,
+        rtp_compile_options co = {.tolerance = seeds[i].tol, .tolerance_relative = !widths, .frame_mode = seeds[i].mode,
                                   .accel = seeds[i].accel, .gop = seeds[i].gop, .rebuild_threshold = 1.0001,
                                   .options_string = "seed", .store_normals = normals};
         compile_ok(&s, &co, path, NULL);
@@ -1332,6 +1451,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_small_scene_round_trip),
         cmocka_unit_test(test_stored_normals),
+        cmocka_unit_test(test_delta_widths),
         cmocka_unit_test(test_samples_round_trip),
         cmocka_unit_test(test_shared_data_round_trip),
         cmocka_unit_test(test_gop_variants),
