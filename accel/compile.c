@@ -7,6 +7,9 @@
 #include <string.h>
 #include <time.h>
 
+/* Compiles retried on a finer grid at most (see rtp_compile). */
+#define RTP_GRID_RETRIES 6
+
 static double now_ms(void)
 {
     struct timespec ts;
@@ -199,6 +202,57 @@ static rtp_status keyframes_for(rtp_hier_kind kind, const rtp_pack *view, const 
     return st;
 }
 
+/* One coding of the frames and the keyframe search over them. */
+typedef struct attempt {
+    rtp_pack_prepared *pp;
+    keyframe *kf;
+    uint32_t nkf;
+    uint32_t first[3], count[3]; /* by rtp_hier_kind: its keyframes in kf */
+    double build_ms[3];
+    double encode_ms, keyframe_ms;
+    double grid_tolerance;
+    uint64_t frame_bytes;        /* FRAME_DATA */
+    uint64_t extra_bytes;        /* hierarchies after each kind's first */
+    uint64_t bytes;              /* FRAME_DATA + all hierarchies (nodes, leaf triangles) */
+} attempt;
+
+static void attempt_free(attempt *a)
+{
+    for (uint32_t i = 0; i < a->nkf; i++) tree_free(&a->kf[i].t);
+    free(a->kf);
+    rtp_pack_prepared_free(a->pp);
+    memset(a, 0, sizeof *a);
+}
+
+static rtp_status run_attempt(const rtp_pack_input *in, const uint32_t *tris, double K, int animated, uint32_t accel,
+                              const rtp_build_options *bo, attempt *a, rtp_error *err)
+{
+    memset(a, 0, sizeof *a);
+    double t0 = now_ms();
+    rtp_status st = rtp_pack_prepare(in, &a->pp, err);
+    a->encode_ms = now_ms() - t0;
+    if (st) return st;
+    const rtp_pack *view = rtp_pack_prepared_view(a->pp);
+    const uint32_t nt = rtp_pack_meta(view)->triangle_count;
+    t0 = now_ms();
+    for (int k = RTP_HIER_BVH2; k <= RTP_HIER_SKD && !st; k++) {
+        if (!(accel & (k == RTP_HIER_BVH2 ? RTP_ACCEL_BVH : RTP_ACCEL_SKD))) continue;
+        a->first[k] = a->nkf;
+        st = keyframes_for((rtp_hier_kind)k, view, tris, K, animated, bo, &a->kf, &a->nkf, &a->build_ms[k], err);
+        a->count[k] = a->nkf - a->first[k];
+    }
+    a->keyframe_ms = now_ms() - t0;
+    a->frame_bytes = rtp_pack_frame_data_size(view);
+    a->bytes = a->frame_bytes;
+    for (int k = RTP_HIER_BVH2; k <= RTP_HIER_SKD; k++)
+        for (uint32_t i = a->first[k]; i < a->first[k] + a->count[k]; i++) {
+            const uint64_t b = (uint64_t)a->kf[i].t.node_count * node_size(a->kf[i].t.kind) + (uint64_t)nt * 12;
+            a->bytes += b;
+            if (i > a->first[k]) a->extra_bytes += b;
+        }
+    return st;
+}
+
 rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const char *out_path,
                        rtp_compile_stats *stats, rtp_error *err)
 {
@@ -240,34 +294,69 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     in.no_zstd = opt->no_zstd;
     in.store_normals = opt->store_normals;
     in.rebuild_threshold = isfinite(K) ? (float)K : 0;
-    double t0 = now_ms();
-    rtp_pack_prepared *pp = NULL;
-    st = rtp_pack_prepare(&in, &pp, err);
-    stats->encode_ms = now_ms() - t0;
-    const rtp_pack *view = st ? NULL : rtp_pack_prepared_view(pp);
 
     int animated = 0;
     for (uint32_t i = 0; i < scene->object_count; i++)
         animated |= scene->objects[i].cls == RTP_CLASS_RIGID || scene->objects[i].cls == RTP_CLASS_DEFORMING;
-    keyframe *kf = NULL;
-    uint32_t nkf = 0;
-    uint32_t accel = opt->accel ? opt->accel : RTP_ACCEL_BVH;
     rtp_build_options bo;
     memset(&bo, 0, sizeof bo);
     bo.builder = opt->builder;
     bo.threads = opt->threads;
-    t0 = now_ms();
+    const uint32_t accel = opt->accel ? opt->accel : RTP_ACCEL_BVH;
+
+    /* The tolerance is a bound, and a finer grid always meets it. A grid
+     * coarser than the mesh's triangles makes decoded frames jitter by a
+     * step; refit then degrades past K within a frame and nearly every frame
+     * stores a hierarchy (the twist sample at 1e-2 of the diagonal: 60
+     * keyframes, 35 MB, against 0.8 MB at 1e-3). So when the keyframes after
+     * each kind's first outweigh the frame data, the frames are coded again
+     * on a grid of half the step, until they no longer do (at most
+     * RTP_GRID_RETRIES times), and the smallest file is kept. Sizes only, so
+     * the choice is deterministic. */
+    attempt best, cur;
+    memset(&best, 0, sizeof best);
+    double gtol = tol;
+    for (int tries = 0; !st; tries++) {
+        in.grid_tolerance = gtol;
+        st = run_attempt(&in, tris, K, animated, accel, &bo, &cur, err);
+        stats->encode_ms += cur.encode_ms;
+        stats->keyframe_ms += cur.keyframe_ms;
+        if (st) {
+            attempt_free(&cur);
+            break;
+        }
+        cur.grid_tolerance = gtol;
+        const int more = tries < RTP_GRID_RETRIES && cur.extra_bytes > cur.frame_bytes &&
+                         rtp_pack_meta(rtp_pack_prepared_view(cur.pp))->frame_encoding == RTP_FRAME_QUANTIZED;
+        if (!tries || cur.bytes < best.bytes) {
+            attempt_free(&best);
+            best = cur;
+        } else {
+            attempt_free(&cur);
+        }
+        if (!more) break;
+        gtol *= 0.5;
+    }
+    if (!st && best.grid_tolerance < tol)
+        rtp_scene_warn(scene,
+                       "tolerance %.3g: frames coded on a grid for %.3g instead (max error %.3g); on the coarser grid "
+                       "decoded triangles jittered, refit degraded within frames and keyframe hierarchies outweighed "
+                       "the frame data",
+                       tol, best.grid_tolerance, rtp_pack_meta(rtp_pack_prepared_view(best.pp))->max_error);
+    rtp_pack_prepared *pp = best.pp;
+    const rtp_pack *view = pp ? rtp_pack_prepared_view(pp) : NULL;
+    keyframe *kf = best.kf;
+    const uint32_t nkf = best.nkf;
+    stats->grid_tolerance = best.grid_tolerance;
     for (int k = RTP_HIER_BVH2; k <= RTP_HIER_SKD && !st; k++) {
-        if (!(accel & (k == RTP_HIER_BVH2 ? RTP_ACCEL_BVH : RTP_ACCEL_SKD))) continue;
-        uint32_t first = nkf;
-        st = keyframes_for((rtp_hier_kind)k, view, tris, K, animated, &bo, &kf, &nkf, &stats->build_ms[k], err);
-        if (st) break;
-        stats->keyframes[k] = nkf - first;
+        if (!best.count[k]) continue;
+        const uint32_t first = best.first[k];
+        stats->keyframes[k] = best.count[k];
+        stats->build_ms[k] = best.build_ms[k];
         stats->sah_cost[k] = kf[first].t.cost;
         stats->node_count[k] = kf[first].t.node_count;
-        for (uint32_t i = first; i < nkf; i++) stats->worst_ratio[k] = fmax(stats->worst_ratio[k], kf[i].worst);
+        for (uint32_t i = first; i < first + best.count[k]; i++) stats->worst_ratio[k] = fmax(stats->worst_ratio[k], kf[i].worst);
     }
-    stats->keyframe_ms = now_ms() - t0;
 
     if (!st) {
         rtp_pack_hier_in *hier = calloc(nkf ? nkf : 1, sizeof *hier);
@@ -313,9 +402,7 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     stats->triangles = nt;
     for (uint32_t i = 0; i < scene->object_count; i++) stats->class_count[scene->objects[i].cls]++;
     if (nv && scene->frame_count) stats->bytes_per_vertex_frame = (double)stats->file_bytes / ((double)nv * scene->frame_count);
-    for (uint32_t i = 0; i < nkf; i++) tree_free(&kf[i].t);
-    free(kf);
-    rtp_pack_prepared_free(pp);
+    attempt_free(&best);
     free(tris);
     return st;
 }

@@ -49,6 +49,8 @@ typedef struct rtp_compile_stats {
     uint32_t objects, frames, vertices, triangles;
     uint32_t class_count[5];   /* by rtp_class */
     double tolerance;          /* absolute, as applied */
+    double grid_tolerance;     /* the bound the frames' grid was chosen for: tolerance, or
+                                  finer where a coarse grid made keyframes outweigh the frames */
     double max_error;
     uint64_t file_bytes;
     double bytes_per_vertex_frame;

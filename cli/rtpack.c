@@ -198,10 +198,11 @@ static int parse_args(int argc, char **argv, args *a)
     return -1;
 }
 
-static void print_warnings(const rtp_scene *s, int quiet)
+/* Prints the scene's warnings from the first-th on. */
+static void print_warnings(const rtp_scene *s, uint32_t first, int quiet)
 {
     if (quiet) return;
-    for (uint32_t i = 0; i < s->warning_count; i++) fprintf(stderr, "%s: warning: %s\n", TOOL, s->warnings[i]);
+    for (uint32_t i = first; i < s->warning_count; i++) fprintf(stderr, "%s: warning: %s\n", TOOL, s->warnings[i]);
 }
 
 static int cmd_compile(args *a)
@@ -228,10 +229,12 @@ static int cmd_compile(args *a)
     rtp_scene_init(&scene);
     rtp_status st = rtp_import_files((const char *const *)a->inputs, (uint32_t)a->input_count, &a->imp, &scene, &err);
     double t_import = cli_now_ms() - t0;
-    print_warnings(&scene, a->quiet);
+    print_warnings(&scene, 0, a->quiet);
+    const uint32_t import_warnings = scene.warning_count;
     rtp_compile_stats cs;
     memset(&cs, 0, sizeof cs);
     if (!st) st = rtp_compile(&scene, &co, a->output, &cs, &err);
+    print_warnings(&scene, import_warnings, a->quiet);
     double t_total = cli_now_ms() - t0;
     rtp_scene_free(&scene);
     if (st) return cli_report(TOOL, &err);
@@ -248,6 +251,7 @@ static int cmd_compile(args *a)
         for (int c = RTP_CLASS_STATIC; c <= RTP_CLASS_TOPOLOGY; c++) cj_int(&j, rtp_class_name((rtp_class)c), cs.class_count[c]);
         cj_end_obj(&j);
         cj_num(&j, "tolerance", cs.tolerance);
+        cj_num(&j, "grid_tolerance", cs.grid_tolerance);
         cj_num(&j, "max_error", cs.max_error);
         cj_int(&j, "file_bytes", (long long)cs.file_bytes);
         cj_num(&j, "bytes_per_vertex_frame", cs.bytes_per_vertex_frame);
@@ -671,7 +675,7 @@ static int cmd_extract(args *a)
         if (!st) st = rtp_write_obj_frame(a->output, &s, 0, &err);
     } else {
         st = rtp_import_files((const char *const *)a->inputs, (uint32_t)a->input_count, &a->imp, &s, &err);
-        print_warnings(&s, a->quiet);
+        print_warnings(&s, 0, a->quiet);
         if (!st && a->frame >= s.frame_count)
             st = rtp_fail(&err, RTP_ERR_USAGE, "extract: --frame %u out of range (source has %u frames)", a->frame, s.frame_count);
         if (!st) st = rtp_write_obj_frame(a->output, &s, a->frame, &err);

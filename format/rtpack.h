@@ -250,6 +250,8 @@ typedef struct rtp_pack_input {
     float rebuild_threshold;  /* recorded in META (0: none) */
     int store_normals;        /* write a NORMALS section (source normals, or
                                  area-weighted ones where the source has none) */
+    double grid_tolerance;    /* QUANTIZED grid chosen for this finer bound (0 or
+                                 >= tolerance: for tolerance); META keeps tolerance */
 } rtp_pack_input;
 
 /* Writes the file atomically (temporary file, then rename). The global vertex

@@ -137,7 +137,8 @@ static void choose_encoding(const rtp_pack_input *in, const float bounds[6], rtp
     if (in->frame_mode == RTP_FRAMES_RAW) enc = RTP_FRAME_RAW;
     else if (in->frame_mode != RTP_FRAMES_LOSSLESS && in->tolerance > 0) enc = RTP_FRAME_QUANTIZED;
     if (enc == RTP_FRAME_QUANTIZED) {
-        double step = 2 * (in->tolerance - grid_ulp(bounds, in->tolerance));
+        const double gt = in->grid_tolerance > 0 && in->grid_tolerance < in->tolerance ? in->grid_tolerance : in->tolerance;
+        double step = 2 * (gt - grid_ulp(bounds, gt));
         double ext = 0;
         for (int k = 0; k < 3; k++) ext = fmax(ext, (double)bounds[k + 3] - bounds[k]);
         float fs = (float)step;

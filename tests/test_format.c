@@ -765,6 +765,44 @@ static void test_keyframe_hierarchies(void **state)
     }
 }
 
+/* A tolerance coarser than the twist's triangles: on that grid decoded
+ * frames jitter, refit degrades within a frame and nearly every frame
+ * would store a hierarchy (60 keyframes, 35 MB at 60 frames). The compiler
+ * codes the frames on a finer grid instead, says so, and keeps the bound;
+ * at the default tolerance the grid is the tolerance's. */
+static void test_coarse_tolerance_refines_grid(void **state)
+{
+    (void)state;
+    const char *d0 = rtp_test_tmpdir("format_coarse");
+    char d[4200];
+    snprintf(d, sizeof d, "%s", d0);
+    char sd[4300], path[4400];
+    snprintf(sd, sizeof sd, "%s/twist", d);
+    snprintf(path, sizeof path, "%s/c.rtpack", d);
+    const double tols[] = {1e-2, -1};
+    for (int i = 0; i < 2; i++) {
+        rtp_scene s;
+        rtp_test_import_sample("twist", 24, sd, &s);
+        const uint32_t w0 = s.warning_count;
+        rtp_compile_options co = {.tolerance = tols[i], .tolerance_relative = 1};
+        rtp_compile_stats cs;
+        compile_ok(&s, &co, path, &cs);
+        if (i == 0) {
+            assert_true(cs.grid_tolerance < cs.tolerance / 3);
+            assert_true(cs.max_error <= cs.grid_tolerance);
+            assert_true(cs.keyframes[RTP_HIER_BVH2] <= 2);
+            assert_int_equal(s.warning_count, w0 + 1);
+            assert_non_null(strstr(s.warnings[w0], "grid"));
+        } else {
+            assert_true(cs.grid_tolerance == cs.tolerance);
+            assert_int_equal(s.warning_count, w0);
+        }
+        /* META keeps the requested bound; the decoded error meets it. */
+        check_round_trip(&s, path, cs.tolerance);
+        rtp_scene_free(&s);
+    }
+}
+
 /* ---- determinism and atomic output -------------------------------------- */
 
 static void test_determinism(void **state)
@@ -1458,6 +1496,7 @@ int main(void)
         cmocka_unit_test(test_held_pose_stored_once),
         cmocka_unit_test(test_static_and_deforming_share_the_grid),
         cmocka_unit_test(test_keyframe_hierarchies),
+        cmocka_unit_test(test_coarse_tolerance_refines_grid),
         cmocka_unit_test(test_determinism),
         cmocka_unit_test(test_interrupted_compile_leaves_no_file),
         cmocka_unit_test(test_every_header_and_directory_byte_change),
