@@ -240,8 +240,8 @@ static int play(int argc, char **argv)
      * first trace instead of following them. dlopen holds the loader lock
      * that thread creation also takes, so OpenMP's pool is started first
      * (created later, the first frame's team would wait for the whole load)
-     * and, for a .rtpack, the load starts only after the file is open (the
-     * reader checksums on a second thread). A source input starts it before
+     * and, for a .rtpack, the load starts only once the first frame is ready
+     * to trace (below). A source input starts it before
      * the import: parsing and building usually outlast the load, and if not,
      * the reader's thread waits for the load the first image needs anyway. */
     cli_start_threads();
@@ -274,7 +274,6 @@ static int play(int argc, char **argv)
         if (st) return cli_report(TOOL, &err);
     } else if (rtp_pack_open(path, &p, &err))
         return cli_report(TOOL, &err);
-    if (!preloading) preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
     const rtp_meta *m = rtp_pack_meta(p);
 
     uint32_t first = 0, last = m->frame_count - 1;
@@ -364,11 +363,13 @@ static int play(int argc, char **argv)
     for (uint32_t i = 0; i < m->object_count; i++)
         animated |= rtp_pack_objects(p)[i].cls == RTP_CLASS_RIGID || rtp_pack_objects(p)[i].cls == RTP_CLASS_DEFORMING;
     const size_t nv = m->vertex_count, nt = m->triangle_count;
-    float *pos = NULL, *normals = malloc(nv * 12 + 16), *ref_pos = NULL, *ref_nrm = NULL;
+    /* The frame's positions and normals: written at once by frame 0, so
+     * huge pages where the system gives them (rtp_big_alloc). */
+    float *pos = NULL, *normals = rtp_big_alloc(nv * 12 + 16), *ref_pos = NULL, *ref_nrm = NULL;
     uint32_t *ref_tris = NULL;
     rtp_frame_decoder *dec = NULL;
     if (animated) {
-        pos = malloc(nv * 12 + 16);
+        pos = rtp_big_alloc(nv * 12 + 16);
         if (rtp_frame_decoder_create(p, &dec, &err)) {
             rtp_pack_close(p);
             return cli_report(TOOL, &err);
@@ -478,8 +479,15 @@ static int play(int argc, char **argv)
             break;
         }
         rtp_geometry g = rtp_live_geometry(&live, fpos, normals);
-        if (ready_ms < 0) ready_ms = cli_since_start_ms();
-        if (stats || json) {
+        if (ready_ms < 0) {
+            ready_ms = cli_since_start_ms();
+            /* For a .rtpack the image module starts loading here, once the
+             * first frame is ready to trace: loading beside the open and the
+             * first decode, its page faults and mmap lock stretched them by
+             * 5-40 ms (ready_ms 20-80 ms). It still overlaps the first trace. */
+            if (!preloading) preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
+        }
+            if (stats || json) {
             double cost = rtp_live_cost(&live), ref_cost = live.built_cost;
             if (cost_vs_fresh && animated) {
                 rtp_live fresh;
@@ -655,8 +663,8 @@ static int play(int argc, char **argv)
     free(topo.tris);
     free(topo.leaf);
     free(topo.nrm);
-    free(pos);
-    free(normals);
+    rtp_big_free(pos);
+    rtp_big_free(normals);
     free(ref_pos);
     free(ref_nrm);
     free(ref_tris);

@@ -77,6 +77,7 @@ struct rtp_frame_decoder {
     uint32_t *state;   /* values of frame `cur` */
     uint8_t *vals;     /* block scratch: the meshopt vertices (<= 12 bytes each) */
     uint8_t *zbuf;     /* zstd scratch (max_usize) */
+    void *mem;         /* one rtp_big_alloc holding state, vals and zbuf */
     ZSTD_DCtx *zctx;   /* kept: ZSTD_decompress would allocate and set up one per block */
     int64_t cur;       /* non-repeat frame held in state, or -1 */
     uint32_t last_blocks;
@@ -91,11 +92,18 @@ rtp_status rtp_frame_decoder_create(const rtp_pack *p, rtp_frame_decoder **out, 
     d->p = p;
     d->cur = -1;
     if (p->meta->frame_encoding != RTP_FRAME_RAW && n) {
-        d->state = malloc(n * 4);
-        d->vals = malloc(n * 4);
-        d->zbuf = malloc((size_t)p->max_usize + 1);
+        /* One buffer, so a first frame touches one huge page where the
+         * system gives them rather than a few hundred small ones (the
+         * cloth's intra frame: 2.3 -> 0.x ms, nearly all page faults). */
+        const size_t sn = (n * 4 + 63) & ~(size_t)63;
+        d->mem = rtp_big_alloc(2 * sn + (size_t)p->max_usize + 1);
+        if (d->mem) {
+            d->state = d->mem;
+            d->vals = (uint8_t *)d->mem + sn;
+            d->zbuf = (uint8_t *)d->mem + 2 * sn;
+        }
         d->zctx = ZSTD_createDCtx();
-        if (!d->state || !d->vals || !d->zbuf || !d->zctx) {
+        if (!d->mem || !d->zctx) {
             rtp_frame_decoder_free(d);
             return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for a frame decoder (%zu coordinates)", n);
         }
@@ -107,9 +115,7 @@ rtp_status rtp_frame_decoder_create(const rtp_pack *p, rtp_frame_decoder **out, 
 void rtp_frame_decoder_free(rtp_frame_decoder *d)
 {
     if (!d) return;
-    free(d->state);
-    free(d->vals);
-    free(d->zbuf);
+    rtp_big_free(d->mem);
     ZSTD_freeDCtx(d->zctx);
     free(d);
 }

@@ -2,6 +2,9 @@
 
 #include <stdio.h>
 #include <stdlib.h>
+#if defined(__linux__)
+#include <sys/mman.h>
+#endif
 
 const char *rtp_status_name(rtp_status s)
 {
@@ -54,4 +57,55 @@ int rtp_grow(void **p, size_t *cap, size_t need, size_t elem, size_t first)
     *p = g;
     *cap = c;
     return 1;
+}
+
+/* The 64 bytes before a big buffer: how it was allocated. */
+typedef struct big_head {
+    void *base;  /* malloc'd block, or the mapping */
+    size_t len;  /* mapping length; 0 for malloc */
+} big_head;
+#define BIG_HEAD 64
+#define BIG_PAGE ((size_t)2 << 20)
+
+void *rtp_big_alloc(size_t n)
+{
+    if (n > SIZE_MAX - 2 * BIG_PAGE) return NULL;
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    if (n >= RTP_BIG_MIN) {
+        /* Map one huge page more than needed and use the 2 MB-aligned part.
+         * The slack is address space only (never touched), so it is not
+         * trimmed: memory-map calls are slow and jittery in some VMs (1-3 ms
+         * each seen here), so a buffer costs two of them. */
+        const size_t len = (n + BIG_HEAD + BIG_PAGE - 1) & ~(BIG_PAGE - 1);
+        uint8_t *m = mmap(NULL, len + BIG_PAGE, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (m != MAP_FAILED) {
+            uint8_t *a = (uint8_t *)(((uintptr_t)m + BIG_PAGE - 1) & ~(uintptr_t)(BIG_PAGE - 1));
+            (void)madvise(a, len, MADV_HUGEPAGE); /* advice: ignored where huge pages are off */
+            big_head *h = (big_head *)a;
+            h->base = m;
+            h->len = len + BIG_PAGE;
+            return a + BIG_HEAD;
+        }
+    }
+#endif
+    uint8_t *m = malloc(n + 2 * BIG_HEAD);
+    if (!m) return NULL;
+    uint8_t *a = (uint8_t *)(((uintptr_t)m + 2 * BIG_HEAD - 1) & ~(uintptr_t)(BIG_HEAD - 1));
+    big_head *h = (big_head *)(a - BIG_HEAD);
+    h->base = m;
+    h->len = 0;
+    return a;
+}
+
+void rtp_big_free(void *p)
+{
+    if (!p) return;
+    big_head *h = (big_head *)((uint8_t *)p - BIG_HEAD);
+#if defined(__linux__) && defined(MADV_HUGEPAGE)
+    if (h->len) {
+        munmap(h->base, h->len);
+        return;
+    }
+#endif
+    free(h->base);
 }

@@ -73,6 +73,19 @@ static inline int rtp_range_ok(uint64_t offset, uint64_t len, uint64_t size)
  * *p and *cap unchanged. */
 int rtp_grow(void **p, size_t *cap, size_t need, size_t elem, size_t first);
 
+/* Large buffers that are written soon after allocation (decoder state,
+ * decoded positions, hierarchy copies, images). A first frame pays for
+ * every fresh page it touches: about 2.3 ms per MB of 4 KB pages in a VM,
+ * 0.15 ms per 2 MB huge page (measured on the EPYC). On Linux, requests of
+ * at least RTP_BIG_MIN bytes are mmapped 2 MB-aligned with MADV_HUGEPAGE,
+ * honoured when transparent huge pages are "madvise" or "always"; the rest,
+ * and other systems, use malloc. A huge page holds up to 2 MB more than was
+ * asked for, so this is for a few large buffers only. The memory is
+ * 64-byte aligned and not zeroed; NULL when out of memory. */
+#define RTP_BIG_MIN ((size_t)256 << 10)
+void *rtp_big_alloc(size_t n);
+void rtp_big_free(void *p);
+
 #ifdef __cplusplus
 }
 #endif

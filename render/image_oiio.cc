@@ -82,10 +82,10 @@ extern "C" __attribute__((visibility("default"))) rtp_status rtp_oiio_read(const
         const OIIO::ImageSpec &spec = in->spec();
         if (spec.nchannels < 3) return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: fewer than 3 channels", path);
         size_t n = (size_t)spec.width * spec.height;
-        float *rgb = (float *)std::malloc(n * 3 * sizeof(float) + 1);
+        float *rgb = (float *)rtp_big_alloc(n * 3 * sizeof(float) + 1); /* rtp_image_free's */
         if (!rgb) return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory", path);
         if (!in->read_image(0, 0, 0, 3, OIIO::TypeDesc::FLOAT, rgb)) {
-            std::free(rgb);
+            rtp_big_free(rgb);
             return rtp_fail(err, RTP_ERR_IO, "%s: %s", path, in->geterror().c_str());
         }
         img->width = (uint32_t)spec.width;

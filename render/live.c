@@ -23,8 +23,10 @@ rtp_status rtp_live_load(rtp_live *l, const rtp_hierarchy_view *h, rtp_error *er
 {
     rtp_live_borrow(l, h); /* releases what l held */
     size_t nb = (size_t)l->node_count * node_size(l->kind), tb = (size_t)l->triangle_count * 12;
-    l->nodes = malloc(nb + 1);
-    l->triangles = malloc(tb + 1);
+    /* Huge pages where the system gives them: this copy is all first-touch
+     * page faults (the cloth's 2.2 MB: 5-7 ms in a VM with 4 KB pages). */
+    l->nodes = rtp_big_alloc(nb + 1);
+    l->triangles = rtp_big_alloc(tb + 1);
     if (!l->nodes || !l->triangles) {
         rtp_live_free(l);
         return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for a hierarchy of %u nodes", h->rec->node_count);
@@ -38,8 +40,8 @@ rtp_status rtp_live_load(rtp_live *l, const rtp_hierarchy_view *h, rtp_error *er
 
 void rtp_live_free(rtp_live *l)
 {
-    free(l->nodes);
-    free(l->triangles);
+    rtp_big_free(l->nodes);
+    rtp_big_free(l->triangles);
     rtp_wide_free(&l->wide);
     int want = l->want_wide;
     memset(l, 0, sizeof *l);
@@ -95,9 +97,10 @@ rtp_status rtp_live_rebuild(rtp_live *l, const float *positions, uint32_t vertex
         /* The fresh tree owns a new leaf order: permute the triangles. */
         for (uint32_t i = 0; i < nt; i++) memcpy(perm + (size_t)i * 3, l->triangles + (size_t)order[i] * 3, 12);
         size_t nb = (size_t)count * node_size(l->kind);
-        void *grown = realloc(l->nodes, nb + 1);
+        void *grown = rtp_big_alloc(nb + 1);
         if (!grown) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
         else {
+            rtp_big_free(l->nodes);
             l->nodes = grown;
             memcpy(l->nodes, nodes, nb);
             memcpy(l->triangles, perm, (size_t)nt * 12);

@@ -83,11 +83,18 @@ rtp_status rtp_image_alloc(rtp_image *img, uint32_t w, uint32_t h, rtp_error *er
     size_t n = (size_t)w * h;
     img->width = w;
     img->height = h;
-    img->rgb = malloc(n * 3 * sizeof(float) + 1);
-    img->depth = malloc(n * sizeof(float) + 1);
-    img->normal = malloc(n * 3 * sizeof(float) + 1);
-    img->prim = malloc(n * sizeof(uint32_t) + 1);
-    if (!img->rgb || !img->depth || !img->normal || !img->prim) {
+    /* Written by the first frame's trace: one buffer in huge pages where the
+     * system gives them saves it the page faults (640x480: 9.8 MB, ~20 ms in
+     * a VM). rgb owns it; the other planes follow, 64-byte aligned. */
+    const size_t p3 = (n * 12 + 63) & ~(size_t)63, p1 = (n * 4 + 63) & ~(size_t)63;
+    uint8_t *mem = n <= SIZE_MAX / 64 ? rtp_big_alloc(2 * p3 + 2 * p1) : NULL;
+    if (mem) {
+        img->rgb = (float *)mem;
+        img->normal = (float *)(mem + p3);
+        img->depth = (float *)(mem + 2 * p3);
+        img->prim = (uint32_t *)(mem + 2 * p3 + p1);
+    }
+    if (!mem) {
         rtp_image_free(img);
         return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for a %ux%u image", w, h);
     }
@@ -96,10 +103,7 @@ rtp_status rtp_image_alloc(rtp_image *img, uint32_t w, uint32_t h, rtp_error *er
 
 void rtp_image_free(rtp_image *img)
 {
-    free(img->rgb);
-    free(img->depth);
-    free(img->normal);
-    free(img->prim);
+    rtp_big_free(img->rgb); /* the planes' one buffer (rtp_image_alloc) */
     memset(img, 0, sizeof *img);
 }
 

@@ -949,7 +949,7 @@ static void test_truncation_at_every_length(void **state)
         free(b.data);
     }
     /* Also a file extended by one byte. */
-    blob b = {aligned_alloc(64, good.size + 64), good.size + 1};
+    blob b = {aligned_alloc(64, (good.size + 127) / 64 * 64), good.size + 1}; /* C11: a multiple of the alignment */
     memcpy(b.data, good.data, good.size);
     b.data[good.size] = 0;
     expect_refused(&b, RTP_ERR_INVALID, "truncated or extended");

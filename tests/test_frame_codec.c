@@ -3,8 +3,10 @@
  * intra and delta, are encoded here straight from the spec (meshopt vertex
  * codec over 12-, 8- or 4-byte vertices, zero pads), decoded by
  * rtp_frame_decoder and compared with the spec's formulas evaluated in
- * scalar code. Vertex counts around the decoder's 8-vertex SIMD step check
- * the vector body and the scalar tail; a non-zero pad anywhere is refused.
+ * scalar code: zigzagged and SIGNED deltas, and WRAPPED u8 blocks whose
+ * differences are running sums from wrap_base. Vertex counts around the
+ * decoder's 4- and 8-vertex SIMD steps check the vector body and the scalar
+ * tail; a non-zero pad anywhere is refused.
  * The pack is assembled in memory (rtpack_internal.h), as the writer does,
  * so no file validation is involved. */
 #include <stdarg.h>
@@ -109,14 +111,39 @@ static void expect_positions(const synth *s, const uint32_t *q, float *out)
     out[3 * a] = 7, out[3 * a + 1] = 8, out[3 * a + 2] = 9;
 }
 
+/* Delta codings of test_widths_round_trip: zigzag (the flags' absence),
+ * SIGNED, and WRAPPED (u8 only). */
+enum { DELTA_ZIGZAG, DELTA_SIGNED, DELTA_WRAPPED };
+
+/* Differences d (dv * 3) for a WRAPPED block, per FORMAT.md "Blocks": every
+ * d fits 16 bits, the first vertex's is within int8 of 256 h and each later
+ * one within int8 of the previous vertex's on its axis; base gets h. */
+static void wrapped_deltas(uint32_t *x, uint32_t dv, int32_t *d, uint32_t *base)
+{
+    *base = 0;
+    for (int k = 0; k < 3; k++) {
+        const int32_t h = (int32_t)(rng(x) % 201) - 100;
+        *base |= (uint32_t)(uint8_t)(int8_t)h << 8 * k;
+        int32_t v = 256 * h;
+        for (uint32_t i = 0; i < dv; i++) {
+            int32_t step = (int32_t)(rng(x) % 256) - 128;
+            if (v + step > 32767 || v + step < -32768) step = -step / 2;
+            v += step;
+            d[3 * i + k] = v;
+        }
+    }
+}
+
 static void test_widths_round_trip(void **state)
 {
     (void)state;
-    const uint32_t counts[] = {1, 3, 7, 8, 9, 16, 23, 24, 37, 1000};
+    const uint32_t counts[] = {1, 3, 4, 5, 7, 8, 9, 16, 23, 24, 37, 1000};
     const uint32_t limit[3] = {1u << 29, 1u << 16, 1u << 8};
     for (size_t c = 0; c < sizeof counts / sizeof counts[0]; c++)
         for (uint32_t wi = 0; wi < 3; wi++)
-            for (uint32_t wd = 0; wd < 3; wd++) {
+            for (uint32_t wd = 0; wd < 3; wd++)
+                for (int coding = DELTA_ZIGZAG; coding <= DELTA_WRAPPED; coding++) {
+                if (coding == DELTA_WRAPPED && wd != RTP_FRAME_WIDTH_U8) continue;
                 const uint32_t dv = counts[c];
                 synth s;
                 synth_init(&s, dv, 3);
@@ -124,8 +151,25 @@ static void test_widths_round_trip(void **state)
                 /* Intra values below the width's limit; deltas whose zigzag
                  * is below it (wrapping below zero is allowed by the spec). */
                 for (uint32_t i = 0; i < dv * 3; i++) q0[i] = rng(&x) % limit[wi];
-                for (uint32_t i = 0; i < dv * 3; i++) {
+                uint32_t base = 0;
+                if (coding == DELTA_WRAPPED) {
+                    int32_t *dd = malloc(dv * 12);
+                    wrapped_deltas(&x, dv, dd, &base);
+                    for (uint32_t i = 0; i < dv * 3; i++) {
+                        z[i] = (uint32_t)dd[i]; /* put_block stores the low byte */
+                        q1[i] = q0[i] + (uint32_t)dd[i];
+                    }
+                    free(dd);
+                }
+                for (uint32_t i = 0; i < dv * 3 && coding != DELTA_WRAPPED; i++) {
                     uint32_t zv = rng(&x) % limit[wd];
+                    if (coding == DELTA_SIGNED) {
+                        /* Two's complement at the width: -limit/2 <= d < limit/2. */
+                        const uint32_t d = zv - limit[wd] / 2; /* u32 wrap-around */
+                        z[i] = d;
+                        q1[i] = q0[i] + d;
+                        continue;
+                    }
                     z[i] = zv;
                     q1[i] = q0[i] + ((zv >> 1) ^ (0u - (zv & 1u)));
                     assert_int_equal(zz(q1[i] - q0[i]), zv);
@@ -133,6 +177,11 @@ static void test_widths_round_trip(void **state)
                 size_t at = 0;
                 put_block(&s, &at, 0, RTP_FRAME_INTRA, q0, dv, wi, UINT32_MAX, 0);
                 put_block(&s, &at, 1, RTP_FRAME_DELTA, z, dv, wd, UINT32_MAX, 0);
+                if (coding != DELTA_ZIGZAG) s.fr[1].flags |= RTP_FRAME_SIGNED;
+                if (coding == DELTA_WRAPPED) {
+                    s.fr[1].flags |= RTP_FRAME_WRAPPED;
+                    s.fr[1].wrap_base = base;
+                }
                 s.fr[2] = (rtp_frame_rec){.type = RTP_FRAME_REPEAT, .ref = 1};
                 s.p.frame_data_size = at;
                 float *got = malloc((dv + 1) * 12), *want = malloc((dv + 1) * 12);
@@ -154,7 +203,7 @@ static void test_widths_round_trip(void **state)
                 free(q1);
                 free(z);
                 free(s.data);
-            }
+                }
 }
 
 /* A non-zero pad in a narrow block (first, SIMD-body and tail vertex; intra
@@ -163,16 +212,20 @@ static void test_nonzero_pad_refused(void **state)
 {
     (void)state;
     const uint32_t dv = 37, where[] = {0, 9, 36};
-    for (uint32_t w = RTP_FRAME_WIDTH_U16; w <= RTP_FRAME_WIDTH_U8; w++)
+    for (uint32_t w = RTP_FRAME_WIDTH_U16; w <= RTP_FRAME_WIDTH_U8 + 1; w++) /* U8 + 1: WRAPPED u8 */
         for (int delta = 0; delta < 2; delta++)
             for (size_t k = 0; k < 3; k++) {
+                const int wrapped = w > RTP_FRAME_WIDTH_U8;
+                if (wrapped && !delta) continue;
                 synth s;
                 synth_init(&s, dv, 2);
                 uint32_t v[37 * 3];
                 for (uint32_t i = 0; i < dv * 3; i++) v[i] = i % 200;
                 size_t at = 0;
-                put_block(&s, &at, 0, RTP_FRAME_INTRA, v, dv, w, delta ? UINT32_MAX : where[k], 1);
-                put_block(&s, &at, 1, RTP_FRAME_DELTA, v, dv, w, delta ? where[k] : UINT32_MAX, 0x80);
+                const uint32_t bw = wrapped ? RTP_FRAME_WIDTH_U8 : w;
+                put_block(&s, &at, 0, RTP_FRAME_INTRA, v, dv, bw, delta ? UINT32_MAX : where[k], 1);
+                put_block(&s, &at, 1, RTP_FRAME_DELTA, v, dv, bw, delta ? where[k] : UINT32_MAX, wrapped ? 1 : 0x80);
+                if (wrapped) s.fr[1].flags |= RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED;
                 s.p.frame_data_size = at;
                 float out[38 * 3];
                 rtp_error err = {0};
@@ -189,9 +242,28 @@ static void test_nonzero_pad_refused(void **state)
             }
 }
 
+/* rtp_big_alloc: 64-byte aligned, the whole request usable, both sides of
+ * RTP_BIG_MIN (malloc, and the 2 MB-aligned map), NULL freed quietly. */
+static void test_big_alloc(void **state)
+{
+    (void)state;
+    const size_t sizes[] = {1, 100, RTP_BIG_MIN - 1, RTP_BIG_MIN, ((size_t)2 << 20) - 64, (size_t)2 << 20, (size_t)5 << 20};
+    for (size_t i = 0; i < sizeof sizes / sizeof sizes[0]; i++) {
+        uint8_t *p = rtp_big_alloc(sizes[i]);
+        assert_non_null(p);
+        assert_int_equal((uintptr_t)p % 64, 0);
+        memset(p, 0xA5, sizes[i]);
+        assert_int_equal(p[0], 0xA5);
+        assert_int_equal(p[sizes[i] - 1], 0xA5);
+        rtp_big_free(p);
+    }
+    rtp_big_free(NULL);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
+        cmocka_unit_test(test_big_alloc),
         cmocka_unit_test(test_widths_round_trip),
         cmocka_unit_test(test_nonzero_pad_refused),
     };
