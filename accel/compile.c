@@ -318,17 +318,21 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     double gtol = tol;
     for (int tries = 0; !st; tries++) {
         in.grid_tolerance = gtol;
-        st = run_attempt(&in, tris, K, animated, accel, &bo, &cur, err);
+        rtp_error e2 = {0};
+        st = run_attempt(&in, tris, K, animated, accel, &bo, &cur, tries ? &e2 : err);
         stats->encode_ms += cur.encode_ms;
         stats->keyframe_ms += cur.keyframe_ms;
         if (st) {
             attempt_free(&cur);
+            if (tries) st = RTP_OK; /* a failed retry (out of memory): keep the file already made */
             break;
         }
         cur.grid_tolerance = gtol;
-        const int more = tries < RTP_GRID_RETRIES && cur.extra_bytes > cur.frame_bytes &&
-                         rtp_pack_meta(rtp_pack_prepared_view(cur.pp))->frame_encoding == RTP_FRAME_QUANTIZED;
-        if (!tries || cur.bytes < best.bytes) {
+        const int quantized = rtp_pack_meta(rtp_pack_prepared_view(cur.pp))->frame_encoding == RTP_FRAME_QUANTIZED;
+        const int more = quantized && tries < RTP_GRID_RETRIES && cur.extra_bytes > cur.frame_bytes;
+        /* A retry's grid may have become too fine to quantize (LOSSLESS):
+         * that is not the grid asked for, so it never wins. */
+        if (!tries || (quantized && cur.bytes < best.bytes)) {
             attempt_free(&best);
             best = cur;
         } else {

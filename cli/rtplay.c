@@ -487,7 +487,7 @@ static int play(int argc, char **argv)
              * 5-40 ms (ready_ms 20-80 ms). It still overlaps the first trace. */
             if (!preloading) preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
         }
-            if (stats || json) {
+        if (stats || json) {
             double cost = rtp_live_cost(&live), ref_cost = live.built_cost;
             if (cost_vs_fresh && animated) {
                 rtp_live fresh;

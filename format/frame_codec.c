@@ -57,6 +57,10 @@ size_t rtp_frame_block_bound(uint32_t vertex_count, uint32_t stride)
  * (delta, zigzagged or sign-extended from the block's width). */
 enum { APPLY_INTRA = 0, APPLY_ZIGZAG = 1, APPLY_SIGNED = 2 };
 
+/* A u32 difference (two's complement) as the signed value it stands for,
+ * without implementation-defined conversions. */
+static inline int64_t as_signed(uint32_t u) { return (int64_t)u - (u >> 31 ? (int64_t)1 << 32 : 0); }
+
 /* format: zigzag of a wrapped uint32 difference (files without SIGNED). */
 static inline uint32_t zz_dec(uint32_t z) { return (z >> 1) ^ (0u - (z & 1u)); }
 
@@ -293,8 +297,9 @@ static uint32_t apply_narrow(uint32_t *s, const uint8_t *v, uint32_t dv, uint32_
  * (stride 8, at out): t_k = t_(k-3) + sext8(b_k - b_(k-3)) mod 2^16 along
  * each axis, starting from t = 256 h (h the record's wrap_base bytes) and
  * b = 0 before the first vertex (FORMAT.md "FRAME_DATA"). The pad lane
- * follows the same rule from 0, so it is zero exactly when every pad byte
- * is (apply_narrow checks the u16 pads). The AVX2 path takes 4 vertices a
+ * follows the same rule from 0: its low byte is the pad byte, and it is zero
+ * everywhere when every pad byte is, so apply_narrow's check of the u16
+ * pads refuses exactly the blocks with a non-zero pad byte. The AVX2 path takes 4 vertices a
  * step: byte differences to the previous vertex, widened to 16 bits, then a
  * prefix sum over the 4 vertices (8 bytes each) plus the running carry. */
 static void unwrap_u8(const uint8_t *v, uint32_t dv, uint32_t base, uint8_t *out)
@@ -596,13 +601,15 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
                 int fit8 = 1, fit16 = 1, step8 = 1;
                 int64_t start[3];
                 for (size_t i = 0; i < n; i++) vals[i] = cur[i] - prev[i];
-                for (int k = 0; k < 3; k++) {
-                    /* The chain's start 256 h nearest the first value, h an int8. */
-                    const int64_t h = ((int64_t)(int32_t)vals[k] + 128) >> 8;
+                for (int k = 0; k < 3 && k < (int)n; k++) {
+                    /* The chain's start 256 h nearest the first value, h an
+                     * int8: h = floor((d + 128) / 256), clamped. */
+                    const int64_t x = as_signed(vals[k]) + 128;
+                    const int64_t h = x >= 0 ? x / 256 : -((-x + 255) / 256);
                     start[k] = 256 * (h < -128 ? -128 : h > 127 ? 127 : h);
                 }
                 for (size_t i = 0; i < n; i++) {
-                    const int64_t t = (int32_t)vals[i], c = t - (i >= 3 ? (int32_t)vals[i - 3] : start[i]);
+                    const int64_t t = as_signed(vals[i]), c = t - (i >= 3 ? as_signed(vals[i - 3]) : start[i]);
                     fit8 &= t >= -128 && t <= 127;
                     fit16 &= t >= -32768 && t <= 32767;
                     step8 &= c >= -128 && c <= 127;

@@ -40,6 +40,9 @@ typedef struct rtp_image {
     uint32_t *prim;  /* leaf-order triangle index or RTP_NO_HIT */
 } rtp_image;
 
+/* The planes share one rtp_big_alloc buffer owned by rgb (the others point
+ * into it), so planes are not freed or swapped one by one; rtp_image_free
+ * releases it (also an image read by rtp_image_read: rgb only). */
 rtp_status rtp_image_alloc(rtp_image *img, uint32_t width, uint32_t height, rtp_error *err);
 void rtp_image_free(rtp_image *img);
 

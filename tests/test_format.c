@@ -384,6 +384,15 @@ static void test_delta_widths(void **state)
     rtp_pack_close(p);
     blob b = read_blob(path);
     assert_true(hdr(&b)->required_features & RTP_FEATURE_SIGNED_DELTAS);
+    /* wrap_base: its fourth byte is reserved, and it is zero off WRAPPED. */
+    for (int c = 0; c < 2; c++) {
+        blob h = blob_copy(&b);
+        rtp_frame_rec *fr = (rtp_frame_rec *)sec_data(&h, RTP_SEC_FRAME_TABLE, 0) + (c ? 1 : 2);
+        fr->wrap_base |= c ? 1u : 1u << 24;
+        reseal(&h);
+        expect_refused(&h, RTP_ERR_INVALID, "FRAME_TABLE");
+        free(h.data);
+    }
     free(b.data);
     rtp_scene_free(&s);
 }

@@ -242,6 +242,56 @@ static void test_nonzero_pad_refused(void **state)
             }
 }
 
+/* WRAPPED blocks of arbitrary bytes (not only ones a writer would make):
+ * the decoder follows the spec's running sum mod 2^16 wherever it wraps,
+ * for every wrap_base including h = -128 and 127, at counts around the
+ * 4-vertex step. The model is the FORMAT.md formula, per vertex and axis. */
+static void test_wrapped_spec_model(void **state)
+{
+    (void)state;
+    const uint32_t counts[] = {1, 2, 3, 4, 5, 8, 13, 64, 301};
+    const uint8_t hs[] = {0x80, 0x7F, 0x00, 0xFF, 0x01};
+    uint32_t x = 4242;
+    for (size_t c = 0; c < sizeof counts / sizeof counts[0]; c++)
+        for (size_t hi = 0; hi < sizeof hs; hi++) {
+            const uint32_t dv = counts[c];
+            synth s;
+            synth_init(&s, dv, 2);
+            uint32_t *q0 = malloc(dv * 12), *b = malloc(dv * 12), *q1 = malloc(dv * 12);
+            const uint32_t base = hs[hi] | (uint32_t)hs[(hi + 1) % sizeof hs] << 8 | (uint32_t)hs[(hi + 2) % sizeof hs] << 16;
+            for (uint32_t i = 0; i < dv * 3; i++) {
+                q0[i] = rng(&x) % (1u << 20);
+                b[i] = rng(&x) & 0xFFu;
+            }
+            for (int a = 0; a < 3; a++) {
+                uint32_t d = ((base >> 8 * a) & 0xFFu) << 8, prev = 0; /* d[-1] = 256 h (mod 2^16), b[-1] = 0 */
+                for (uint32_t i = 0; i < dv; i++) {
+                    const uint32_t db = (b[3 * i + a] - prev) & 0xFFu;
+                    d = (d + (db < 128 ? db : db + 0xFF00u)) & 0xFFFFu; /* + sext8, mod 2^16 */
+                    prev = b[3 * i + a];
+                    q1[3 * i + a] = q0[3 * i + a] + (d < 32768 ? d : d + 0xFFFF0000u); /* + sext16 */
+                }
+            }
+            size_t at = 0;
+            put_block(&s, &at, 0, RTP_FRAME_INTRA, q0, dv, RTP_FRAME_WIDTH_U32, UINT32_MAX, 0);
+            put_block(&s, &at, 1, RTP_FRAME_DELTA, b, dv, RTP_FRAME_WIDTH_U8, UINT32_MAX, 0);
+            s.fr[1].flags |= RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED;
+            s.fr[1].wrap_base = base;
+            s.p.frame_data_size = at;
+            float *got = malloc((dv + 1) * 12), *want = malloc((dv + 1) * 12);
+            rtp_error err = {0};
+            assert_int_equal(rtp_pack_decode_frame(&s.p, 1, got, &err), RTP_OK);
+            expect_positions(&s, q1, want);
+            assert_memory_equal(got, want, (dv + 1) * 12);
+            free(got);
+            free(want);
+            free(q0);
+            free(b);
+            free(q1);
+            free(s.data);
+        }
+}
+
 /* rtp_big_alloc: 64-byte aligned, the whole request usable, both sides of
  * RTP_BIG_MIN (malloc, and the 2 MB-aligned map), NULL freed quietly. */
 static void test_big_alloc(void **state)
@@ -264,6 +314,7 @@ int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_big_alloc),
+        cmocka_unit_test(test_wrapped_spec_model),
         cmocka_unit_test(test_widths_round_trip),
         cmocka_unit_test(test_nonzero_pad_refused),
     };
