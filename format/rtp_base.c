@@ -59,6 +59,26 @@ int rtp_grow(void **p, size_t *cap, size_t need, size_t elem, size_t first)
     return 1;
 }
 
+/* Under AddressSanitizer big buffers are plain 64-byte aligned heap blocks
+ * of exactly the size asked: mapped memory has no redzones, and the header
+ * below would leave slack, so overruns would go unseen. */
+#if defined(__SANITIZE_ADDRESS__)
+#define RTP_BIG_PLAIN 1
+#elif defined(__has_feature)
+#if __has_feature(address_sanitizer)
+#define RTP_BIG_PLAIN 1
+#endif
+#endif
+
+#ifdef RTP_BIG_PLAIN
+void *rtp_big_alloc(size_t n)
+{
+    void *p = NULL;
+    return posix_memalign(&p, 64, n ? n : 1) == 0 ? p : NULL;
+}
+
+void rtp_big_free(void *p) { free(p); }
+#else
 /* The 64 bytes before a big buffer: how it was allocated. */
 typedef struct big_head {
     void *base;  /* malloc'd block, or the mapping */
@@ -109,3 +129,4 @@ void rtp_big_free(void *p)
 #endif
     free(h->base);
 }
+#endif
