@@ -788,15 +788,26 @@ static void test_coarse_tolerance_refines_grid(void **state)
     char sd[4300], path[4400];
     snprintf(sd, sizeof sd, "%s/twist", d);
     snprintf(path, sizeof path, "%s/c.rtpack", d);
-    const double tols[] = {1e-2, -1};
-    for (int i = 0; i < 2; i++) {
+    const double tols[] = {1e-2, -1, 1e-2};
+    blob first = {0};
+    for (int i = 0; i < 3; i++) {
         rtp_scene s;
         rtp_test_import_sample("twist", 24, sd, &s);
         const uint32_t w0 = s.warning_count;
-        rtp_compile_options co = {.tolerance = tols[i], .tolerance_relative = 1};
+        /* The third compile repeats the first on one thread: the retries
+         * decide on sizes only, so the bytes are the same. */
+        rtp_compile_options co = {.tolerance = tols[i], .tolerance_relative = 1, .threads = i == 2 ? 1 : 2};
         rtp_compile_stats cs;
         compile_ok(&s, &co, path, &cs);
-        if (i == 0) {
+        if (i == 0) first = read_blob(path);
+        if (i == 2) {
+            blob again = read_blob(path);
+            assert_int_equal(again.size, first.size);
+            assert_memory_equal(again.data, first.data, first.size);
+            free(again.data);
+            free(first.data);
+        }
+        if (i != 1) {
             assert_true(cs.grid_tolerance < cs.tolerance / 3);
             assert_true(cs.max_error <= cs.grid_tolerance);
             assert_true(cs.keyframes[RTP_HIER_BVH2] <= 2);
