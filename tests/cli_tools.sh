@@ -98,6 +98,14 @@ check 'cmp -s "$T/img/b_0001.ppm" "$T/img/c_0001.ppm" && cmp -s "$T/img/b_0002.p
 # Keyframes (0-3, 4-7, 8-10, 11 here): each start frame is traced from the mapping,
 # the frames after it from a copy; switching frees that copy (the sanitizer
 # build fails the run on a leak).
+# A tolerance coarser than the twist's triangles: the frames go on a finer
+# grid (one warning line says so, --json reports grid_tolerance) and the
+# file keeps one keyframe.
+expect 0 "sample twist" "$RTPACK" sample twist -o "$T/twist" --frames 24
+expect 0 "compile twist, coarse tolerance" "$RTPACK" compile "$T/twist/twist.obj" "$T/twist/twist.pc2" -o "$T/coarse.rtpack" --tolerance 1e-2rel --json
+grep_err "warning: tolerance .*grid for" "coarse tolerance warns of the finer grid"
+check '[ $(grep -c warning "$T/err") -eq 1 ]' "one warning line"
+check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"grid_tolerance\"] < d[\"tolerance\"] / 3 and d[\"max_error\"] <= d[\"grid_tolerance\"] and d[\"hierarchies\"][0][\"keyframes\"] <= 2, d"' "grid_tolerance, max_error and keyframes"
 expect 0 "compile rigid, several keyframes" "$RTPACK" compile "$input" -o "$T/rigidk.rtpack" --rebuild-threshold 1.02 --json
 check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"hierarchies\"][0][\"keyframes\"] >= 2, d[\"hierarchies\"]"' "keyframes at K 1.02"
 expect 0 "rtplay through keyframe switches" "$RTPLAY" "$T/rigidk.rtpack" -o "$T/img/k_%04d.ppm" --size 32x24
