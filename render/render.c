@@ -88,16 +88,14 @@ rtp_status rtp_image_alloc(rtp_image *img, uint32_t w, uint32_t h, rtp_error *er
      * a VM). rgb owns it; the other planes follow, 64-byte aligned. */
     const size_t p3 = (n * 12 + 63) & ~(size_t)63, p1 = (n * 4 + 63) & ~(size_t)63;
     uint8_t *mem = n <= SIZE_MAX / 64 ? rtp_big_alloc(2 * p3 + 2 * p1) : NULL;
-    if (mem) {
-        img->rgb = (float *)mem;
-        img->normal = (float *)(mem + p3);
-        img->depth = (float *)(mem + 2 * p3);
-        img->prim = (uint32_t *)(mem + 2 * p3 + p1);
-    }
     if (!mem) {
-        rtp_image_free(img);
+        memset(img, 0, sizeof *img);
         return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for a %ux%u image", w, h);
     }
+    img->rgb = (float *)mem;
+    img->normal = (float *)(mem + p3);
+    img->depth = (float *)(mem + 2 * p3);
+    img->prim = (uint32_t *)(mem + 2 * p3 + p1);
     return RTP_OK;
 }
 
