@@ -302,7 +302,7 @@ static int cmd_compile(args *a)
 
 /* Frame-table and hierarchy summary shared by info's text and JSON forms. */
 typedef struct pack_summary {
-    uint32_t intra, delta, repeat, zstd;
+    uint32_t intra, delta, repeat, zstd, rows;
     uint32_t class_count[5];
     uint32_t keyframes[3];
     double worst_ratio[3];
@@ -320,6 +320,7 @@ static void summarise(const rtp_pack *p, pack_summary *ps)
         ps->delta += fr->type == RTP_FRAME_DELTA;
         ps->repeat += fr->type == RTP_FRAME_REPEAT;
         ps->zstd += (fr->flags & RTP_FRAME_ZSTD) != 0;
+        ps->rows += (fr->flags & RTP_FRAME_ROWS) != 0;
     }
     for (uint32_t i = 0; i < m->object_count; i++) ps->class_count[rtp_pack_objects(p)[i].cls]++;
     for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
@@ -376,6 +377,7 @@ static int cmd_info(args *a)
         cj_int(&j, "delta", ps.delta);
         cj_int(&j, "repeat", ps.repeat);
         cj_int(&j, "zstd", ps.zstd);
+        cj_int(&j, "row_predicted", ps.rows);
         cj_end_obj(&j);
         cj_num(&j, "rebuild_threshold", m->rebuild_threshold);
         cj_str(&j, "source", rtp_pack_string(p, m->source_string));
@@ -399,6 +401,7 @@ static int cmd_info(args *a)
             cj_int(&j, "vertices", objs[i].vertex_count);
             cj_int(&j, "triangles", objs[i].triangle_count);
             cj_num(&j, "fit_error", objs[i].fit_error);
+            if (objs[i].row_length) cj_int(&j, "row_length", objs[i].row_length);
             cj_end_obj(&j);
         }
         cj_end_arr(&j);
@@ -441,8 +444,8 @@ static int cmd_info(args *a)
         printf("  frames:    %s, %u deforming vertices, %.3f bytes/vertex/frame, gop %u", rtp_frame_encoding_name(m->frame_encoding),
                m->deforming_vertex_count, ps.frame_bpvf, m->gop);
         if (m->frame_encoding == RTP_FRAME_QUANTIZED) printf(", grid step %.3g", m->grid_step);
-        printf("\n             %u intra, %u delta, %u repeat (held pose), %u zstd\n", ps.intra, ps.delta, ps.repeat,
-               ps.zstd);
+        printf("\n             %u intra, %u delta (%u row-predicted), %u repeat (held pose), %u zstd\n", ps.intra,
+               ps.delta, ps.rows, ps.repeat, ps.zstd);
         printf("  sections:\n");
         for (uint32_t i = 0; i < rtp_pack_section_count(p); i++) {
             const rtp_section *s = rtp_pack_section(p, i);
@@ -450,9 +453,12 @@ static int cmd_info(args *a)
                    (unsigned long long)s->offset);
         }
         printf("  objects:\n");
-        for (uint32_t i = 0; i < m->object_count; i++)
-            printf("    %-32s %-18s %8u vertices %8u triangles\n", rtp_pack_string(p, objs[i].name_string),
+        for (uint32_t i = 0; i < m->object_count; i++) {
+            printf("    %-32s %-18s %8u vertices %8u triangles", rtp_pack_string(p, objs[i].name_string),
                    rtp_class_name((rtp_class)objs[i].cls), objs[i].vertex_count, objs[i].triangle_count);
+            if (objs[i].row_length) printf("  rows of %u", objs[i].row_length);
+            printf("\n");
+        }
         printf("  hierarchies (keyframes, K = %.3g):\n", m->rebuild_threshold);
         for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
             rtp_hierarchy_view h = rtp_pack_hierarchy(p, i);

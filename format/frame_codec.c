@@ -27,7 +27,12 @@
  * (7% smaller files on the cloth, 24% before zstd). A WRAPPED u8 block holds
  * only the low bytes of 16-bit differences; the decoder recovers the rest
  * along each axis, since neighbouring vertices move alike (unwrap_u8), so
- * differences of a few hundred steps still code at one byte.
+ * differences of a few hundred steps still code at one byte. A ROWS block
+ * stores, in each deforming object with a row_length L, every value minus
+ * the one L vertices earlier (rows_undo adds it back): on meshes whose
+ * vertices come in rows the codec's own previous-vertex prediction then
+ * completes a 2D one, the second difference of the motion across and along
+ * the rows (20% smaller frames on the twist, 16% on the cloth).
  * RAW blocks are float32 xyz, uncoded.
  * FORMAT.md specifies all of this; the constants marked "format" must never
  * change. */
@@ -339,23 +344,64 @@ static void unwrap_u8(const uint8_t *v, uint32_t dv, uint32_t base, uint8_t *out
         }
 }
 
+/* Undoes the row predictor of an RTP_FRAME_ROWS block in place: over n
+ * vertices of `stride` bytes whose values are lanes of w bytes (1, 2 or 4;
+ * pads included), x_i += x_(i-L) for i >= L, modulo 2^(8w), in increasing
+ * i. A pad lane stays zero everywhere exactly when every stored pad is
+ * zero (the first non-zero one adds to a zero), so the appliers' pad check
+ * still refuses the same blocks. Once L rows of bytes span a vector, the
+ * vector step reads only finished bytes: 32 at a time. */
+static void rows_undo(uint8_t *v, uint32_t n, uint32_t row, uint32_t stride, uint32_t w)
+{
+    const size_t lag = (size_t)row * stride, end = (size_t)n * stride;
+    size_t k = lag;
+#ifdef RTP_CODEC_AVX2
+    if (lag >= 32)
+        for (; k + 32 <= end; k += 32) {
+            const __m256i a = _mm256_loadu_si256((const __m256i *)(v + k));
+            const __m256i b = _mm256_loadu_si256((const __m256i *)(v + k - lag));
+            const __m256i x = w == 1 ? _mm256_add_epi8(a, b) : w == 2 ? _mm256_add_epi16(a, b) : _mm256_add_epi32(a, b);
+            _mm256_storeu_si256((__m256i *)(v + k), x);
+        }
+#endif
+    if (w == 1)
+        for (; k < end; k++) v[k] = (uint8_t)(v[k] + v[k - lag]);
+    else
+        for (; k < end; k += w) {
+            uint32_t a = 0, b = 0;
+            memcpy(&a, v + k, w);
+            memcpy(&b, v + k - lag, w);
+            a += b;
+            memcpy(v + k, &a, w); /* little-endian: the low w bytes */
+        }
+}
+
 /* Decodes block f into d->vals and hands out its values as the appliers
  * read them: a WRAPPED u8 block comes back as its u16 block, written behind
- * the u8 one (vals holds 12 bytes per vertex: 4 + 8). */
+ * the u8 one (vals holds 12 bytes per vertex: 4 + 8); a ROWS block with
+ * its row predictor undone. */
 static rtp_status block_values(rtp_frame_decoder *d, uint32_t f, const uint8_t **vals, uint32_t *stride,
                                rtp_error *err)
 {
-    const rtp_frame_rec *fr = &d->p->frames[f];
-    const uint32_t dv = d->p->meta->deforming_vertex_count;
+    const rtp_pack *p = d->p;
+    const rtp_frame_rec *fr = &p->frames[f];
+    const uint32_t dv = p->meta->deforming_vertex_count;
     uint32_t vs = rtp_frame_stride((fr->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT);
     rtp_status st = decode_block(d, f, d->vals, err);
     if (st) return st;
-    *vals = d->vals;
+    uint8_t *v = d->vals;
     if (fr->flags & RTP_FRAME_WRAPPED) { /* validated at open: SIGNED, u8 */
-        unwrap_u8(d->vals, dv, fr->wrap_base, d->vals + (size_t)dv * 4);
-        *vals = d->vals + (size_t)dv * 4;
+        v = d->vals + (size_t)dv * 4;
+        unwrap_u8(d->vals, dv, fr->wrap_base, v);
         vs = 8;
     }
+    if (fr->flags & RTP_FRAME_ROWS) /* validated at open: SIGNED; row_length < vertex_count */
+        for (uint32_t i = 0; i < p->meta->object_count; i++) {
+            const rtp_object_rec *o = &p->objects[i];
+            if (o->cls == RTP_CLASS_DEFORMING && o->row_length)
+                rows_undo(v + (size_t)o->slot * vs, o->vertex_count, o->row_length, vs, vs == 4 ? 1 : vs == 8 ? 2 : 4);
+        }
+    *vals = v;
     *stride = vs;
     return RTP_OK;
 }
@@ -540,6 +586,156 @@ static int obuf_put(obuf *b, const void *src, size_t n, size_t align)
     return 1;
 }
 
+/* One coded block: meshopt over the values at width w (narrow ones packed
+ * into zero-padded 4- or 8-byte vertices), zstd on top when that made it
+ * at least RTP_ZSTD_GAIN smaller. mbuf/zbuf hold the result. */
+typedef struct coded {
+    uint8_t *mbuf, *zbuf;
+    const uint8_t *block;
+    size_t bsize, usize;
+    uint32_t flags; /* width, SIGNED, WRAPPED, ROWS, ZSTD */
+    uint32_t wrap_base;
+} coded;
+
+static int code_block(coded *c, const uint32_t *vals, uint32_t dv, uint8_t *narrow, size_t bound, size_t zbound,
+                      ZSTD_CCtx *zc, int no_zstd)
+{
+    const uint32_t width = (c->flags & RTP_FRAME_WIDTH_MASK) >> RTP_FRAME_WIDTH_SHIFT;
+    const uint32_t stride = rtp_frame_stride(width);
+    const void *vin = vals;
+    if (stride == 4) {
+        for (size_t i = 0; i < dv; i++) {
+            for (int k = 0; k < 3; k++) narrow[4 * i + k] = (uint8_t)vals[3 * i + k];
+            narrow[4 * i + 3] = 0;
+        }
+        vin = narrow;
+    } else if (stride == 8) {
+        for (size_t i = 0; i < dv; i++) {
+            for (int k = 0; k < 3; k++) {
+                narrow[8 * i + 2 * k] = (uint8_t)vals[3 * i + k];
+                narrow[8 * i + 2 * k + 1] = (uint8_t)(vals[3 * i + k] >> 8);
+            }
+            narrow[8 * i + 6] = narrow[8 * i + 7] = 0;
+        }
+        vin = narrow;
+    }
+    meshopt_encodeVertexVersion(0); /* the stream version readers accept (0xA0); newer libraries default higher */
+    c->usize = meshopt_encodeVertexBuffer(c->mbuf, bound, vin, dv, stride);
+    if (!c->usize) return 0;
+    c->block = c->mbuf;
+    c->bsize = c->usize;
+    if (!no_zstd) {
+        size_t z = ZSTD_compressCCtx(zc, c->zbuf, zbound, c->mbuf, c->usize, RTP_ZSTD_LEVEL);
+        if (!ZSTD_isError(z) && z * RTP_ZSTD_GAIN_DEN <= c->usize * RTP_ZSTD_GAIN_NUM) {
+            c->block = c->zbuf;
+            c->bsize = z;
+            c->flags |= RTP_FRAME_ZSTD;
+        }
+    }
+    return 1;
+}
+
+/* The stored values seq of a delta block from its differences t (n =
+ * dv * 3 u32, wrapping): t itself, or with rows the row predictor's
+ * t_i - t_(i-L) inside each span from its L-th vertex on. Returns the
+ * block's flags: the narrowest width that holds every difference (FORMAT.md
+ * "FRAME_TABLE" flags bits 1-2), signed; wrapped u8 when the differences
+ * fit 16 bits and each stored value differs from the previous vertex's on
+ * its axis by an int8 (the decoder's unwrap_u8 then recovers them
+ * exactly), with the chain's start in *wrap_base. The stored bytes are the
+ * low ones: modulo the width, adding back the value L vertices earlier
+ * restores every difference. */
+static uint32_t delta_values(const uint32_t *t, size_t n, const rtp_frame_params *prm, int rows, uint32_t *seq,
+                             uint32_t *wrap_base)
+{
+    memcpy(seq, t, n * 4);
+    if (rows)
+        for (uint32_t j = 0; j < prm->span_count; j++) {
+            const struct rtp_row_span *sp = &prm->spans[j];
+            for (size_t i = (size_t)sp->first + sp->row; sp->row && i < (size_t)sp->first + sp->count; i++)
+                for (int k = 0; k < 3; k++) seq[3 * i + k] = t[3 * i + k] - t[3 * (i - sp->row) + k];
+        }
+    int fit8 = 1, fit16 = 1, step8 = 1;
+    int64_t start[3] = {0, 0, 0};
+    for (int k = 0; k < 3 && k < (int)n; k++) {
+        /* The chain's start 256 h nearest the first value, h an
+         * int8: h = floor((d + 128) / 256), clamped. */
+        const int64_t x = as_signed(seq[k]) + 128;
+        const int64_t h = x >= 0 ? x / 256 : -((-x + 255) / 256);
+        start[k] = 256 * (h < -128 ? -128 : h > 127 ? 127 : h);
+    }
+    for (size_t i = 0; i < n; i++) {
+        const int64_t d = as_signed(t[i]), c = as_signed(seq[i]) - (i >= 3 ? as_signed(seq[i - 3]) : start[i]);
+        fit8 &= d >= -128 && d <= 127;
+        fit16 &= d >= -32768 && d <= 32767;
+        step8 &= c >= -128 && c <= 127;
+    }
+    const uint32_t width = fit8 || (fit16 && step8) ? RTP_FRAME_WIDTH_U8 : fit16 ? RTP_FRAME_WIDTH_U16 : RTP_FRAME_WIDTH_U32;
+    uint32_t flags = width << RTP_FRAME_WIDTH_SHIFT | RTP_FRAME_SIGNED | (rows ? RTP_FRAME_ROWS : 0);
+    *wrap_base = 0;
+    if (!fit8 && width == RTP_FRAME_WIDTH_U8) {
+        flags |= RTP_FRAME_WRAPPED;
+        for (int k = 0; k < 3; k++) *wrap_base |= (uint32_t)(uint8_t)(int8_t)(start[k] / 256) << 8 * k;
+    }
+    return flags;
+}
+
+uint32_t rtp_row_length_choose(const uint32_t *tri, uint32_t tc, const float *positions, uint32_t vc, uint32_t frames)
+{
+    if (vc < 4 || !tc || frames < 2) return 0;
+    uint32_t *count = calloc(vc, sizeof *count);
+    if (!count) return 0; /* no predictor: still a valid file */
+    for (size_t t = 0; t < (size_t)tc * 3; t += 3)
+        for (int e = 0; e < 3; e++) {
+            const uint32_t a = tri[t + e], b = tri[t + (e + 1) % 3], d = a > b ? a - b : b - a;
+            if (d >= 2 && d < vc) count[d]++;
+        }
+    /* Up to four candidates, each the difference of at least a quarter as
+     * many edges as there are vertices (a regular pattern, such as the row
+     * of a grid and its diagonal); ties to the smaller distance. */
+    enum { NCAND = 4 };
+    uint32_t cand[NCAND], nc = 0;
+    for (int c = 0; c < NCAND; c++) {
+        uint32_t best = 0;
+        for (uint32_t d = 2; d < vc; d++)
+            if (count[d] > count[best]) best = d;
+        if (!best || count[best] < vc / 4) break;
+        cand[nc++] = best;
+        count[best] = 0;
+    }
+    free(count);
+    /* Each candidate's L1 residual over the motion of four sampled frames,
+     * against the previous-vertex prediction the vertex codec makes alone:
+     * with the row predictor the codec codes m_i - m_(i-1) - m_(i-L) +
+     * m_(i-L-1), m the motion of a vertex. */
+    uint32_t best = 0;
+    double best_cost = 0;
+    for (uint32_t c = 0; c <= nc; c++) {
+        const uint32_t L = c ? cand[c - 1] : 0;
+        double cost = 0;
+        uint32_t last = 0;
+        for (int q = 1; q <= 4; q++) {
+            const uint32_t f = (uint32_t)((uint64_t)(frames - 1) * q / 4);
+            if (f == 0 || f == last) continue;
+            last = f;
+            const float *p1 = positions + (size_t)f * vc * 3, *p0 = p1 - (size_t)vc * 3;
+            for (size_t i = 1; i < vc; i++)
+                for (int k = 0; k < 3; k++) {
+                    const size_t x = 3 * i + k;
+                    double r = ((double)p1[x] - p0[x]) - ((double)p1[x - 3] - p0[x - 3]);
+                    if (L && i > L)
+                        r -= ((double)p1[x - 3 * L] - p0[x - 3 * L]) - ((double)p1[x - 3 * L - 3] - p0[x - 3 * L - 3]);
+                    cost += fabs(r);
+                }
+        }
+        if (!c || cost < best_cost) {
+            best = L;
+            best_cost = cost;
+        }
+    }
+    return best;
+}
+
 rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, uint32_t dv,
                              void (*get)(void *ctx, uint32_t frame, float *out), void *ctx, rtp_frame_rec *table,
                              uint8_t **data_out, uint64_t *data_size, uint32_t *max_usize, rtp_error *err)
@@ -549,15 +745,20 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
     const size_t zbound = ZSTD_compressBound(bound);
     float *pos = malloc(n * 4 + 16);
     uint32_t *cur = malloc(n * 4 + 16), *prev = malloc(n * 4 + 16), *vals = malloc(n * 4 + 16);
+    uint32_t *diff = malloc(n * 4 + 16);
     uint8_t *narrow = malloc((size_t)dv * 8 + 16);
     uint8_t *mbuf = malloc(bound + 16), *zbuf = malloc(zbound + 16);
+    int rows = 0;
+    for (uint32_t j = 0; j < prm->span_count; j++) rows |= prm->spans[j].row != 0;
+    uint8_t *mbuf2 = rows ? malloc(bound + 16) : NULL, *zbuf2 = rows ? malloc(zbound + 16) : NULL;
     ZSTD_CCtx *zc = ZSTD_createCCtx();
     obuf out = {0};
     rtp_status st = RTP_OK;
     *data_out = NULL;
     *data_size = 0;
     *max_usize = 0;
-    if (!pos || !cur || !prev || !vals || !narrow || !mbuf || !zbuf || !zc) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    if (!pos || !cur || !prev || !vals || !diff || !narrow || !mbuf || !zbuf || (rows && (!mbuf2 || !zbuf2)) || !zc)
+        st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     const uint32_t gop = prm->gop ? prm->gop : 1;
     uint32_t chain = 0, last_intra = 0, last_stored = 0;
     int have_prev = 0;
@@ -585,77 +786,36 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
             block = (const uint8_t *)cur;
             bsize = usize = n * 4;
         } else if (n) {
-            /* The narrowest value width that holds every value (FORMAT.md
-             * "FRAME_TABLE" flags bits 1-2), padded to 4- or 8-byte vertices:
-             * intra values unsigned; delta differences signed, or wrapped u8
-             * when they fit 16 bits and each differs from the previous
-             * vertex's on its axis by an int8 (the decoder's unwrap_u8 then
-             * recovers them exactly). The stored bytes are the low ones. */
-            uint32_t width, wflags = 0;
+            /* Intra values unsigned at the narrowest width that holds them;
+             * delta differences as delta_values lays them out, with the
+             * row predictor and without when an object has a row distance:
+             * the smaller block is kept (the plain one on a tie). */
+            coded c[2] = {{mbuf, zbuf, NULL, 0, 0, 0, 0}, {mbuf2, zbuf2, NULL, 0, 0, 0, 0}};
+            int tries = 1, ok = 1;
             if (intra) {
-                memcpy(vals, cur, n * 4);
                 uint32_t all = 0;
-                for (size_t i = 0; i < n; i++) all |= vals[i];
-                width = all < 0x100u ? RTP_FRAME_WIDTH_U8 : all < 0x10000u ? RTP_FRAME_WIDTH_U16 : RTP_FRAME_WIDTH_U32;
+                for (size_t i = 0; i < n; i++) all |= cur[i];
+                c[0].flags = (all < 0x100u ? RTP_FRAME_WIDTH_U8 : all < 0x10000u ? RTP_FRAME_WIDTH_U16 : RTP_FRAME_WIDTH_U32)
+                             << RTP_FRAME_WIDTH_SHIFT;
+                ok = code_block(&c[0], cur, dv, narrow, bound, zbound, zc, prm->no_zstd);
             } else {
-                int fit8 = 1, fit16 = 1, step8 = 1;
-                int64_t start[3];
-                for (size_t i = 0; i < n; i++) vals[i] = cur[i] - prev[i];
-                for (int k = 0; k < 3 && k < (int)n; k++) {
-                    /* The chain's start 256 h nearest the first value, h an
-                     * int8: h = floor((d + 128) / 256), clamped. */
-                    const int64_t x = as_signed(vals[k]) + 128;
-                    const int64_t h = x >= 0 ? x / 256 : -((-x + 255) / 256);
-                    start[k] = 256 * (h < -128 ? -128 : h > 127 ? 127 : h);
-                }
-                for (size_t i = 0; i < n; i++) {
-                    const int64_t t = as_signed(vals[i]), c = t - (i >= 3 ? as_signed(vals[i - 3]) : start[i]);
-                    fit8 &= t >= -128 && t <= 127;
-                    fit16 &= t >= -32768 && t <= 32767;
-                    step8 &= c >= -128 && c <= 127;
-                }
-                width = fit8 || (fit16 && step8) ? RTP_FRAME_WIDTH_U8 : fit16 ? RTP_FRAME_WIDTH_U16 : RTP_FRAME_WIDTH_U32;
-                wflags = RTP_FRAME_SIGNED;
-                if (!fit8 && width == RTP_FRAME_WIDTH_U8) {
-                    wflags |= RTP_FRAME_WRAPPED;
-                    for (int k = 0; k < 3; k++) fr->wrap_base |= (uint32_t)(uint8_t)(int8_t)(start[k] / 256) << 8 * k;
+                for (size_t i = 0; i < n; i++) diff[i] = cur[i] - prev[i];
+                tries = 1 + rows;
+                for (int r = 0; r < tries && ok; r++) {
+                    c[r].flags = delta_values(diff, n, prm, r, vals, &c[r].wrap_base);
+                    ok = code_block(&c[r], vals, dv, narrow, bound, zbound, zc, prm->no_zstd);
                 }
             }
-            const uint32_t stride = rtp_frame_stride(width);
-            const void *vin = vals;
-            if (stride == 4) {
-                for (size_t i = 0; i < dv; i++) {
-                    for (int k = 0; k < 3; k++) narrow[4 * i + k] = (uint8_t)vals[3 * i + k];
-                    narrow[4 * i + 3] = 0;
-                }
-                vin = narrow;
-            } else if (stride == 8) {
-                for (size_t i = 0; i < dv; i++) {
-                    for (int k = 0; k < 3; k++) {
-                        narrow[8 * i + 2 * k] = (uint8_t)vals[3 * i + k];
-                        narrow[8 * i + 2 * k + 1] = (uint8_t)(vals[3 * i + k] >> 8);
-                    }
-                    narrow[8 * i + 6] = narrow[8 * i + 7] = 0;
-                }
-                vin = narrow;
-            }
-            fr->flags = width << RTP_FRAME_WIDTH_SHIFT | wflags;
-            meshopt_encodeVertexVersion(0); /* the stream version readers accept (0xA0); newer libraries default higher */
-            usize = meshopt_encodeVertexBuffer(mbuf, bound, vin, dv, stride);
-            if (!usize) {
+            if (!ok) {
                 st = rtp_fail(err, RTP_ERR_RUNTIME, "frame %u: meshopt vertex encoding failed", f);
                 break;
             }
-            block = mbuf;
-            bsize = usize;
-            if (!prm->no_zstd) {
-                size_t z = ZSTD_compressCCtx(zc, zbuf, zbound, mbuf, usize, RTP_ZSTD_LEVEL);
-                if (!ZSTD_isError(z) && z * RTP_ZSTD_GAIN_DEN <= usize * RTP_ZSTD_GAIN_NUM) {
-                    block = zbuf;
-                    bsize = z;
-                    fr->flags |= RTP_FRAME_ZSTD;
-                }
-            }
+            const coded *k = tries == 2 && c[1].bsize < c[0].bsize ? &c[1] : &c[0];
+            fr->flags = k->flags;
+            fr->wrap_base = k->wrap_base;
+            block = k->block;
+            bsize = k->bsize;
+            usize = k->usize;
         }
         if (bsize > UINT32_MAX || usize > UINT32_MAX) {
             st = rtp_fail(err, RTP_ERR_UNSUPPORTED, "frame %u: block of %zu bytes exceeds 4 GiB", f, bsize);
@@ -689,9 +849,12 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
     free(cur);
     free(prev);
     free(vals);
+    free(diff);
     free(narrow);
     free(mbuf);
     free(zbuf);
+    free(mbuf2);
+    free(zbuf2);
     ZSTD_freeCCtx(zc);
     if (st) {
         free(out.data);

@@ -60,7 +60,11 @@ RTP_STATIC_ASSERT(offsetof(rtp_header, header_checksum) == 56, "layout");
 /* required_features bit 1: DELTA records may set RTP_FRAME_SIGNED and
  * RTP_FRAME_WRAPPED (FORMAT.md "FRAME_DATA"); set whenever one block does. */
 #define RTP_FEATURE_SIGNED_DELTAS 2ull
-#define RTP_FEATURE_KNOWN (RTP_FEATURE_NARROW_FRAMES | RTP_FEATURE_SIGNED_DELTAS)
+/* required_features bit 2: OBJECTS records may give a row_length and DELTA
+ * records may set RTP_FRAME_ROWS (FORMAT.md "FRAME_DATA"); set whenever one
+ * block does. */
+#define RTP_FEATURE_ROW_PREDICTION 4ull
+#define RTP_FEATURE_KNOWN (RTP_FEATURE_NARROW_FRAMES | RTP_FEATURE_SIGNED_DELTAS | RTP_FEATURE_ROW_PREDICTION)
 
 typedef enum rtp_section_type {
     RTP_SEC_META = 1,         /* rtp_meta */
@@ -126,7 +130,8 @@ typedef struct rtp_object_rec {
     uint32_t slot;            /* RIGID: transform index; DEFORMING: first vertex in a
                                  frame's FRAME_DATA; TOPOLOGY: index among those */
     float fit_error;
-    uint32_t reserved;        /* zero */
+    uint32_t row_length;      /* DEFORMING: the distance (vertices) RTP_FRAME_ROWS blocks
+                                 predict from, 1..vertex_count-1, or 0 = none; else 0 */
 } rtp_object_rec;
 RTP_STATIC_ASSERT(sizeof(rtp_object_rec) == 32, "object record is 32 bytes");
 
@@ -180,9 +185,13 @@ typedef enum rtp_frame_type {
  * read sign-extended, instead of zigzagged. Bit 4 (with SIGNED and u8 only):
  * the u8 values are the low bytes of 16-bit differences, recovered along
  * each axis from the previous vertex's, starting from wrap_base
- * (FORMAT.md "FRAME_DATA"). */
+ * (FORMAT.md "FRAME_DATA"). Bit 5 (with SIGNED, needs
+ * RTP_FEATURE_ROW_PREDICTION): in each deforming object with a row_length L,
+ * the value of its vertex i >= L is stored minus that of vertex i - L (at
+ * the block's width, after the unwrapping of a WRAPPED block). */
 #define RTP_FRAME_SIGNED 8u
 #define RTP_FRAME_WRAPPED 16u
+#define RTP_FRAME_ROWS 32u
 
 typedef struct rtp_frame_rec {
     uint64_t offset;          /* in FRAME_DATA, multiple of 4 */
@@ -190,7 +199,7 @@ typedef struct rtp_frame_rec {
     uint32_t usize;           /* bytes after zstd (== size without RTP_FRAME_ZSTD) */
     uint32_t type;            /* rtp_frame_type */
     uint32_t ref;             /* INTRA: itself; DELTA: its intra frame; REPEAT: the frame repeated */
-    uint32_t flags;           /* RTP_FRAME_ZSTD | width << RTP_FRAME_WIDTH_SHIFT | SIGNED | WRAPPED */
+    uint32_t flags;           /* RTP_FRAME_ZSTD | width << RTP_FRAME_WIDTH_SHIFT | SIGNED | WRAPPED | ROWS */
     uint32_t wrap_base;       /* WRAPPED: bytes 0-2 int8 h per axis, the chain starts at 256 h; else zero */
 } rtp_frame_rec;
 RTP_STATIC_ASSERT(sizeof(rtp_frame_rec) == 32, "frame record is 32 bytes");

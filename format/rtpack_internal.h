@@ -67,7 +67,17 @@ typedef struct rtp_frame_params {
     double origin[3], step;   /* QUANTIZED: the float32 grid values, widened */
     uint32_t gop;             /* >= 1 */
     int no_zstd;
+    /* Deforming objects in slot order: their vertex span in the frame data
+     * and the row distance RTP_FRAME_ROWS blocks would predict from (0 =
+     * none); delta blocks are coded with and without it, the smaller kept. */
+    uint32_t span_count;
+    const struct rtp_row_span { uint32_t first, count, row; } *spans;
 } rtp_frame_params;
+/* The row distance worth trying for an object (0 = none): among the most
+ * frequent index differences of its triangles' edges, the one that best
+ * predicts the motion of a few sampled frames (the 2D predictor of
+ * FORMAT.md "FRAME_DATA"); positions frame-major, vc vertices a frame. */
+uint32_t rtp_row_length_choose(const uint32_t *tri, uint32_t tc, const float *positions, uint32_t vc, uint32_t frames);
 rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, uint32_t dv,
                              void (*get)(void *ctx, uint32_t frame, float *out), void *ctx, rtp_frame_rec *table,
                              uint8_t **data, uint64_t *data_size, uint32_t *max_usize, rtp_error *err);

@@ -188,11 +188,12 @@ static rtp_status validate_frames(rtp_pack *p, const char *name, rtp_error *err)
     const uint64_t raw = (uint64_t)dv * 12;
     const int narrow_ok = (p->hdr->required_features & RTP_FEATURE_NARROW_FRAMES) != 0;
     const int signed_ok = (p->hdr->required_features & RTP_FEATURE_SIGNED_DELTAS) != 0;
+    const int rows_ok = (p->hdr->required_features & RTP_FEATURE_ROW_PREDICTION) != 0;
     uint32_t last_intra = 0, last_stored = 0, chain = 0, max_usize = 0;
     for (uint32_t f = 0; f < nf; f++) {
         const rtp_frame_rec *fr = &p->frames[f];
         if ((fr->wrap_base && !(fr->flags & RTP_FRAME_WRAPPED)) || (fr->wrap_base >> 24) ||
-            (fr->flags & ~(RTP_FRAME_ZSTD | RTP_FRAME_WIDTH_MASK | RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED)))
+            (fr->flags & ~(RTP_FRAME_ZSTD | RTP_FRAME_WIDTH_MASK | RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED | RTP_FRAME_ROWS)))
             return BAD("%s: FRAME_TABLE: frame %u: reserved bits set", name, f);
         /* Value width: narrow widths need the feature bit and data to code
          * (RAW blocks and empty blocks have none). */
@@ -201,12 +202,13 @@ static rtp_status validate_frames(rtp_pack *p, const char *name, rtp_error *err)
             return BAD("%s: FRAME_TABLE: frame %u: value width %u not allowed", name, f, width);
         if (fr->type > RTP_FRAME_REPEAT) return BAD("%s: FRAME_TABLE: frame %u: type %u invalid", name, f, fr->type);
         /* Signed differences: delta blocks only, with the feature bit;
-         * wrapped ones are signed u8 blocks. */
-        if ((fr->flags & (RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED)) &&
-            (!signed_ok || fr->type != RTP_FRAME_DELTA || !(fr->flags & RTP_FRAME_SIGNED) ||
-             ((fr->flags & RTP_FRAME_WRAPPED) && width != RTP_FRAME_WIDTH_U8)))
-            return BAD("%s: FRAME_TABLE: frame %u: signed/wrapped flags 0x%x not allowed", name, f,
-                       fr->flags & (RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED));
+         * wrapped ones are signed u8 blocks, row-predicted ones signed
+         * blocks with their own feature bit. */
+        const uint32_t sflags = fr->flags & (RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED | RTP_FRAME_ROWS);
+        if (sflags && (!signed_ok || fr->type != RTP_FRAME_DELTA || !(fr->flags & RTP_FRAME_SIGNED) ||
+                       ((fr->flags & RTP_FRAME_WRAPPED) && width != RTP_FRAME_WIDTH_U8) ||
+                       ((fr->flags & RTP_FRAME_ROWS) && !rows_ok)))
+            return BAD("%s: FRAME_TABLE: frame %u: signed/wrapped/rows flags 0x%x not allowed", name, f, sflags);
         if (f == 0 && fr->type != RTP_FRAME_INTRA) return BAD("%s: FRAME_TABLE: frame 0 is not intra", name);
         if (fr->type == RTP_FRAME_REPEAT) {
             if (fr->ref != last_stored || fr->offset || fr->size || fr->usize || fr->flags)
@@ -421,8 +423,14 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
     for (uint32_t i = 0; i < m->object_count; i++) {
         const rtp_object_rec *o = &p->objects[i];
         if ((st = check_string(p, o->name_string, name, "OBJECTS.name_string", err))) return st;
-        if (o->cls < RTP_CLASS_STATIC || o->cls > RTP_CLASS_TOPOLOGY || o->reserved)
+        if (o->cls < RTP_CLASS_STATIC || o->cls > RTP_CLASS_TOPOLOGY)
             return BAD("%s: OBJECTS: object %u: class %u invalid", name, i, o->cls);
+        /* A row distance: deforming objects only, inside the object, with
+         * the feature bit (FORMAT.md "FRAME_DATA"). */
+        if (o->row_length &&
+            (o->cls != RTP_CLASS_DEFORMING || o->row_length >= o->vertex_count ||
+             !(p->hdr->required_features & RTP_FEATURE_ROW_PREDICTION)))
+            return BAD("%s: OBJECTS: object %u: row_length %u not allowed", name, i, o->row_length);
         if (o->cls == RTP_CLASS_TOPOLOGY) {
             if (o->slot != topo || o->vertex_count || o->triangle_count)
                 return BAD("%s: OBJECTS: object %u: topology slot %u inconsistent", name, i, o->slot);

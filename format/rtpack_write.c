@@ -229,7 +229,12 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
     meta.tool_string = str_add(strings, "rtpack " RTPACK_VERSION_STRING);
 
     /* Objects, and the per-frame streams they need. */
-    uint32_t vbase = 0, rigid = 0, deform_verts = 0, topo = 0;
+    uint32_t vbase = 0, rigid = 0, deform_verts = 0, topo = 0, nspan = 0;
+    struct rtp_row_span *spans = calloc((size_t)s->object_count + 1, sizeof *spans);
+    if (!spans) {
+        rtp_pack_prepared_free(pp);
+        return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    }
     for (uint32_t i = 0; i < s->object_count; i++) {
         const rtp_object *o = &s->objects[i];
         rtp_object_rec r;
@@ -248,6 +253,14 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
             if (o->cls == RTP_CLASS_DEFORMING) {
                 r.slot = deform_verts;
                 deform_verts += o->vertex_count;
+                /* Its row distance goes into the record only if a block
+                 * uses it (below). */
+                spans[nspan].first = r.slot;
+                spans[nspan].count = o->vertex_count;
+                spans[nspan].row = o->single_frame ? 0
+                                   : rtp_row_length_choose(o->indices, o->triangle_count, o->positions,
+                                                           o->vertex_count, nf);
+                nspan++;
             }
         }
         buf_put(&secs[S_OBJECTS].b, &r, sizeof r);
@@ -285,6 +298,8 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
     /* Deforming vertices: frame table and blocks (frame_codec.c). */
     rtp_frame_params prm;
     choose_encoding(in, all, &meta, &prm);
+    prm.span_count = nspan;
+    prm.spans = spans;
     /* One grid for the whole scene: static objects are snapped to the
      * deforming vertices' grid as well (the frame codec's own rounding), so
      * a static vertex that coincides with a deforming one in the source
@@ -323,7 +338,14 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
             secs[S_FDATA].b.data = fdata;
             secs[S_FDATA].b.size = secs[S_FDATA].b.cap = (size_t)fsize;
         }
+        /* Row distances, when a block predicts from them. */
+        int rows = 0;
+        for (uint32_t f = 0; !st && f < nf; f++) rows |= (table[f].flags & RTP_FRAME_ROWS) != 0;
+        rtp_object_rec *recs = (rtp_object_rec *)secs[S_OBJECTS].b.data;
+        for (uint32_t i = 0, j = 0; rows && recs && i < s->object_count; i++)
+            if (recs[i].cls == RTP_CLASS_DEFORMING) recs[i].row_length = spans[j++].row;
     }
+    free(spans);
 
     /* Cameras: records, then float[frame][10] per camera. */
     if (s->camera_count) {
@@ -514,14 +536,15 @@ rtp_status rtp_pack_write_prepared(const char *path, const rtp_pack_prepared *pp
         hd.version_major = RTP_VERSION_MAJOR;
         hd.version_minor = RTP_VERSION_MINOR;
         hd.flags = RTP_FLAG_COMPLETE;
-        /* The narrow-frames and signed-deltas features whenever one block
-         * uses them (FORMAT.md "FRAME_TABLE"), so that readers without them
-         * refuse by name. */
+        /* The narrow-frames, signed-deltas and row-prediction features
+         * whenever one block uses them (FORMAT.md "FRAME_TABLE"), so that
+         * readers without them refuse by name. */
         hd.required_features = 0;
         const rtp_frame_rec *ft = (const rtp_frame_rec *)pp->secs[S_FTABLE].b.data;
         for (uint32_t f = 0; ft && f < nf; f++) {
             if (ft[f].flags & RTP_FRAME_WIDTH_MASK) hd.required_features |= RTP_FEATURE_NARROW_FRAMES;
             if (ft[f].flags & RTP_FRAME_SIGNED) hd.required_features |= RTP_FEATURE_SIGNED_DELTAS;
+            if (ft[f].flags & RTP_FRAME_ROWS) hd.required_features |= RTP_FEATURE_ROW_PREDICTION;
         }
         hd.directory_offset = pos;
         hd.section_count = count;

@@ -397,6 +397,63 @@ static void test_delta_widths(void **state)
     rtp_scene_free(&s);
 }
 
+/* The twist, a grid of 65 vertices a ring: the writer finds the row
+ * distance, codes most deltas with the row predictor (the feature bit set,
+ * row_length in the record) and the file still decodes within the bound;
+ * a row distance without the feature bit, outside the object or on a
+ * block that may not carry it is refused. */
+static void test_row_prediction(void **state)
+{
+    (void)state;
+    const char *d = rtp_test_tmpdir("format_rows");
+    char path[4300];
+    snprintf(path, sizeof path, "%s/rows.rtpack", d);
+    rtp_scene s;
+    rtp_error err = {0};
+    assert_int_equal(rtp_sample_generate("twist", 0, &s, &err), RTP_OK);
+    rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1};
+    rtp_compile_stats cs;
+    compile_ok(&s, &co, path, &cs);
+    check_round_trip(&s, path, cs.tolerance);
+    blob good = read_blob(path);
+    assert_true(hdr(&good)->required_features & RTP_FEATURE_ROW_PREDICTION);
+    rtp_object_rec *o = sec_data(&good, RTP_SEC_OBJECTS, 0);
+    assert_int_equal(o->row_length, 65);
+    const rtp_meta *m = sec_data(&good, RTP_SEC_META, 0);
+    const rtp_frame_rec *ft = sec_data(&good, RTP_SEC_FRAME_TABLE, 0);
+    uint32_t rows = 0, delta = 0;
+    for (uint32_t f = 0; f < m->frame_count; f++) {
+        delta += ft[f].type == RTP_FRAME_DELTA;
+        rows += (ft[f].flags & RTP_FRAME_ROWS) != 0;
+    }
+    assert_true(rows * 4 >= delta * 3); /* 50 of 58 when written */
+    for (int c = 0; c < 4; c++) {
+        blob b = blob_copy(&good);
+        rtp_object_rec *bo = sec_data(&b, RTP_SEC_OBJECTS, 0);
+        rtp_frame_rec *bf = sec_data(&b, RTP_SEC_FRAME_TABLE, 0);
+        const char *want = "row_length";
+        switch (c) {
+        case 0: hdr(&b)->required_features &= ~RTP_FEATURE_ROW_PREDICTION; break;
+        case 1: bo->row_length = bo->vertex_count; break;
+        case 2: bo->row_length = 0xFFFFFFFFu; break;
+        case 3: /* the feature without any row distance: blocks still may not claim it */
+            bo->row_length = 0;
+            hdr(&b)->required_features &= ~RTP_FEATURE_ROW_PREDICTION;
+            for (uint32_t f = 0; f < m->frame_count; f++)
+                if (bf[f].flags & RTP_FRAME_ROWS) {
+                    want = "rows";
+                    break;
+                }
+            break;
+        }
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, want);
+        free(b.data);
+    }
+    free(good.data);
+    rtp_scene_free(&s);
+}
+
 static void test_samples_round_trip(void **state)
 {
     (void)state;
@@ -1167,7 +1224,9 @@ static void test_hostile_frames(void **state)
         {"offset unaligned", 1, 3, 2},
         {"size outside", 1, 2, 0x7FFFFFFF},
         {"usize huge (zstd)", 1, 4, 0xFFFFFFFF},
-        {"unknown flag", 1, 5, 32},
+        {"unknown flag", 1, 5, 64},
+        {"rows, not signed", 1, 8, RTP_FRAME_ROWS},
+        {"rows intra", 0, 7, RTP_FRAME_SIGNED | RTP_FRAME_ROWS},
         {"signed intra", 0, 7, RTP_FRAME_SIGNED},
         {"wrapped, not signed", 1, 8, RTP_FRAME_WRAPPED},
         {"wrapped u16", 1, 8, RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED | RTP_FRAME_WIDTH_U16 << RTP_FRAME_WIDTH_SHIFT},
@@ -1175,7 +1234,7 @@ static void test_hostile_frames(void **state)
         {"signed repeat", 4, 7, RTP_FRAME_SIGNED},
         {"value width 3", 1, 5, 3u << RTP_FRAME_WIDTH_SHIFT},
         {"narrow repeat", 4, 5, RTP_FRAME_WIDTH_U8 << RTP_FRAME_WIDTH_SHIFT},
-        {"reserved", 1, 6, 1},
+        {"wrap_base off WRAPPED", 1, 9, 1},
         {"intra ref wrong", 0, 1, 3},
         {"zero size", 1, 2, 0},
     };
@@ -1194,6 +1253,10 @@ static void test_hostile_frames(void **state)
         case 8: /* the signed/wrapped bits and the width replaced */
             fr->flags = (fr->flags & RTP_FRAME_ZSTD) | (uint32_t)cases[c].value;
             break;
+        case 9:
+            fr->flags &= ~RTP_FRAME_WRAPPED;
+            fr->wrap_base = (uint32_t)cases[c].value;
+            break;
         }
         reseal(&b);
         rtp_error err;
@@ -1210,7 +1273,7 @@ static void test_hostile_frames(void **state)
         assert_true(hdr(&good)->required_features & RTP_FEATURE_NARROW_FRAMES);
         assert_true(gt[1].flags & RTP_FRAME_WIDTH_MASK);
         blob b = blob_copy(&good);
-        hdr(&b)->required_features = 0;
+        hdr(&b)->required_features &= ~RTP_FEATURE_NARROW_FRAMES;
         reseal(&b);
         expect_refused(&b, RTP_ERR_INVALID, "value width");
         free(b.data);
@@ -1510,6 +1573,7 @@ int main(void)
         cmocka_unit_test(test_small_scene_round_trip),
         cmocka_unit_test(test_stored_normals),
         cmocka_unit_test(test_delta_widths),
+        cmocka_unit_test(test_row_prediction),
         cmocka_unit_test(test_samples_round_trip),
         cmocka_unit_test(test_shared_data_round_trip),
         cmocka_unit_test(test_gop_variants),

@@ -4,7 +4,8 @@
  * codec over 12-, 8- or 4-byte vertices, zero pads), decoded by
  * rtp_frame_decoder and compared with the spec's formulas evaluated in
  * scalar code: zigzagged and SIGNED deltas, and WRAPPED u8 blocks whose
- * differences are running sums from wrap_base. Vertex counts around the
+ * differences are running sums from wrap_base, and ROWS blocks whose
+ * values add the value a row earlier. Vertex counts around the
  * decoder's 4- and 8-vertex SIMD steps check the vector body and the scalar
  * tail; a non-zero pad anywhere is refused.
  * The pack is assembled in memory (rtpack_internal.h), as the writer does,
@@ -213,7 +214,7 @@ static void test_nonzero_pad_refused(void **state)
     (void)state;
     const uint32_t dv = 37, where[] = {0, 9, 36};
     for (uint32_t w = RTP_FRAME_WIDTH_U16; w <= RTP_FRAME_WIDTH_U8 + 1; w++) /* U8 + 1: WRAPPED u8 */
-        for (int delta = 0; delta < 2; delta++)
+        for (int delta = 0; delta < 3; delta++) /* 2: a ROWS delta, whose sums must not hide a pad */
             for (size_t k = 0; k < 3; k++) {
                 const int wrapped = w > RTP_FRAME_WIDTH_U8;
                 if (wrapped && !delta) continue;
@@ -226,6 +227,11 @@ static void test_nonzero_pad_refused(void **state)
                 put_block(&s, &at, 0, RTP_FRAME_INTRA, v, dv, bw, delta ? UINT32_MAX : where[k], 1);
                 put_block(&s, &at, 1, RTP_FRAME_DELTA, v, dv, bw, delta ? where[k] : UINT32_MAX, wrapped ? 1 : 0x80);
                 if (wrapped) s.fr[1].flags |= RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED;
+                if (delta == 2) {
+                    s.fr[1].flags |= RTP_FRAME_SIGNED | RTP_FRAME_ROWS;
+                    s.obj[0].row_length = 3;
+                    s.obj[2].row_length = 11;
+                }
                 s.p.frame_data_size = at;
                 float out[38 * 3];
                 rtp_error err = {0};
@@ -292,6 +298,85 @@ static void test_wrapped_spec_model(void **state)
         }
 }
 
+/* ROWS blocks of arbitrary stored values at every width (u8, wrapped u8,
+ * u16, u32) and row distances from 1 to an object's vertex count - 1, on
+ * both sides of the decoder's 32-byte vector step: the decoder follows
+ * FORMAT.md "FRAME_DATA" evaluated here per vertex and axis (the unwrap
+ * first for a wrapped block, then in each deforming object x_i += x_(i-L)
+ * modulo the width, in increasing i, then the sign extension). */
+static void test_rows_spec_model(void **state)
+{
+    (void)state;
+    const uint32_t counts[] = {2, 5, 13, 40, 301};
+    uint32_t x = 777;
+    for (size_t c = 0; c < sizeof counts / sizeof counts[0]; c++)
+        for (uint32_t kind = 0; kind < 4; kind++) /* u32, u16, u8, wrapped u8 */
+            for (int rc = 0; rc < 5; rc++) {
+                const uint32_t dv = counts[c], w = kind < 3 ? kind : RTP_FRAME_WIDTH_U8;
+                synth s;
+                synth_init(&s, dv, 2);
+                /* Row distances: 1, 2, 3, 9, count - 1 (0 when the object is too small). */
+                const uint32_t pick[5] = {1, 2, 3, 9, UINT32_MAX};
+                for (int o = 0; o < 3; o += 2) {
+                    const uint32_t n = s.obj[o].vertex_count, r = pick[(rc + o) % 5];
+                    s.obj[o].row_length = n < 2 ? 0 : r >= n ? n - 1 : r;
+                }
+                uint32_t *q0 = malloc(dv * 12), *b = malloc(dv * 12), *lane = malloc(dv * 12), *q1 = malloc(dv * 12);
+                const uint32_t base = rng(&x) & 0xFFFFFFu;
+                for (uint32_t i = 0; i < dv * 3; i++) {
+                    q0[i] = rng(&x) % (1u << 20);
+                    b[i] = rng(&x) ^ rng(&x) << 16;
+                }
+                /* Lane values of width lw bytes before the row step. */
+                const uint32_t lw = kind == 3 ? 2 : w == RTP_FRAME_WIDTH_U8 ? 1 : w == RTP_FRAME_WIDTH_U16 ? 2 : 4;
+                const uint32_t mask = lw == 4 ? 0xFFFFFFFFu : (1u << 8 * lw) - 1;
+                for (int a = 0; a < 3; a++) {
+                    uint32_t d = ((base >> 8 * a) & 0xFFu) << 8, prev = 0;
+                    for (uint32_t i = 0; i < dv; i++) {
+                        if (kind == 3) {
+                            const uint32_t db = (b[3 * i + a] - prev) & 0xFFu;
+                            d = (d + (db < 128 ? db : db + 0xFF00u)) & 0xFFFFu;
+                            prev = b[3 * i + a] & 0xFFu;
+                            lane[3 * i + a] = d;
+                        } else {
+                            lane[3 * i + a] = b[3 * i + a] & mask;
+                        }
+                    }
+                }
+                for (int o = 0; o < 3; o += 2) {
+                    const uint32_t first = s.obj[o].slot, n = s.obj[o].vertex_count, L = s.obj[o].row_length;
+                    for (uint32_t i = L; L && i < n; i++)
+                        for (int a = 0; a < 3; a++)
+                            lane[3 * (first + i) + a] = (lane[3 * (first + i) + a] + lane[3 * (first + i - L) + a]) & mask;
+                }
+                for (uint32_t i = 0; i < dv * 3; i++) {
+                    const uint32_t v = lane[i], sign = lw == 4 ? 0 : 1u << (8 * lw - 1);
+                    q1[i] = q0[i] + (lw == 4 ? v : (v ^ sign) - sign); /* + sext, u32 wrap-around */
+                }
+                size_t at = 0;
+                put_block(&s, &at, 0, RTP_FRAME_INTRA, q0, dv, RTP_FRAME_WIDTH_U32, UINT32_MAX, 0);
+                put_block(&s, &at, 1, RTP_FRAME_DELTA, b, dv, w, UINT32_MAX, 0);
+                s.fr[1].flags |= RTP_FRAME_SIGNED | RTP_FRAME_ROWS;
+                if (kind == 3) {
+                    s.fr[1].flags |= RTP_FRAME_WRAPPED;
+                    s.fr[1].wrap_base = base;
+                }
+                s.p.frame_data_size = at;
+                float *got = malloc((dv + 1) * 12), *want = malloc((dv + 1) * 12);
+                rtp_error err = {0};
+                assert_int_equal(rtp_pack_decode_frame(&s.p, 1, got, &err), RTP_OK);
+                expect_positions(&s, q1, want);
+                assert_memory_equal(got, want, (dv + 1) * 12);
+                free(got);
+                free(want);
+                free(q0);
+                free(b);
+                free(lane);
+                free(q1);
+                free(s.data);
+            }
+}
+
 /* rtp_big_alloc: 64-byte aligned, the whole request usable, both sides of
  * RTP_BIG_MIN (malloc, and the 2 MB-aligned map), NULL freed quietly. */
 static void test_big_alloc(void **state)
@@ -315,6 +400,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_big_alloc),
         cmocka_unit_test(test_wrapped_spec_model),
+        cmocka_unit_test(test_rows_spec_model),
         cmocka_unit_test(test_widths_round_trip),
         cmocka_unit_test(test_nonzero_pad_refused),
     };
