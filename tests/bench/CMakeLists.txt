@@ -43,6 +43,7 @@ endif()
 # frame at the same maximum error, decode vs refit time per frame, size vs
 # seek time for G in {1, 8, 32, 128}, keyframe count and SAH ratios per K,
 # and open-to-ready time for the cloth sample and a 1M-triangle static
-# terrain. Run by hand: ./build/tests/bench/bench_format [--quick]
+# terrain; with --data DIR the real animated meshes of ../shared/data.
+# Run by hand: ./build/tests/bench/bench_format [--quick] [--data DIR]
 add_executable(bench_format bench_format.c bench_draco.cc)
-target_link_libraries(bench_format PRIVATE rtpack_accel rtpack_samples rtpack_format draco::draco m)
+target_link_libraries(bench_format PRIVATE rtpack_accel rtpack_samples rtpack_import rtpack_format draco::draco m)

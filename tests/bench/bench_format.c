@@ -7,9 +7,13 @@
  *   2. size against seek time for G in {1, 8, 32, 128};
  *   3. keyframes, hierarchy bytes and refit/fresh SAH ratios per K;
  *   4. time from open to a hierarchy ready to trace, for the cloth sample
- *      and the 1M-triangle static terrain.
+ *      and the 1M-triangle static terrain;
+ *   5. with --data DIR (../shared/data), table 1's decode against refit on
+ *      the real animated meshes there (a skinned glTF character, an MD2
+ *      sequence, a morph-target cube): default tolerance, without zstd, raw.
  * Measured, never asserted.
- * ./bench_format [--quick] [--frames N] [--codec | --gop | --k (table 1, 2 or 3 only)] */
+ * ./bench_format [--quick] [--frames N] [--data DIR] [--codec | --gop | --k (table 1, 2 or 3 only)] */
+#include "rtp_import.h"
 #include "rtp_compile.h"
 #include "rtp_samples.h"
 #include "rtpack.h"
@@ -288,6 +292,51 @@ static void k_table(const char *name, uint32_t frames)
     free(fresh);
 }
 
+/* Table 5: real animated meshes, imported from dir (skipped when absent). */
+static void data_table(const char *dir)
+{
+    static const char *files[] = {"skinned/CesiumMan/glTF_Binary/CesiumMan.glb", "sequences/md2-sydney/sydney.md2",
+                                  "morph/AnimatedMorphCube/glTF/AnimatedMorphCube.gltf"};
+    struct {
+        const char *label;
+        rtp_frame_mode mode;
+        int no_zstd;
+    } cfg[] = {{"default", RTP_FRAMES_AUTO, 0}, {"no zstd", RTP_FRAMES_AUTO, 1}, {"raw", RTP_FRAMES_RAW, 0}};
+    printf("\n== shared data: per-frame decode against refit (default tolerance 1e-4rel, gop 32) ==\n");
+    printf("%-16s %7s %7s %6s | %-27s | %-27s | %-27s\n", "scene", "verts", "tris", "frames", "default: B/v/f dec ms d/r",
+           "no zstd: B/v/f dec ms d/r", "raw: B/v/f dec ms d/r");
+    for (size_t i = 0; i < sizeof files / sizeof files[0]; i++) {
+        char path[4200];
+        snprintf(path, sizeof path, "%s/%s", dir, files[i]);
+        const char *name = strrchr(files[i], '/') + 1;
+        if (access(path, R_OK) != 0) {
+            printf("%-16s skipped (%s absent)\n", name, path);
+            continue;
+        }
+        for (size_t c = 0; c < sizeof cfg / sizeof cfg[0]; c++) {
+            rtp_scene s;
+            rtp_error err = {0};
+            const char *in[1] = {path};
+            rtp_import_options io = {.scene_index = -1};
+            if (rtp_import_files(in, 1, &io, &s, &err)) die(&err);
+            rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .frame_mode = cfg[c].mode,
+                                      .no_zstd = cfg[c].no_zstd, .rebuild_threshold = -1};
+            rtp_compile_stats cs;
+            if (rtp_compile(&s, &co, tmp_path, &cs, &err)) die(&err);
+            rtp_scene_free(&s);
+            rtp_pack *p = open_tmp();
+            const rtp_meta *m = rtp_pack_meta(p);
+            float *pos = malloc((size_t)m->vertex_count * 12 + 16);
+            const double dec = decode_ms_per_frame(p, pos), ref = refit_ms_per_frame(p, pos);
+            if (!c) printf("%-16.16s %7u %7u %6u", name, m->deforming_vertex_count, m->triangle_count, m->frame_count);
+            printf(" | %7.3f %8.4f %8.2fx", cs.frame_bytes_per_vertex_frame, dec, dec / ref);
+            free(pos);
+            rtp_pack_close(p);
+        }
+        printf("\n");
+    }
+}
+
 /* Open (map + validate) to a hierarchy ready to trace frame 0: static scenes
  * trace the mapping in place; animated ones decode frame 0 and refit a copy. */
 static void open_to_ready(const char *name, uint32_t frames)
@@ -331,9 +380,11 @@ int main(int argc, char **argv)
 {
     int quick = 0;
     uint32_t frames = 60;
+    const char *data = NULL;
     for (int i = 1; i < argc; i++) {
         if (strcmp(argv[i], "--quick") == 0) quick = 1;
         else if (strcmp(argv[i], "--frames") == 0 && i + 1 < argc) frames = (uint32_t)atoi(argv[++i]);
+        else if (strcmp(argv[i], "--data") == 0 && i + 1 < argc) data = argv[++i];
     }
     const char *tmp = getenv("TMPDIR");
     snprintf(tmp_path, sizeof tmp_path, "%s/bench_format_%ld.rtpack", tmp && *tmp ? tmp : "/tmp", (long)getpid());
@@ -345,6 +396,7 @@ int main(int argc, char **argv)
         only_gop |= strcmp(argv[i], "--gop") == 0;
     }
     for (int s = 0; s < 2 && !only_k && !only_gop; s++) codec_table(samples[s], frames, quick);
+    if (data && !only_k && !only_gop) data_table(data);
     for (int s = 0; s < 2 && only_gop; s++) gop_table(samples[s], frames);
     if (only_codec || only_gop) {
         remove(tmp_path);
