@@ -48,10 +48,13 @@
 #include <string.h>
 #include <zstd.h>
 
-/* Writer policy (not format): zstd level and the gain required to keep it. */
+/* Writer policy (not format): zstd level and the gain required to keep it.
+ * zstd's decode adds 19-170% to a frame's decode time (cloth, twist,
+ * CesiumMan, sydney in bench_format --data), so it earns its place only
+ * where it removes a fifth of the bytes (FORMAT.md "Blocks"). */
 #define RTP_ZSTD_LEVEL 9
-#define RTP_ZSTD_GAIN_NUM 19 /* keep zstd when zsize <= 19/20 of the meshopt size */
-#define RTP_ZSTD_GAIN_DEN 20
+#define RTP_ZSTD_GAIN_NUM 4 /* keep zstd when zsize <= 4/5 of the meshopt size */
+#define RTP_ZSTD_GAIN_DEN 5
 
 size_t rtp_frame_block_bound(uint32_t vertex_count, uint32_t stride)
 {
