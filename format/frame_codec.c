@@ -28,8 +28,9 @@
  * only the low bytes of 16-bit differences; the decoder recovers the rest
  * along each axis, since neighbouring vertices move alike (unwrap_u8), so
  * differences of a few hundred steps still code at one byte. A ROWS block
- * stores, in each deforming object with a row_length L, every value minus
- * the one L vertices earlier (rows_undo adds it back): on meshes whose
+ * stores, in each deforming object with a row_length L, every value from
+ * the object's L-th vertex on minus the one L vertices earlier (rows_undo
+ * adds it back): on meshes whose
  * vertices come in rows the codec's own previous-vertex prediction then
  * completes a 2D one, the second difference of the motion across and along
  * the rows (20% smaller frames on the twist, 16% on the cloth).

@@ -257,9 +257,10 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
                  * uses it (below). */
                 spans[nspan].first = r.slot;
                 spans[nspan].count = o->vertex_count;
-                spans[nspan].row = o->single_frame ? 0
-                                   : rtp_row_length_choose(o->indices, o->triangle_count, o->positions,
-                                                           o->vertex_count, nf);
+                spans[nspan].row = o->single_frame || in->frame_mode == RTP_FRAMES_RAW
+                                       ? 0
+                                       : rtp_row_length_choose(o->indices, o->triangle_count, o->positions,
+                                                               o->vertex_count, nf);
                 nspan++;
             }
         }
@@ -342,7 +343,7 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
         int rows = 0;
         for (uint32_t f = 0; !st && f < nf; f++) rows |= (table[f].flags & RTP_FRAME_ROWS) != 0;
         rtp_object_rec *recs = (rtp_object_rec *)secs[S_OBJECTS].b.data;
-        for (uint32_t i = 0, j = 0; rows && recs && i < s->object_count; i++)
+        for (uint32_t i = 0, j = 0; rows && recs && !secs[S_OBJECTS].b.failed && i < s->object_count; i++)
             if (recs[i].cls == RTP_CLASS_DEFORMING) recs[i].row_length = spans[j++].row;
     }
     free(spans);
