@@ -112,6 +112,19 @@ static void expect_positions(const synth *s, const uint32_t *q, float *out)
     out[3 * a] = 7, out[3 * a + 1] = 8, out[3 * a + 2] = 9;
 }
 
+/* Random access to frame 1 decodes to the spec's grid values q1. */
+static void expect_frame1(const synth *s, const uint32_t *q1)
+{
+    const uint32_t dv = s->meta.deforming_vertex_count;
+    float *got = malloc((dv + 1) * 12), *want = malloc((dv + 1) * 12);
+    rtp_error err = {0};
+    assert_int_equal(rtp_pack_decode_frame(&s->p, 1, got, &err), RTP_OK);
+    expect_positions(s, q1, want);
+    assert_memory_equal(got, want, (dv + 1) * 12);
+    free(got);
+    free(want);
+}
+
 /* Delta codings of test_widths_round_trip: zigzag (the flags' absence),
  * SIGNED, and WRAPPED (u8 only). */
 enum { DELTA_ZIGZAG, DELTA_SIGNED, DELTA_WRAPPED };
@@ -284,13 +297,7 @@ static void test_wrapped_spec_model(void **state)
             s.fr[1].flags |= RTP_FRAME_SIGNED | RTP_FRAME_WRAPPED;
             s.fr[1].wrap_base = base;
             s.p.frame_data_size = at;
-            float *got = malloc((dv + 1) * 12), *want = malloc((dv + 1) * 12);
-            rtp_error err = {0};
-            assert_int_equal(rtp_pack_decode_frame(&s.p, 1, got, &err), RTP_OK);
-            expect_positions(&s, q1, want);
-            assert_memory_equal(got, want, (dv + 1) * 12);
-            free(got);
-            free(want);
+            expect_frame1(&s, q1);
             free(q0);
             free(b);
             free(q1);
@@ -362,13 +369,7 @@ static void test_rows_spec_model(void **state)
                     s.fr[1].wrap_base = base;
                 }
                 s.p.frame_data_size = at;
-                float *got = malloc((dv + 1) * 12), *want = malloc((dv + 1) * 12);
-                rtp_error err = {0};
-                assert_int_equal(rtp_pack_decode_frame(&s.p, 1, got, &err), RTP_OK);
-                expect_positions(&s, q1, want);
-                assert_memory_equal(got, want, (dv + 1) * 12);
-                free(got);
-                free(want);
+                expect_frame1(&s, q1);
                 free(q0);
                 free(b);
                 free(lane);
