@@ -398,6 +398,7 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
             stats->delta_frames += fr->type == RTP_FRAME_DELTA;
             stats->repeat_frames += fr->type == RTP_FRAME_REPEAT;
             stats->zstd_frames += (fr->flags & RTP_FRAME_ZSTD) != 0;
+            stats->row_frames += (fr->flags & RTP_FRAME_ROWS) != 0;
         }
     }
     stats->objects = scene->object_count;

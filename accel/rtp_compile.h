@@ -63,6 +63,7 @@ typedef struct rtp_compile_stats {
     uint64_t frame_data_bytes; /* FRAME_DATA section */
     double frame_bytes_per_vertex_frame; /* FRAME_DATA / (deforming vertices x frames) */
     uint32_t intra_frames, delta_frames, repeat_frames, zstd_frames;
+    uint32_t row_frames;          /* delta blocks with the row predictor (FORMAT.md ROWS) */
     double encode_ms;          /* encode + decode-back + error measurement */
     /* Keyframe hierarchies, by rtp_hier_kind. */
     uint32_t keyframes[3];

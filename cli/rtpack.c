@@ -264,6 +264,7 @@ static int cmd_compile(args *a)
         cj_int(&j, "delta", cs.delta_frames);
         cj_int(&j, "repeat", cs.repeat_frames);
         cj_int(&j, "zstd", cs.zstd_frames);
+        cj_int(&j, "row_predicted", cs.row_frames);
         cj_end_obj(&j);
         cj_num(&j, "encode_ms", cs.encode_ms);
         cj_num(&j, "keyframe_ms", cs.keyframe_ms);

@@ -106,6 +106,12 @@ expect 0 "compile twist, coarse tolerance" "$RTPACK" compile "$T/twist/twist.obj
 grep_err "warning: tolerance .*grid for" "coarse tolerance warns of the finer grid"
 check '[ $(grep -c warning "$T/err") -eq 1 ]' "one warning line"
 check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"grid_tolerance\"] < d[\"tolerance\"] / 3 and d[\"max_error\"] <= d[\"grid_tolerance\"] and d[\"hierarchies\"][0][\"keyframes\"] <= 2, d"' "grid_tolerance, max_error and keyframes"
+# At the default tolerance the twist's rings (65 vertices) carry the row
+# predictor: compile --json counts the blocks, info names the distance.
+expect 0 "compile twist" "$RTPACK" compile "$T/twist/twist.obj" "$T/twist/twist.pc2" -o "$T/twist.rtpack" --json
+check 'python3 -c "import json; d=json.load(open(\"$T/out\")); t=d[\"frame_types\"]; assert 0 < t[\"row_predicted\"] <= t[\"delta\"], t"' "compile --json counts row-predicted blocks"
+expect 0 "info twist" "$RTPACK" info "$T/twist.rtpack"
+check 'grep -q "rows of 65" "$T/out"' "info names the row distance"
 expect 0 "compile rigid, several keyframes" "$RTPACK" compile "$input" -o "$T/rigidk.rtpack" --rebuild-threshold 1.02 --json
 check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"hierarchies\"][0][\"keyframes\"] >= 2, d[\"hierarchies\"]"' "keyframes at K 1.02"
 expect 0 "rtplay through keyframe switches" "$RTPLAY" "$T/rigidk.rtpack" -o "$T/img/k_%04d.ppm" --size 32x24
