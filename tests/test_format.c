@@ -304,6 +304,26 @@ static void test_small_scene_round_trip(void **state)
     }
 }
 
+/* A new object: an nu x nv grid of vertices (rows of nu), two triangles a
+ * cell, positions for nf frames left to the caller. */
+static rtp_object *grid_mesh(rtp_scene *s, const char *name, uint32_t nu, uint32_t nv, uint32_t nf)
+{
+    rtp_object *o = rtp_scene_add_object(s, name);
+    assert_non_null(o);
+    o->vertex_count = nu * nv;
+    o->triangle_count = 2 * (nu - 1) * (nv - 1);
+    o->indices = xmalloc((size_t)o->triangle_count * 12);
+    o->positions = xmalloc((size_t)nf * o->vertex_count * 12);
+    uint32_t *t = o->indices;
+    for (uint32_t j = 0; j + 1 < nv; j++)
+        for (uint32_t i = 0; i + 1 < nu; i++) {
+            uint32_t a = j * nu + i, q[6] = {a, a + nu, a + 1, a + 1, a + nu, a + nu + 1};
+            memcpy(t, q, sizeof q);
+            t += 6;
+        }
+    return o;
+}
+
 /* The writer's value widths for delta blocks (FORMAT.md "Blocks"): u8 when
  * every difference fits an int8, wrapped u8 when large motions are smooth
  * along the vertex order, u16 and u32 otherwise; all signed. 111 vertices,
@@ -317,18 +337,7 @@ static void widths_scene(rtp_scene *sp)
     sp->frame_count = nf;
     sp->seconds_per_frame = 1.0 / 24;
     sp->source = strdup("widths");
-    rtp_object *o = rtp_scene_add_object(sp, "strip");
-    o->vertex_count = nu * nv;
-    o->triangle_count = 2 * (nu - 1) * (nv - 1);
-    o->indices = xmalloc((size_t)o->triangle_count * 12);
-    o->positions = xmalloc((size_t)nf * o->vertex_count * 12);
-    uint32_t *t = o->indices;
-    for (uint32_t j = 0; j + 1 < nv; j++)
-        for (uint32_t i = 0; i + 1 < nu; i++) {
-            uint32_t a = j * nu + i, q[6] = {a, a + nu, a + 1, a + 1, a + nu, a + nu + 1};
-            memcpy(t, q, sizeof q);
-            t += 6;
-        }
+    rtp_object *o = grid_mesh(sp, "strip", nu, nv, nf);
     /* Tolerance 1e-3: grid steps just under 2e-3. Per frame, motion in
      * steps: 1 a few (u8), 2 +200 with a smooth ripple (wrapped), 3 +-150
      * alternating between neighbours (u16), 4 +70000 (u32), 5 -300 smooth
@@ -505,19 +514,8 @@ static void test_rows_objects(void **state)
     s.seconds_per_frame = 1.0 / 24;
     s.source = strdup("rows-objects");
     for (int g = 0; g < 3; g++) {
-        rtp_object *o = rtp_scene_add_object(&s, g == 1 ? "floor" : g ? "b" : "a");
         const uint32_t nu = g == 1 ? 2 : nus[g / 2], nv = g == 1 ? 2 : nvs[g / 2];
-        o->vertex_count = nu * nv;
-        o->triangle_count = 2 * (nu - 1) * (nv - 1);
-        o->indices = xmalloc((size_t)o->triangle_count * 12);
-        o->positions = xmalloc((size_t)nf * o->vertex_count * 12);
-        uint32_t *t = o->indices;
-        for (uint32_t j = 0; j + 1 < nv; j++)
-            for (uint32_t i = 0; i + 1 < nu; i++) {
-                uint32_t a = j * nu + i, q[6] = {a, a + nu, a + 1, a + 1, a + nu, a + nu + 1};
-                memcpy(t, q, sizeof q);
-                t += 6;
-            }
+        rtp_object *o = grid_mesh(&s, g == 1 ? "floor" : g ? "b" : "a", nu, nv, nf);
         double off = 0;
         for (uint32_t f = 0; f < nf; f++) {
             off += shift[f] * step;
