@@ -25,7 +25,7 @@ static void print_help(void)
            "  rtpack info FILE.rtpack [--json]\n"
            "  rtpack verify FILE.rtpack [--source INPUT...]\n"
            "  rtpack extract FILE.rtpack|SOURCE... --frame N -o MESH.obj\n"
-           "  rtpack sample NAME -o DIR [--frames N]      (NAME: cloth, twist, rigid, hard, skinned, terrain)\n\n"
+           "  rtpack sample NAME -o DIR [--frames N]      (NAME: cloth, twist, rigid, hard, skinned, terrain, grid1m)\n\n"
            "Inputs: an OBJ frame sequence (a printf pattern such as frames/f_%%04d.obj, a glob,\n"
            "or a list of files), PLY, BASE.obj|ply + CACHE.pc2|mdd, glTF (.gltf/.glb), Draco .drc,\n"
            "BART .aff, Quake II .md2.\n\n"
@@ -694,7 +694,7 @@ static int cmd_extract(args *a)
 
 static int cmd_sample(args *a)
 {
-    if (a->input_count != 1) return cli_usage_error(TOOL, "sample: expected one NAME (cloth, twist, rigid, hard, skinned, terrain)");
+    if (a->input_count != 1) return cli_usage_error(TOOL, "sample: expected one NAME (cloth, twist, rigid, hard, skinned, terrain, grid1m)");
     if (!a->output) return cli_usage_error(TOOL, "sample: -o DIR is required");
     rtp_error err = {0};
     char input[8192];

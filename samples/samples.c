@@ -12,7 +12,7 @@
 #include <string.h>
 #include <sys/stat.h>
 
-const char *const rtp_sample_names[] = {"cloth", "twist", "rigid", "hard", "skinned", "terrain", NULL};
+const char *const rtp_sample_names[] = {"cloth", "twist", "rigid", "hard", "skinned", "terrain", "grid1m", NULL};
 
 static const double PI = 3.14159265358979323846;
 
@@ -219,6 +219,40 @@ static rtp_status gen_terrain(rtp_scene *s, rtp_error *err)
     return RTP_OK;
 }
 
+/* The "1M grid" of ../shared/BENCH-SCENES.md, exactly: 709 x 709 vertices
+ * in z-up heightfield form, float arithmetic as the definition gives it,
+ * triangles (a, b, d), (a, d, c) per cell: 1,002,528 triangles. The scene
+ * on which first-image and per-frame speed are checked against Embree. */
+static rtp_status gen_grid1m(rtp_scene *s, rtp_error *err)
+{
+    const uint32_t n = 709;
+    rtp_object *o = rtp_scene_add_object(s, "grid1m");
+    if (!o) return rtp_fail(err, RTP_ERR_NOMEM, "sample: out of memory");
+    o->vertex_count = n * n;
+    o->triangle_count = 2 * (n - 1) * (n - 1);
+    o->indices = malloc((size_t)o->triangle_count * 3 * sizeof(uint32_t));
+    o->positions = malloc((size_t)s->frame_count * o->vertex_count * 3 * sizeof(float));
+    if (!o->indices || !o->positions) return rtp_fail(err, RTP_ERR_NOMEM, "sample: out of memory");
+    float *p = o->positions;
+    for (uint32_t j = 0; j < n; j++)
+        for (uint32_t i = 0; i < n; i++) {
+            const float x = -1 + 2 * (float)i / 708, y = -1 + 2 * (float)j / 708;
+            *p++ = x;
+            *p++ = y;
+            *p++ = 0.1f * sinf(6 * x) * cosf(5 * y) + 0.02f * sinf(23 * x + 17 * y);
+        }
+    uint32_t *t = o->indices;
+    for (uint32_t j = 0; j + 1 < n; j++)
+        for (uint32_t i = 0; i + 1 < n; i++) {
+            const uint32_t a = j * n + i, b = a + 1, c = a + n, d = c + 1;
+            *t++ = a, *t++ = b, *t++ = d;
+            *t++ = a, *t++ = d, *t++ = c;
+        }
+    for (uint32_t f = 1; f < s->frame_count; f++)
+        memcpy(o->positions + (size_t)f * o->vertex_count * 3, o->positions, (size_t)o->vertex_count * 12);
+    return RTP_OK;
+}
+
 rtp_status rtp_sample_generate(const char *name, uint32_t frames, rtp_scene *s, rtp_error *err)
 {
     rtp_scene_init(s);
@@ -243,7 +277,11 @@ rtp_status rtp_sample_generate(const char *name, uint32_t frames, rtp_scene *s, 
         s->frame_count = frames ? frames : 1;
         return gen_terrain(s, err);
     }
-    return rtp_fail(err, RTP_ERR_USAGE, "unknown sample '%s' (cloth, twist, rigid, hard, skinned, terrain)", name);
+    if (strcmp(name, "grid1m") == 0) {
+        s->frame_count = frames ? frames : 1;
+        return gen_grid1m(s, err);
+    }
+    return rtp_fail(err, RTP_ERR_USAGE, "unknown sample '%s' (cloth, twist, rigid, hard, skinned, terrain, grid1m)", name);
 }
 
 rtp_status rtp_sample_write(const char *name, uint32_t frames, const char *dir, char *input_out, size_t input_size,
@@ -262,8 +300,10 @@ rtp_status rtp_sample_write(const char *name, uint32_t frames, const char *dir, 
     rtp_scene s;
     rtp_status st = rtp_sample_generate(name, frames, &s, err);
     char path[4096];
-    if (!st && strcmp(name, "twist") == 0) {
-        /* A base mesh plus a point cache, as DCC tools export deformation. */
+    if (!st && (strcmp(name, "twist") == 0 || (strcmp(name, "grid1m") == 0 && s.frame_count > 1))) {
+        /* A base mesh plus a point cache, as DCC tools export deformation
+         * (the 1M grid's frames are all alike: a static scene played over
+         * several frames, to time steady-state tracing). */
         snprintf(path, sizeof path, "%s/%s.obj", dir, name);
         st = rtp_write_obj_frame(path, &s, 0, err);
         snprintf(path, sizeof path, "%s/%s.pc2", dir, name);

@@ -1,7 +1,7 @@
 /* bench_trace.c - traversal throughput (measured, never asserted).
  *
- * Per mesh (the cloth sample's first frame, a generated 1M-triangle wavy
- * grid, the PLY scans of <shared>/static): primary rays at WxH (default
+ * Per mesh (the cloth sample's first frame, the 1M grid of
+ * ../shared/BENCH-SCENES.md with its grazing camera, the PLY scans of <shared>/static): primary rays at WxH (default
  * 1024x1024) from a camera framing the mesh, traced
  *   single ray on BVH2, wide BVH8 and skd; 2x2, 8x8 and 16x16 packets on
  *   BVH2 and skd; 2x2, 8x8 and 16x16 packets on the BVH8 (modes 13, 14, 15,
@@ -112,23 +112,8 @@ static int load_mesh(mesh *m, const char *what, const char *data)
     if (strcmp(what, "cloth") == 0) {
         ok = rtp_sample_generate("cloth", 1, &s, &err) == RTP_OK && from_scene(m, &s);
     } else if (strcmp(what, "grid1m") == 0) {
-        const uint32_t n = 708; /* 2 * 707^2 = 999698 triangles */
-        ok = mesh_alloc(m, n * n, 2 * (n - 1) * (n - 1));
-        for (uint32_t j = 0; ok && j < n; j++)
-            for (uint32_t i = 0; i < n; i++) {
-                double u = (double)i / (n - 1), v = (double)j / (n - 1);
-                float *p = m->pos + 3 * ((size_t)j * n + i);
-                /* a heightfield in z, like the cloth, so the camera sees it from above */
-                p[0] = (float)(2 * u - 1);
-                p[1] = (float)(2 * v - 1);
-                p[2] = (float)(0.08 * sin(9 * u + 2 * sin(7 * v)) * cos(5 * v));
-            }
-        uint32_t *t = m->idx;
-        for (uint32_t j = 0; ok && j + 1 < n; j++)
-            for (uint32_t i = 0; i + 1 < n; i++) {
-                uint32_t a = j * n + i, b = a + 1, c = a + n, d = c + 1;
-                *t++ = a, *t++ = c, *t++ = b, *t++ = b, *t++ = c, *t++ = d;
-            }
+        /* The 1M grid of ../shared/BENCH-SCENES.md, exactly (the sample). */
+        ok = rtp_sample_generate("grid1m", 1, &s, &err) == RTP_OK && from_scene(m, &s);
     } else {
         char path[1024];
         const char *rel = strcmp(what, "bunny") == 0 ? "static/stanford-bunny/bun_zipper.ply"
@@ -192,8 +177,15 @@ static void camera(scene *s)
     for (int k = 0; k < 3; k++) c[k] = 0.5f * (lo[k] + hi[k]), r += (hi[k] - lo[k]) * (hi[k] - lo[k]);
     r = 0.5f * sqrtf(r);
     float dir[3] = {0.45f, 0.35f, 1.0f};
-    norm3(dir);
     float half = 20.0f * 3.14159265f / 180.0f, dist = r / sinf(half) * 1.02f;
+    if (strcmp(s->m.name, "grid1m") == 0) {
+        /* BENCH-SCENES.md's grazing view: direction (1,1,2), 45 degrees,
+         * distance (D/2)/sin(22.5 deg), as rtplay --camera gets it. */
+        dir[0] = 1, dir[1] = 1, dir[2] = 2;
+        half = 22.5f * 3.14159265f / 180.0f;
+        dist = r / sinf(half);
+    }
+    norm3(dir);
     float up0[3] = {0, 1, 0};
     for (int k = 0; k < 3; k++) s->eye[k] = c[k] + dir[k] * dist, s->fwd[k] = -dir[k];
     cross3(s->fwd, up0, s->right);
