@@ -7,76 +7,17 @@
 #include "rtp_compile.h"
 #include "rtp_import.h"
 #include "rtp_rebuild.h"
-#include "rtp_live.h"
+#include "rtp_player.h"
 #include "rtp_render.h"
 #include "rtpack.h"
 
 #include <getopt.h>
-#include <pthread.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
 
 static const char *TOOL = "rtplay";
-
-/* The topology-changing objects of one frame, concatenated. */
-typedef struct topo_mesh {
-    float *pos, *nrm;
-    uint32_t *tris, *leaf;
-    uint32_t nv, nt, cap_v, cap_t;
-} topo_mesh;
-
-static rtp_status build_topology(const rtp_pack *p, uint32_t f, uint32_t n, topo_mesh *t, rtp_bvh *bvh, int threads,
-                                 rtp_error *err)
-{
-    uint64_t nv = 0, nt = 0;
-    for (uint32_t i = 0; i < n; i++) {
-        uint32_t v, tr;
-        const float *pp;
-        const uint32_t *ti;
-        rtp_pack_topology_frame(p, i, f, &v, &pp, &tr, &ti);
-        nv += v;
-        nt += tr;
-    }
-    if (nv > UINT32_MAX / 4 || nt > UINT32_MAX / 4) return rtp_fail(err, RTP_ERR_RUNTIME, "frame %u: topology too large", f);
-    if (nv > t->cap_v || nt > t->cap_t) {
-        free(t->pos), free(t->nrm), free(t->tris), free(t->leaf);
-        t->pos = malloc(nv * 12 + 16), t->nrm = malloc(nv * 12 + 16);
-        t->tris = malloc(nt * 12 + 16), t->leaf = malloc(nt * 12 + 16);
-        t->cap_v = (uint32_t)nv, t->cap_t = (uint32_t)nt;
-        if (!t->pos || !t->nrm || !t->tris || !t->leaf) {
-            t->cap_v = t->cap_t = 0;
-            return rtp_fail(err, RTP_ERR_NOMEM, "out of memory for the topology-changing objects");
-        }
-    }
-    uint32_t vb = 0, tb = 0;
-    for (uint32_t i = 0; i < n; i++) {
-        uint32_t v, tr;
-        const float *pp;
-        const uint32_t *ti;
-        rtp_pack_topology_frame(p, i, f, &v, &pp, &tr, &ti);
-        memcpy(t->pos + (size_t)vb * 3, pp, (size_t)v * 12);
-        for (uint64_t k = 0; k < (uint64_t)tr * 3; k++) t->tris[(size_t)tb * 3 + k] = ti[k] + vb;
-        vb += v;
-        tb += tr;
-    }
-    t->nv = vb;
-    t->nt = tb;
-    rtp_build_options bo = {RTP_BUILDER_LBVH, 0, threads};
-    rtp_status st = rtp_bvh_build(t->pos, vb, t->tris, tb, &bo, bvh, err);
-    if (st) return st;
-    for (uint32_t k = 0; k < tb; k++) memcpy(t->leaf + (size_t)k * 3, t->tris + (size_t)bvh->prim_order[k] * 3, 12);
-    rtp_vertex_normals(t->pos, vb, t->leaf, tb, t->nrm);
-    return RTP_OK;
-}
-
-static void *preload_images(void *arg)
-{
-    (void)arg;
-    rtp_image_preload();
-    return NULL;
-}
 
 static void print_help(void)
 {
@@ -144,22 +85,54 @@ static int pattern_ok(const char *p)
     return convs == 1;
 }
 
-/* The image module's loader thread: every exit path joins it (main below),
- * so exit never runs library destructors while another thread is still in
- * dlopen running the library's constructors. */
-static pthread_t preload;
-static int preloading;
+/* Per-frame output: --stats lines, JSON records, or a progress counter. */
+typedef struct report_ctx {
+    int json, stats, reference;
+    uint32_t packet;
+    int progress;
+    uint32_t first, last;
+    cli_json j;
+} report_ctx;
 
-static int play(int argc, char **argv);
-
-int main(int argc, char **argv)
+static void report_frame(void *user, const rtp_frame_report *r)
 {
-    const int rc = play(argc, argv);
-    if (preloading) pthread_join(preload, NULL);
-    return rc;
+    report_ctx *c = user;
+    const rtp_render_stats *rs = &r->rs;
+    if (c->stats) {
+        fprintf(stderr, "frame %u: decode %.2f ms, refit %.2f ms, trace %.2f ms (%.2f Mrays/s, %llu hits, %s), write %.2f ms, SAH ratio %.3f",
+                r->frame, r->decode_ms, r->refit_ms, r->trace_ms, r->mrays_per_s, (unsigned long long)rs->hits,
+                rs->tracer ? rs->tracer : "none", r->write_ms, r->cost_ratio);
+        if (c->reference) fprintf(stderr, ", PSNR %.2f dB, max abs %.4f", r->psnr, r->max_abs);
+        fprintf(stderr, "\n");
+    } else if (c->progress)
+        fprintf(stderr, "\r%s: frame %u/%u", TOOL, r->frame - c->first + 1, c->last - c->first + 1);
+    if (!c->json) return;
+    cli_json *j = &c->j;
+    cj_obj(j, NULL);
+    cj_int(j, "frame", r->frame);
+    cj_num(j, "load_ms", r->load_ms);
+    cj_num(j, "decode_ms", r->decode_ms);
+    cj_num(j, "refit_ms", r->refit_ms);
+    cj_num(j, "trace_ms", r->trace_ms);
+    cj_num(j, "write_ms", r->write_ms);
+    cj_num(j, "mrays_per_s", r->mrays_per_s);
+    cj_int(j, "hits", (long long)rs->hits);
+    cj_int(j, "secondary_rays", (long long)rs->secondary_rays);
+    if (c->packet > 1) {
+        cj_int(j, "packets", (long long)rs->packets.packets);
+        cj_int(j, "frustum_packets", (long long)rs->packets.frustum);
+        cj_int(j, "octant_splits", (long long)rs->packets.octant_split);
+        cj_int(j, "small_fallbacks", (long long)rs->packets.small_fallback);
+    }
+    cj_num(j, "sah_cost_ratio", r->cost_ratio);
+    if (c->reference) {
+        cj_num(j, "psnr_db", r->psnr);
+        cj_num(j, "max_abs_diff", r->max_abs);
+    }
+    cj_end_obj(j);
 }
 
-static int play(int argc, char **argv)
+int main(int argc, char **argv)
 {
     cli_since_start_ms();
     const char *output = NULL, *frames_arg = "all", *camera = NULL;
@@ -232,18 +205,18 @@ static int play(int argc, char **argv)
     if (!reference && optind != argc - 1) return cli_usage_error(TOOL, "expected one FILE.rtpack");
     if (reference && optind == argc - 1) return cli_usage_error(TOOL, "--reference needs the source inputs after the file");
     if (!output) return cli_usage_error(TOOL, "-o out/frame_%%04d.png is required");
-    if (!pattern_ok(output)) return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
+    if (!*output) return cli_usage_error(TOOL, "-o: empty output path");
+    /* A path without a conversion names the one frame rendered (checked
+     * once the frame range is known); anything else with a % must be one
+     * integer conversion, safe to hand to snprintf. */
+    const int output_plain = strchr(output, '%') == NULL;
+    if (!output_plain && !pattern_ok(output))
+        return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
     cli_set_threads(threads);
     const char *path = argv[optind];
-    /* The image writer (OpenImageIO, ~200 ms of dynamic loading) loads on a
-     * second thread from the start, so it overlaps mapping, decoding and the
-     * first trace instead of following them. dlopen holds the loader lock
-     * that thread creation also takes, so OpenMP's pool is started first
-     * (created later, the first frame's team would wait for the whole load)
-     * and, for a .rtpack, the load starts only once the first frame is ready
-     * to trace (below). A source input starts it before
-     * the import: parsing and building usually outlast the load, and if not,
-     * the reader's thread waits for the load the first image needs anyway. */
+    /* OpenMP's pool first: the image module (OpenImageIO, for EXR, TIFF,
+     * JPEG...) may load on another thread while the first frame is traced,
+     * and dlopen holds the loader lock that thread creation also takes. */
     cli_start_threads();
 
     rtp_error err = {0};
@@ -265,9 +238,13 @@ static int play(int argc, char **argv)
         memset(&co, 0, sizeof co);
         co.tolerance = 0;
         co.threads = threads;
-        preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
         rtp_status st = rtp_import_files(&path, 1, &io, &sc, &err);
+        /* The importer's warnings, as rtpack compile prints them. */
+        for (uint32_t i = 0; i < sc.warning_count; i++) fprintf(stderr, "%s: warning: %s\n", TOOL, sc.warnings[i]);
+        const uint32_t import_warnings = sc.warning_count;
         if (!st) st = rtp_compile(&sc, &co, tmp, NULL, &err);
+        for (uint32_t i = import_warnings; i < sc.warning_count; i++)
+            fprintf(stderr, "%s: warning: %s\n", TOOL, sc.warnings[i]);
         rtp_scene_free(&sc);
         if (!st) st = rtp_pack_open(tmp, &p, &err);
         remove(tmp);
@@ -278,11 +255,18 @@ static int play(int argc, char **argv)
 
     uint32_t first = 0, last = m->frame_count - 1;
     if (strcmp(frames_arg, "all") != 0) {
-        unsigned a, b;
-        char tail;
-        int n = sscanf(frames_arg, "%u-%u%c", &a, &b, &tail);
-        if (n == 1 && strchr(frames_arg, '-') == NULL) b = a;
-        else if (n != 2) {
+        /* N or A-B, digits only ("1e3" is not frame 1). */
+        uint32_t a = 0, b = 0;
+        char head[32];
+        const char *dash = strchr(frames_arg, '-');
+        int ok = 0;
+        if (!dash) ok = cli_parse_u32(frames_arg, &a), b = a;
+        else if ((size_t)(dash - frames_arg) < sizeof head) {
+            memcpy(head, frames_arg, (size_t)(dash - frames_arg));
+            head[dash - frames_arg] = 0;
+            ok = cli_parse_u32(head, &a) && cli_parse_u32(dash + 1, &b);
+        }
+        if (!ok) {
             rtp_pack_close(p);
             return cli_usage_error(TOOL, "--frames: '%s' is not A-B, N or all", frames_arg);
         }
@@ -310,8 +294,15 @@ static int play(int argc, char **argv)
                 if (strcmp(rtp_pack_camera(p, i, 0, tmp), camera) == 0) cam_index = (int)i;
             }
             if (cam_index < 0) {
-                fprintf(stderr, "%s: error: %s: no camera named '%s' (the file has %u cameras)\n", TOOL, path, camera,
-                        rtp_pack_camera_count(p));
+                /* One line: the names the file knows. */
+                fprintf(stderr, "%s: error: %s: no camera named '%s'; ", TOOL, path, camera);
+                const uint32_t nc = rtp_pack_camera_count(p);
+                if (!nc) fprintf(stderr, "the file has no cameras (use auto or ex,ey,ez,tx,ty,tz,ux,uy,uz,fov)\n");
+                for (uint32_t i = 0; i < nc; i++) {
+                    float tmp[10];
+                    fprintf(stderr, "%s'%s'%s", i ? ", " : "its cameras: ", rtp_pack_camera(p, i, 0, tmp),
+                            i + 1 == nc ? "\n" : "");
+                }
                 rtp_pack_close(p);
                 return 1;
             }
@@ -320,9 +311,6 @@ static int play(int argc, char **argv)
         if (!camera && rtp_pack_camera_count(p) > 0) cam_index = 0;
         rtp_view_auto(m->bounds, (float)width / height, &view);
     }
-    const float *b = m->bounds;
-    float diag = sqrtf((b[3] - b[0]) * (b[3] - b[0]) + (b[4] - b[1]) * (b[4] - b[1]) + (b[5] - b[2]) * (b[5] - b[2]));
-
     if (rtp_pack_find_hierarchy(p, accel, first) < 0 && m->triangle_count) {
         fprintf(stderr, "%s: error: %s: no %s stored (compile with --accel %s)\n", TOOL, path,
                 accel == RTP_HIER_SKD ? "skd-tree" : "BVH", accel == RTP_HIER_SKD ? "bvh,skd" : "bvh");
@@ -356,319 +344,81 @@ static int play(int argc, char **argv)
         }
     }
 
-    /* Static scenes trace the mapped nodes, triangles and positions in place;
-     * animated ones refit a working copy of the nodes over decoded positions
-     * (and own their triangle order once they rebuild). */
-    int animated = 0;
-    for (uint32_t i = 0; i < m->object_count; i++)
-        animated |= rtp_pack_objects(p)[i].cls == RTP_CLASS_RIGID || rtp_pack_objects(p)[i].cls == RTP_CLASS_DEFORMING;
-    const size_t nv = m->vertex_count, nt = m->triangle_count;
-    /* The frame's positions and normals: written at once by frame 0, so
-     * huge pages where the system gives them (rtp_big_alloc). */
-    float *pos = NULL, *normals = rtp_big_alloc(nv * 12 + 16), *ref_pos = NULL, *ref_nrm = NULL;
-    uint32_t *ref_tris = NULL;
-    rtp_frame_decoder *dec = NULL;
-    if (animated) {
-        pos = rtp_big_alloc(nv * 12 + 16);
-        if (rtp_frame_decoder_create(p, &dec, &err)) {
-            rtp_pack_close(p);
-            return cli_report(TOOL, &err);
-        }
-    }
-    if (reference) {
-        ref_pos = malloc(nv * 12 + 16);
-        ref_nrm = malloc(nv * 12 + 16);
-        ref_tris = malloc(nt * 12 + 16);
-    }
-    rtp_image img, ref_img;
-    memset(&ref_img, 0, sizeof ref_img);
-    int oom = !normals || (animated && !pos) || (reference && (!ref_pos || !ref_nrm || !ref_tris));
-    if (oom || rtp_image_alloc(&img, width, height, &err) || (reference && rtp_image_alloc(&ref_img, width, height, &err))) {
-        if (oom) rtp_fail(&err, RTP_ERR_NOMEM, "out of memory for %zu vertices", nv);
-        rtp_frame_decoder_free(dec);
-        rtp_pack_close(p);
-        return cli_report(TOOL, &err);
-    }
-    if (reference) rtp_scene_flatten(&src, 0, NULL, ref_tris);
+    /* The camera's name, for --json and --stats. */
+    char cam_name[300];
+    if (cam_index >= 0) {
+        float tmp[10];
+        snprintf(cam_name, sizeof cam_name, "%s", rtp_pack_camera(p, (uint32_t)cam_index, 0, tmp));
+    } else
+        snprintf(cam_name, sizeof cam_name, "%s", camera && strchr(camera, ',') ? "explicit" : "auto");
 
-    cli_json j;
+    rtp_player_options po;
+    memset(&po, 0, sizeof po);
+    po.output = output;
+    po.output_plain = output_plain;
+    po.first = first;
+    po.last = last;
+    po.width = width;
+    po.height = height;
+    po.view = view;
+    po.camera = cam_index;
+    po.render.shade = shade;
+    po.render.packet = packet;
+    po.accel = accel;
+    po.wide = wide;
+    po.use_keyframes = use_keyframes;
+    po.policy = policy;
+    po.threads = threads;
+    po.want_cost = stats || json;
+    po.cost_vs_fresh = cost_vs_fresh;
+    po.reference = reference ? &src : NULL;
+    po.since_start_ms = cli_since_start_ms;
+
+    report_ctx rc = {json, stats, reference, packet, isatty(2) && !json && !stats, first, last, {0}};
     if (json) {
-        cj_begin(&j, stdout);
-        cj_obj(&j, NULL);
-        cj_str(&j, "file", path);
-        cj_arr(&j, "per_frame");
+        cj_begin(&rc.j, stdout);
+        cj_obj(&rc.j, NULL);
+        cj_str(&rc.j, "file", path);
+        cj_str(&rc.j, "camera", cam_name);
+        cj_arr(&rc.j, "per_frame");
     }
-    double sum_load = 0, sum_decode = 0, sum_refit = 0, sum_trace = 0, sum_write = 0, ready_ms = -1, first_frame_ms = -1;
-    double worst_psnr = INFINITY, worst_abs = 0, sum_psnr = 0, max_cost_ratio = 0;
-    uint64_t rays = 0;
-    uint32_t rebuilds = 0;
-    int rc = 0, tty = isatty(2), cur_h = -1;
-    rtp_render_options ro;
-    memset(&ro, 0, sizeof ro);
-    ro.shade = shade;
-    ro.scene_diagonal = diag;
-    ro.packet = packet;
-    rtp_live live;
-    memset(&live, 0, sizeof live);
-    live.want_wide = wide;
-    const uint32_t topo_n = rtp_pack_topology_object_count(p);
-    topo_mesh topo;
-    memset(&topo, 0, sizeof topo);
-    int borrowed = 0; /* live is the mapped hierarchy cur_h, at its start frame */
-    for (uint32_t f = first; f <= last; f++) {
-        double t0 = cli_now_ms(), t_load = 0, t_dec = 0, t_ref = 0, cost_ratio = 1;
-        int hf = rtp_pack_find_hierarchy(p, accel, f);
-        /* At its start frame a stored hierarchy is exact as it is (the
-         * compiler built it on that frame's decoded positions), so it is
-         * traced from the mapping; the copy that later frames refit is made
-         * when the next frame needs it. That copy costs first-touch page
-         * faults on both sides (the cloth's 2.2 MB: ~10 ms in a VM), which
-         * a first frame would otherwise wait for. */
-        int copy = borrowed; /* the frame after a borrowed start frame */
-        if (hf >= 0 && hf != cur_h && (use_keyframes || cur_h < 0)) {
-            /* A keyframe hierarchy starts here (or this is the first frame). */
-            cur_h = hf;
-            rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)hf);
-            copy = animated && f != hv.rec->start_frame;
-            if (!copy) rtp_live_borrow(&live, &hv);
-        }
-        borrowed = animated && cur_h >= 0 && !copy && live.nodes == NULL; /* traced from the mapping this frame */
-        if (copy) {
-            rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)cur_h);
-            if (rtp_live_load(&live, &hv, &err)) {
-                rc = cli_report(TOOL, &err);
-                break;
-            }
-        }
-        { /* the hierarchy's load, reported apart from the frame's decode */
-            const double tl = cli_now_ms();
-            t_load = tl - t0;
-            t0 = tl;
-        }
-        const float *fpos = rtp_pack_base_positions(p);
-        if (animated) {
-            /* Sequential decoder: one block per frame when playing forward
-             * (rtp_pack_decode_frame would re-decode from the last intra). */
-            if (rtp_frame_decoder_decode(dec, f, pos, &err)) {
-                rc = cli_report(TOOL, &err);
-                break;
-            }
-            double t1 = cli_now_ms();
-            t_dec = t1 - t0;
-            if (!borrowed) rtp_live_refit(&live, pos);
-            if (!use_keyframes) {
-                double cost = policy.kind == RTP_REBUILD_AUTO ? rtp_live_cost(&live) : 0;
-                if (f == first) rtp_rebuild_note_built(&policy, f, live.built_cost);
-                else if (rtp_rebuild_should(&policy, f, cost)) {
-                    if (rtp_live_rebuild(&live, pos, (uint32_t)nv, threads, &err)) {
-                        rc = cli_report(TOOL, &err);
-                        break;
-                    }
-                    rebuilds++;
-                    rtp_rebuild_note_built(&policy, f, live.built_cost);
-                }
-            }
-            if (wide && rtp_live_update_wide(&live, pos, &err)) {
-                rc = cli_report(TOOL, &err);
-                break;
-            }
-            t_ref = cli_now_ms() - t1;
-            fpos = pos;
-        } else if (wide && !live.wide.nodes && rtp_live_update_wide(&live, fpos, &err)) {
-            rc = cli_report(TOOL, &err);
-            break;
-        }
-        rtp_geometry g = rtp_live_geometry(&live, fpos, normals);
-        if (ready_ms < 0) {
-            ready_ms = cli_since_start_ms();
-            /* For a .rtpack the image module starts loading here, once the
-             * first frame is ready to trace: loading beside the open and the
-             * first decode, its page faults and mmap lock stretched them by
-             * 5-40 ms (ready_ms 20-80 ms). It still overlaps the first trace. */
-            if (!preloading) preloading = pthread_create(&preload, NULL, preload_images, NULL) == 0;
-        }
-        if (stats || json) {
-            double cost = rtp_live_cost(&live), ref_cost = live.built_cost;
-            if (cost_vs_fresh && animated) {
-                rtp_live fresh;
-                memset(&fresh, 0, sizeof fresh);
-                rtp_hierarchy_view hv = rtp_pack_hierarchy(p, (uint32_t)cur_h);
-                if (rtp_live_load(&fresh, &hv, &err) == RTP_OK &&
-                    rtp_live_rebuild(&fresh, fpos, (uint32_t)nv, threads, &err) == RTP_OK)
-                    ref_cost = fresh.built_cost;
-                rtp_live_free(&fresh);
-            }
-            cost_ratio = ref_cost > 0 ? cost / ref_cost : 1;
-            if (cost_ratio > max_cost_ratio) max_cost_ratio = cost_ratio;
-        }
-        /* Normals follow the geometry: every frame when it moves, once
-         * otherwise; stored ones (--normals store) are decoded instead. */
-        if (animated || f == first) {
-            if (!rtp_pack_has_normals(p)) {
-                rtp_vertex_normals(g.positions, (uint32_t)nv, g.triangles, (uint32_t)nt, normals);
-            } else if (rtp_pack_decode_normals(p, f, normals, &err)) {
-                rc = cli_report(TOOL, &err);
-                break;
-            }
-        }
-        /* Topology-changing objects: their own meshes for this frame, a
-         * fresh LBVH every frame (refit cannot follow a changing topology),
-         * traced together with the main hierarchy. */
-        rtp_geometry tg;
-        rtp_bvh tbvh;
-        memset(&tbvh, 0, sizeof tbvh);
-        if (topo_n) {
-            double tt0 = cli_now_ms();
-            if (build_topology(p, f, topo_n, &topo, &tbvh, threads, &err)) {
-                rc = cli_report(TOOL, &err);
-                break;
-            }
-            memset(&tg, 0, sizeof tg);
-            tg.nodes = tbvh.nodes;
-            tg.node_count = tbvh.node_count;
-            tg.positions = topo.pos;
-            tg.triangles = topo.leaf;
-            tg.triangle_count = topo.nt;
-            tg.normals = topo.nrm;
-            g.next = &tg;
-            t_ref += cli_now_ms() - tt0;
-        }
-        if (cam_index >= 0) {
-            float cv[10];
-            rtp_pack_camera(p, (uint32_t)cam_index, f, cv);
-            memcpy(view.eye, cv, 12);
-            memcpy(view.target, cv + 3, 12);
-            memcpy(view.up, cv + 6, 12);
-            view.fov_y_deg = cv[9];
-        }
-        ro.seed = f;
-        rtp_render_stats rs;
-        rtp_render(&g, &view, &ro, &img, &rs);
-        rtp_bvh_free(&tbvh);
-        char out[4096];
-        snprintf(out, sizeof out, output, f);
-        double t3 = cli_now_ms();
-        rtp_status st = cli_make_parent_dirs(out) == 0 ? RTP_OK
-                                                        : rtp_fail(&err, RTP_ERR_IO, "%s: cannot create its directory", out);
-        if (!st) st = rtp_image_write(out, &img, &err);
-        double t_write = cli_now_ms() - t3;
-        double psnr = INFINITY, max_abs = 0;
-        if (!st && reference) {
-            /* The exact path: source positions, a fresh SAH build, doubles. */
-            rtp_scene_flatten(&src, f, ref_pos, NULL);
-            rtp_bvh rb;
-            rtp_build_options bo = {RTP_BUILDER_SAH, 0, threads};
-            st = rtp_bvh_build(ref_pos, (uint32_t)nv, ref_tris, (uint32_t)nt, &bo, &rb, &err);
-            if (!st) {
-                uint32_t *rt = malloc(nt * 12 + 16);
-                if (!rt) st = rtp_fail(&err, RTP_ERR_NOMEM, "out of memory");
-                else {
-                    for (size_t k = 0; k < nt; k++) memcpy(rt + k * 3, ref_tris + (size_t)rb.prim_order[k] * 3, 12);
-                    rtp_vertex_normals(ref_pos, (uint32_t)nv, rt, (uint32_t)nt, ref_nrm);
-                    rtp_geometry rg = {.nodes = rb.nodes, .node_count = rb.node_count, .positions = ref_pos,
-                                       .triangles = rt, .triangle_count = (uint32_t)nt, .normals = ref_nrm};
-                    rtp_render_options rro = ro;
-                    rro.precise = 1;
-                    rtp_render(&rg, &view, &rro, &ref_img, NULL);
-                    st = rtp_image_compare(&img, &ref_img, &psnr, &max_abs, &err);
-                    free(rt);
-                }
-                rtp_bvh_free(&rb);
-            }
-            if (!st) {
-                if (psnr < worst_psnr) worst_psnr = psnr;
-                if (max_abs > worst_abs) worst_abs = max_abs;
-                sum_psnr += isfinite(psnr) ? psnr : 100;
-            }
-        }
-        if (st) {
-            rc = cli_report(TOOL, &err);
-            break;
-        }
-        if (first_frame_ms < 0) first_frame_ms = cli_since_start_ms();
-        sum_decode += t_dec;
-        sum_load += t_load;
-        sum_refit += t_ref;
-        sum_trace += rs.trace_ms;
-        sum_write += t_write;
-        rays += rs.rays;
-        double mrays = rs.trace_ms > 0 ? rs.rays / (rs.trace_ms * 1e3) : 0;
-        if (stats) {
-            fprintf(stderr, "frame %u: decode %.2f ms, refit %.2f ms, trace %.2f ms (%.2f Mrays/s, %llu hits), write %.2f ms, SAH ratio %.3f",
-                    f, t_dec, t_ref, rs.trace_ms, mrays, (unsigned long long)rs.hits, t_write, cost_ratio);
-            if (reference) fprintf(stderr, ", PSNR %.2f dB, max abs %.4f", psnr, max_abs);
-            fprintf(stderr, "\n");
-        } else if (tty && !json)
-            fprintf(stderr, "\r%s: frame %u/%u", TOOL, f - first + 1, last - first + 1);
-        if (json) {
-            cj_obj(&j, NULL);
-            cj_int(&j, "frame", f);
-            cj_num(&j, "load_ms", t_load);
-            cj_num(&j, "decode_ms", t_dec);
-            cj_num(&j, "refit_ms", t_ref);
-            cj_num(&j, "trace_ms", rs.trace_ms);
-            cj_num(&j, "write_ms", t_write);
-            cj_num(&j, "mrays_per_s", mrays);
-            cj_int(&j, "hits", (long long)rs.hits);
-            cj_int(&j, "secondary_rays", (long long)rs.secondary_rays);
-            if (packet > 1) {
-                cj_int(&j, "packets", (long long)rs.packets.packets);
-                cj_int(&j, "frustum_packets", (long long)rs.packets.frustum);
-                cj_int(&j, "octant_splits", (long long)rs.packets.octant_split);
-                cj_int(&j, "small_fallbacks", (long long)rs.packets.small_fallback);
-            }
-            cj_num(&j, "sah_cost_ratio", cost_ratio);
-            if (reference) {
-                cj_num(&j, "psnr_db", psnr);
-                cj_num(&j, "max_abs_diff", max_abs);
-            }
-            cj_end_obj(&j);
-        }
-    }
-    if (tty && !json && !stats) fprintf(stderr, "\n");
-    uint32_t done = last - first + 1;
+    if (stats) fprintf(stderr, "%s: camera %s\n", TOOL, cam_name);
+    rtp_player_summary sum;
+    rtp_status st = rtp_player_run(p, &po, report_frame, &rc, &sum, &err);
+    int code = st ? cli_report(TOOL, &err) : 0;
+    if (rc.progress) fprintf(stderr, "\n");
+    const uint32_t done = sum.frames ? sum.frames : 1;
     if (json) {
-        cj_end_arr(&j);
-        cj_obj(&j, "summary");
-        cj_int(&j, "frames", rc ? 0 : done);
-        cj_num(&j, "ready_ms", ready_ms);
-        cj_num(&j, "first_frame_ms", first_frame_ms);
-        cj_num(&j, "load_ms", sum_load);
-        cj_num(&j, "decode_ms", sum_decode / done);
-        cj_num(&j, "refit_ms", sum_refit / done);
-        cj_num(&j, "trace_ms", sum_trace / done);
-        cj_num(&j, "write_ms", sum_write / done);
-        cj_num(&j, "mrays_per_s", sum_trace > 0 ? rays / (sum_trace * 1e3) : 0);
-        cj_num(&j, "max_sah_cost_ratio", max_cost_ratio);
-        cj_int(&j, "rebuilds", rebuilds);
+        cj_end_arr(&rc.j);
+        cj_obj(&rc.j, "summary");
+        cj_int(&rc.j, "frames", st ? 0 : sum.frames);
+        cj_str(&rc.j, "camera", cam_name);
+        cj_str(&rc.j, "traversal", sum.tracer ? sum.tracer : "none");
+        cj_num(&rc.j, "ready_ms", sum.ready_ms);
+        cj_num(&rc.j, "first_frame_ms", sum.first_frame_ms);
+        cj_num(&rc.j, "load_ms", sum.load_ms);
+        cj_num(&rc.j, "decode_ms", sum.decode_ms / done);
+        cj_num(&rc.j, "refit_ms", sum.refit_ms / done);
+        cj_num(&rc.j, "trace_ms", sum.trace_ms / done);
+        cj_num(&rc.j, "write_ms", sum.write_ms / done);
+        cj_num(&rc.j, "mrays_per_s", sum.trace_ms > 0 ? sum.rays / (sum.trace_ms * 1e3) : 0);
+        cj_num(&rc.j, "max_sah_cost_ratio", sum.max_cost_ratio);
+        cj_int(&rc.j, "rebuilds", sum.rebuilds);
         if (reference) {
-            cj_num(&j, "psnr_db_mean", sum_psnr / done);
-            cj_num(&j, "psnr_db_min", worst_psnr);
-            cj_num(&j, "max_abs_diff", worst_abs);
+            cj_num(&rc.j, "psnr_db_mean", sum.sum_psnr / done);
+            cj_num(&rc.j, "psnr_db_min", sum.worst_psnr);
+            cj_num(&rc.j, "max_abs_diff", sum.worst_abs);
         }
-        cj_int(&j, "peak_rss_bytes", (long long)cli_peak_rss_bytes());
-        cj_int(&j, "file_bytes", (long long)rtp_pack_file_size(p));
-        cj_end_obj(&j);
-        cj_end_obj(&j);
-        cj_finish(&j);
+        cj_int(&rc.j, "peak_rss_bytes", (long long)cli_peak_rss_bytes());
+        cj_int(&rc.j, "file_bytes", (long long)rtp_pack_file_size(p));
+        cj_end_obj(&rc.j);
+        cj_end_obj(&rc.j);
+        cj_finish(&rc.j);
     }
-    if (reference && !json && !rc)
+    if (reference && !json && !st)
         fprintf(stderr, "%s: reference: PSNR min %.2f dB, mean %.2f dB, max abs pixel difference %.4f over %u frames\n",
-                TOOL, worst_psnr, sum_psnr / done, worst_abs, done);
-    rtp_image_free(&img);
-    rtp_image_free(&ref_img);
-    rtp_live_free(&live);
-    rtp_frame_decoder_free(dec);
-    free(topo.pos);
-    free(topo.tris);
-    free(topo.leaf);
-    free(topo.nrm);
-    rtp_big_free(pos);
-    rtp_big_free(normals);
-    free(ref_pos);
-    free(ref_nrm);
-    free(ref_tris);
+                TOOL, sum.worst_psnr, sum.sum_psnr / done, sum.worst_abs, done);
     rtp_scene_free(&src);
     rtp_pack_close(p);
-    return rc;
+    return code;
 }

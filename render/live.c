@@ -123,7 +123,9 @@ rtp_geometry rtp_live_geometry(const rtp_live *l, const float *positions, const 
 {
     rtp_geometry g;
     memset(&g, 0, sizeof g);
-    if (l->kind == RTP_HIER_SKD && l->node_count) {
+    if (!l->node_count) g.kind = RTP_TRACE_NONE;
+    else if (l->kind == RTP_HIER_SKD) {
+        g.kind = RTP_TRACE_SKD;
         g.skd_nodes = l->view_nodes;
         memcpy(g.skd_bmin, l->bmin, 12);
         memcpy(g.skd_bmax, l->bmax, 12);
@@ -131,6 +133,7 @@ rtp_geometry rtp_live_geometry(const rtp_live *l, const float *positions, const 
         g.nodes = l->view_nodes;
         g.node_count = l->node_count;
         g.wide = l->want_wide && l->wide.nodes ? &l->wide : NULL;
+        g.kind = g.wide ? RTP_TRACE_BVH8 : RTP_TRACE_BVH2;
     }
     g.positions = positions;
     g.triangles = l->view_triangles;

@@ -5,6 +5,7 @@
 #include "rtp_scene.h"
 
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -105,10 +106,30 @@ void rtp_image_free(rtp_image *img)
     memset(img, 0, sizeof *img);
 }
 
-static float srgb(float x)
+/* sRGB encoding through a table of the exact curve at 1/4096 steps,
+ * interpolated: within 2e-5 of the formula everywhere (the curve bends most
+ * near 0.003), far below an 8-bit step (3.9e-3), and a tenth of powf's cost,
+ * which at three calls a pixel had been a fifth of a 1M-pixel frame. */
+#define SRGB_STEPS 4096
+static float srgb_table[SRGB_STEPS + 2];
+static pthread_once_t srgb_once = PTHREAD_ONCE_INIT;
+
+static void srgb_init(void)
 {
-    x = x < 0 ? 0 : x > 1 ? 1 : x;
-    return x <= 0.0031308f ? 12.92f * x : 1.055f * powf(x, 1 / 2.4f) - 0.055f;
+    for (int i = 0; i <= SRGB_STEPS; i++) {
+        const double x = (double)i / SRGB_STEPS;
+        srgb_table[i] = (float)(x <= 0.0031308 ? 12.92 * x : 1.055 * pow(x, 1 / 2.4) - 0.055);
+    }
+    srgb_table[SRGB_STEPS + 1] = srgb_table[SRGB_STEPS];
+}
+
+static inline float srgb(float x)
+{
+    x = x > 0 ? x : 0; /* NaN to 0 too */
+    x = x < 1 ? x : 1;
+    const float f = x * SRGB_STEPS;
+    const int i = (int)f;
+    return srgb_table[i] + (f - (float)i) * (srgb_table[i + 1] - srgb_table[i]);
 }
 
 int rtp_shade_parse(const char *s)
@@ -135,36 +156,104 @@ static uint32_t hash32(uint32_t x)
     return x;
 }
 
-static int trace_one(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_hit *hit)
+static int bvh2_1(const rtp_geometry *g, const rtp_ray *r, rtp_hit *h)
 {
-    if (g->skd_nodes) return rtp_skd_intersect1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r, hit);
-    if (!g->node_count) return 0;
-    if (precise) return rtp_bvh_intersect1_precise(g->nodes, g->positions, g->triangles, r, hit);
-    if (g->wide) return rtp_wide_intersect1(g->wide, r, hit);
-    return rtp_bvh_intersect1(g->nodes, g->positions, g->triangles, r, hit);
+    return rtp_bvh_intersect1(g->nodes, g->positions, g->triangles, r, h);
+}
+static int bvh2_precise_1(const rtp_geometry *g, const rtp_ray *r, rtp_hit *h)
+{
+    return rtp_bvh_intersect1_precise(g->nodes, g->positions, g->triangles, r, h);
+}
+static int bvh2_occ(const rtp_geometry *g, const rtp_ray *r)
+{
+    return rtp_bvh_occluded1(g->nodes, g->positions, g->triangles, r);
+}
+static uint32_t bvh2_pk(const rtp_geometry *g, const rtp_ray_packet *pk, rtp_packet_hits *h, rtp_packet_stats *st)
+{
+    return rtp_bvh_intersect_packet(g->nodes, g->positions, g->triangles, pk, h, st);
+}
+static int bvh8_1(const rtp_geometry *g, const rtp_ray *r, rtp_hit *h) { return rtp_wide_intersect1(g->wide, r, h); }
+static int bvh8_occ(const rtp_geometry *g, const rtp_ray *r) { return rtp_wide_occluded1(g->wide, r); }
+static uint32_t bvh8_pk(const rtp_geometry *g, const rtp_ray_packet *pk, rtp_packet_hits *h, rtp_packet_stats *st)
+{
+    /* 2x2: one node fetch per packet; 8x8 / 16x16: the BVH8 group kernel */
+    return rtp_wide_intersect_packet(g->wide, g->positions, g->triangles, pk, h, st);
+}
+static int skd_1(const rtp_geometry *g, const rtp_ray *r, rtp_hit *h)
+{
+    return rtp_skd_intersect1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r, h);
+}
+static int skd_occ(const rtp_geometry *g, const rtp_ray *r)
+{
+    return rtp_skd_occluded1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r);
+}
+static uint32_t skd_pk(const rtp_geometry *g, const rtp_ray_packet *pk, rtp_packet_hits *h, rtp_packet_stats *st)
+{
+    return rtp_skd_intersect_packet(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, pk, h, st);
+}
+static int none_1(const rtp_geometry *g, const rtp_ray *r, rtp_hit *h)
+{
+    (void)g, (void)r, (void)h;
+    return 0;
+}
+static int none_occ(const rtp_geometry *g, const rtp_ray *r)
+{
+    (void)g, (void)r;
+    return 0;
 }
 
-static int occluded_one(const rtp_geometry *g, const rtp_ray *r)
+rtp_tracer rtp_tracer_select(rtp_trace_kind kind, uint32_t packet, int precise)
 {
-    if (g->skd_nodes) return rtp_skd_occluded1(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, r);
-    if (g->wide) return rtp_wide_occluded1(g->wide, r);
-    return g->node_count && rtp_bvh_occluded1(g->nodes, g->positions, g->triangles, r);
+    static const char *const names[4][4] = {{"none", "none", "none", "none"},
+                                            {"bvh2 single", "bvh2 2x2", "bvh2 8x8", "bvh2 16x16"},
+                                            {"bvh8 single", "bvh8 2x2", "bvh8 8x8", "bvh8 16x16"},
+                                            {"skd single", "skd 2x2", "skd 8x8", "skd 16x16"}};
+    rtp_tracer t;
+    memset(&t, 0, sizeof t);
+    const int size = packet >= 256 ? 3 : packet >= 64 ? 2 : packet >= 4 ? 1 : 0;
+    t.tile = size == 3 ? 16 : size == 2 ? 8 : size == 1 ? 2 : 1;
+    if (kind > RTP_TRACE_SKD) kind = RTP_TRACE_NONE;
+    switch (kind) {
+    case RTP_TRACE_BVH2: t.intersect1 = precise ? bvh2_precise_1 : bvh2_1, t.occluded1 = bvh2_occ, t.packet = bvh2_pk; break;
+    case RTP_TRACE_BVH8: t.intersect1 = bvh8_1, t.occluded1 = bvh8_occ, t.packet = bvh8_pk; break;
+    case RTP_TRACE_SKD: t.intersect1 = skd_1, t.occluded1 = skd_occ, t.packet = skd_pk; break;
+    default: t.intersect1 = none_1, t.occluded1 = none_occ; break;
+    }
+    /* Packets have no double-precision kernel; an empty geometry none. */
+    if (size == 0 || precise || kind == RTP_TRACE_NONE) t.packet = NULL, t.tile = 1;
+    t.name = names[kind][t.packet ? size : 0];
+    return t;
 }
+
+typedef struct frame_ctx {
+    const rtp_geometry *g;
+    const rtp_tracer *tr; /* one per geometry of the list, chosen once a frame */
+    uint32_t geom_count;
+    const rtp_render_options *opt;
+    rtp_image *img;
+    float eye[3], fwd[3], right[3], up[3], light[3];
+    float tw, th, diag;
+    uint32_t ao_n;
+} frame_ctx;
 
 /* Closest hit over the geometry list; *hg is the geometry hit and *base the
  * number of triangles before it (so image primitive ids are unique). */
-static int trace(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_hit *hit, const rtp_geometry **hg,
-                 uint32_t *base)
+static int trace(const frame_ctx *c, const rtp_ray *r, rtp_hit *hit, const rtp_geometry **hg, uint32_t *base)
 {
+    if (c->geom_count == 1) { /* the common case: no list walk */
+        *hg = c->g;
+        *base = 0;
+        return c->tr[0].intersect1(c->g, r, hit);
+    }
     int got = 0;
-    uint32_t b = 0;
+    uint32_t b = 0, i = 0;
     rtp_ray rr = *r;
-    *hg = g;
+    *hg = c->g;
     *base = 0;
-    for (const rtp_geometry *x = g; x; b += x->triangle_count, x = x->next) {
+    for (const rtp_geometry *x = c->g; x; b += x->triangle_count, x = x->next, i++) {
         rtp_hit h;
         h.prim = RTP_NO_HIT;
-        if (trace_one(x, precise, &rr, &h)) {
+        if (c->tr[i].intersect1(x, &rr, &h)) {
             *hit = h;
             *hg = x;
             *base = b;
@@ -175,21 +264,13 @@ static int trace(const rtp_geometry *g, int precise, const rtp_ray *r, rtp_hit *
     return got;
 }
 
-static int occluded(const rtp_geometry *g, const rtp_ray *r)
+static int occluded(const frame_ctx *c, const rtp_ray *r)
 {
-    for (const rtp_geometry *x = g; x; x = x->next)
-        if (occluded_one(x, r)) return 1;
+    uint32_t i = 0;
+    for (const rtp_geometry *x = c->g; x; x = x->next, i++)
+        if (c->tr[i].occluded1(x, r)) return 1;
     return 0;
 }
-
-typedef struct frame_ctx {
-    const rtp_geometry *g;
-    const rtp_render_options *opt;
-    rtp_image *img;
-    float eye[3], fwd[3], right[3], up[3], light[3];
-    float tw, th, diag;
-    uint32_t ao_n;
-} frame_ctx;
 
 static void primary_ray(const frame_ctx *c, uint32_t x, uint32_t y, rtp_ray *r)
 {
@@ -213,14 +294,17 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
     const uint32_t w = img->width, h = img->height;
     size_t px = (size_t)y * w + x;
     float *col = img->rgb + px * 3;
-    float *nrm = img->normal + px * 3;
+    const int aovs = !opt->rgb_only;
     if (!got) {
         /* A quiet vertical gradient for the background. */
         float b = 0.10f + 0.08f * (float)y / h;
         col[0] = srgb(b), col[1] = srgb(b), col[2] = srgb(b * 1.2f);
-        img->depth[px] = INFINITY;
-        img->prim[px] = RTP_NO_HIT;
-        nrm[0] = nrm[1] = nrm[2] = 0;
+        if (aovs) {
+            float *nrm = img->normal + px * 3;
+            img->depth[px] = INFINITY;
+            img->prim[px] = RTP_NO_HIT;
+            nrm[0] = nrm[1] = nrm[2] = 0;
+        }
         return 0;
     }
     uint32_t secondary = 0;
@@ -243,9 +327,11 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
         if (dot3(n, ng) < 0) n[0] = -n[0], n[1] = -n[1], n[2] = -n[2];
     }
     float dl = sqrtf(dot3(r->dir, r->dir));
-    memcpy(nrm, n, 12);
-    img->depth[px] = hit->t * dl;
-    img->prim[px] = prim_base + hit->prim;
+    if (aovs) {
+        memcpy(img->normal + px * 3, n, 12);
+        img->depth[px] = hit->t * dl;
+        img->prim[px] = prim_base + hit->prim;
+    }
     float dirn[3] = {r->dir[0] / dl, r->dir[1] / dl, r->dir[2] / dl};
     float lam = fabsf(dot3(n, dirn));
     static const float base[3] = {0.80f, 0.74f, 0.62f};
@@ -274,7 +360,7 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
             sr.tmin = 0;
             sr.tmax = 0.25f * c->diag;
             if (dot3(sr.dir, ng) <= 0) continue; /* below the geometric surface: occluded */
-            open += !occluded(c->g, &sr);
+            open += !occluded(c, &sr);
         }
         secondary += c->ao_n;
         float k = (float)open / c->ao_n;
@@ -288,7 +374,7 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
             memcpy(sr.dir, c->light, 12);
             sr.tmin = 0;
             sr.tmax = INFINITY;
-            lit = occluded(c->g, &sr) ? 0 : nl;
+            lit = occluded(c, &sr) ? 0 : nl;
             secondary++;
         }
         for (int q = 0; q < 3; q++) col[q] = srgb(base[q] * (0.15f + 0.85f * lit));
@@ -314,6 +400,7 @@ static void add_packet_stats(rtp_packet_stats *a, const rtp_packet_stats *b)
 void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_options *opt, rtp_image *img,
                 rtp_render_stats *stats)
 {
+    pthread_once(&srgb_once, srgb_init);
     frame_ctx c;
     memset(&c, 0, sizeof c);
     c.g = g;
@@ -333,10 +420,24 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
     cross3(c.right, c.fwd, c.up);
     c.th = tanf(v->fov_y_deg * 0.5f * 3.14159265f / 180.0f);
     c.tw = c.th * (float)w / (float)h;
-    const uint32_t tile = opt->packet >= 256 ? 16 : opt->packet >= 64 ? 8 : opt->packet >= 4 ? 2 : 1;
-    /* Packets trace the main hierarchy only; with further geometries (the
-     * per-frame topology-changing objects) every ray goes through the list. */
-    const int use_packets = tile > 1 && !opt->precise && !g->next && (g->skd_nodes || g->node_count);
+    /* The tracers, once: one per geometry of the list. Packets trace a lone
+     * geometry; with further ones (the per-frame topology-changing objects)
+     * every ray goes through the list as a single ray. */
+    for (const rtp_geometry *x = g; x; x = x->next) c.geom_count++;
+    rtp_tracer one[1], *tr = c.geom_count > 1 ? malloc(c.geom_count * sizeof *tr) : one;
+    if (!tr) { /* out of memory for a few pointers: trace the first geometry alone */
+        tr = one;
+        c.geom_count = 1;
+    }
+    uint32_t gi = 0;
+    for (const rtp_geometry *x = g; x && gi < c.geom_count; x = x->next, gi++)
+        tr[gi] = rtp_tracer_select(x->kind, c.geom_count == 1 ? opt->packet : 1, opt->precise);
+    c.tr = tr;
+    const rtp_tracer *t0r = &tr[0];
+    const int use_packets = t0r->packet != NULL;
+    /* Single rays go tile by tile too (8x8): neighbouring rays visit the
+     * same nodes, so a tile's rays find them in cache where a row's do not. */
+    const uint32_t tile = use_packets ? t0r->tile : 8;
     const uint32_t tiles_x = (w + tile - 1) / tile, tiles_y = (h + tile - 1) / tile;
     uint64_t hits = 0, secondary = 0;
     rtp_packet_stats total;
@@ -360,7 +461,7 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                             hit.prim = RTP_NO_HIT;
                             const rtp_geometry *hg;
                             uint32_t base;
-                            int got = trace(g, opt->precise, &r, &hit, &hg, &base);
+                            int got = trace(&c, &r, &hit, &hg, &base);
                             hits += got;
                             secondary += shade(&c, x, y, &r, &hit, got, hg, base);
                         }
@@ -381,18 +482,12 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                     primary_ray(&c, x, y, &r);
                     rtp_packet_set(pk, i, &r);
                 }
-                if (g->skd_nodes)
-                    rtp_skd_intersect_packet(g->skd_nodes, g->skd_bmin, g->skd_bmax, g->positions, g->triangles, pk, ph,
-                                             &local);
-                else if (g->wide) /* 2x2: one node fetch per packet; 8x8 / 16x16: the BVH8 group kernel */
-                    rtp_wide_intersect_packet(g->wide, g->positions, g->triangles, pk, ph, &local);
-                else
-                    rtp_bvh_intersect_packet(g->nodes, g->positions, g->triangles, pk, ph, &local);
+                t0r->packet(g, pk, ph, &local);
                 for (uint32_t i = 0; i < tile * tile; i++) {
                     uint32_t x = tx * tile + i % tile, y = ty * tile + i / tile;
                     if (x >= w || y >= h) continue;
-                    rtp_ray r;
-                    primary_ray(&c, x, y, &r);
+                    const rtp_ray r = {{pk->ox[i], pk->oy[i], pk->oz[i]}, pk->tmin[i],
+                                       {pk->dx[i], pk->dy[i], pk->dz[i]}, pk->tmax[i]};
                     rtp_hit hit = {ph->t[i], ph->u[i], ph->v[i], ph->prim[i]};
                     int got = hit.prim != RTP_NO_HIT;
                     hits += got;
@@ -405,11 +500,14 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
 #pragma omp critical
         add_packet_stats(&total, &local);
     }
+    const char *tracer_name = t0r->name;
+    if (tr != one) free(tr);
     if (stats) {
         stats->rays = (uint64_t)w * h;
         stats->hits = hits;
         stats->secondary_rays = secondary;
         stats->trace_ms = now_ms() - t0;
         stats->packets = total;
+        stats->tracer = tracer_name;
     }
 }

@@ -46,14 +46,23 @@ typedef struct rtp_image {
 rtp_status rtp_image_alloc(rtp_image *img, uint32_t width, uint32_t height, rtp_error *err);
 void rtp_image_free(rtp_image *img);
 
+/* Which structure a geometry is traced through (rtp_tracer_select). */
+typedef enum rtp_trace_kind {
+    RTP_TRACE_NONE = 0, /* nothing to trace (no triangles) */
+    RTP_TRACE_BVH2 = 1, /* `nodes` */
+    RTP_TRACE_BVH8 = 2, /* `wide`, collapsed from `nodes` */
+    RTP_TRACE_SKD = 3,  /* `skd_nodes` */
+} rtp_trace_kind;
+
 /* What to trace: a BVH or an skd-tree over leaf-ordered triangles of a
  * position array. */
 typedef struct rtp_geometry {
-    const rtp_bvh_node *nodes;     /* BVH, or NULL when skd_nodes is set */
+    rtp_trace_kind kind;           /* the structure traced; the pointers below that it
+                                      does not name are ignored */
+    const rtp_bvh_node *nodes;     /* BVH2 (also the source of `wide`) */
     uint32_t node_count;
-    const rtp_skd_node *skd_nodes; /* skd-tree instead of the BVH */
-    const struct rtp_wide *wide;   /* BVH8 collapsed from `nodes` over `positions`: used
-                                      for every ray and packet when set */
+    const rtp_skd_node *skd_nodes; /* skd-tree */
+    const struct rtp_wide *wide;   /* BVH8 collapsed from `nodes` over `positions` */
     float skd_bmin[3], skd_bmax[3];/* its root region */
     const float *positions;
     const uint32_t *triangles;
@@ -72,7 +81,25 @@ typedef struct rtp_render_options {
     uint32_t seed;           /* decorrelates AO noise between frames */
     int precise;             /* double-precision intersection (the reference path; BVH only) */
     uint32_t packet;         /* primary rays per packet: 1 (single), 4 (2x2), 64 (8x8), 256 (16x16) */
+    int rgb_only;            /* leave the depth, normal and prim planes unwritten (an
+                                output format that stores RGB only) */
 } rtp_render_options;
+
+/* One structure x packet size: the kernels a frame's rays go through,
+ * chosen once by rtp_tracer_select (never by which pointer is set). */
+typedef struct rtp_tracer {
+    const char *name; /* "bvh8 16x16", "skd single"... */
+    int (*intersect1)(const rtp_geometry *g, const rtp_ray *r, rtp_hit *hit);
+    int (*occluded1)(const rtp_geometry *g, const rtp_ray *r);
+    /* NULL for single rays */
+    uint32_t (*packet)(const rtp_geometry *g, const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *st);
+    uint32_t tile; /* packet side: 1, 2, 8 or 16 */
+} rtp_tracer;
+
+/* The tracer for a geometry kind and a packet size (1, 4, 64, 256; other
+ * values round down to one of these); precise selects the double-precision
+ * reference kernel (BVH2 single rays only). */
+rtp_tracer rtp_tracer_select(rtp_trace_kind kind, uint32_t packet, int precise);
 
 /* Area-weighted vertex normals of a triangle mesh (out: vertex_count * 3). */
 void rtp_vertex_normals(const float *positions, uint32_t vertex_count, const uint32_t *triangles,
@@ -84,6 +111,7 @@ typedef struct rtp_render_stats {
     uint64_t secondary_rays; /* AO and shadow rays */
     double trace_ms;
     rtp_packet_stats packets;/* how packets were traced (packet > 1) */
+    const char *tracer;      /* the first geometry's tracer (rtp_tracer.name) */
 } rtp_render_stats;
 
 /* Traces one primary ray per pixel (OpenMP over rows) and shades it. */

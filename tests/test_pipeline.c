@@ -144,7 +144,7 @@ static void render_frame(rtp_pack *p, uint32_t f, uint32_t w, uint32_t h, rtp_im
     rtp_view v;
     rtp_view_auto(m->bounds, (float)w / h, &v);
     assert_int_equal(rtp_image_alloc(img, w, h, &err), RTP_OK);
-    rtp_geometry g = {.nodes = nodes, .node_count = hv.rec->node_count, .positions = pos,
+    rtp_geometry g = {.kind = RTP_TRACE_BVH2, .nodes = nodes, .node_count = hv.rec->node_count, .positions = pos,
                       .triangles = hv.triangles, .triangle_count = hv.rec->triangle_count};
     rtp_render_options ro = {.shade = RTP_SHADE_EYELIGHT, .scene_diagonal = 1.0f};
     rtp_render(&g, &v, &ro, img, rs);
