@@ -207,4 +207,9 @@ void cj_int(cli_json *j, const char *key, long long v)
     cj_sep(j, key);
     fprintf(j->fp, "%lld", v);
 }
+void cj_bool(cli_json *j, const char *key, int v)
+{
+    cj_sep(j, key);
+    fputs(v ? "true" : "false", j->fp);
+}
 void cj_finish(cli_json *j) { fputc('\n', j->fp); }

@@ -50,6 +50,7 @@ void cj_end_arr(cli_json *j);
 void cj_str(cli_json *j, const char *key, const char *v);
 void cj_num(cli_json *j, const char *key, double v);
 void cj_int(cli_json *j, const char *key, long long v);
+void cj_bool(cli_json *j, const char *key, int v);
 void cj_finish(cli_json *j);
 
 #endif

@@ -336,6 +336,20 @@ static void summarise(const rtp_pack *p, pack_summary *ps)
 
 static const char *kind_name(uint32_t k) { return k == RTP_HIER_BVH2 ? "bvh" : "skd"; }
 
+/* Camera i at frame 0 (eye, target, up, vertical fov in degrees) and
+ * whether any later frame differs from it. */
+static const char *camera_summary(const rtp_pack *p, uint32_t i, float first[10], int *animated)
+{
+    const char *name = rtp_pack_camera(p, i, 0, first);
+    *animated = 0;
+    float cur[10];
+    for (uint32_t f = 1; f < rtp_pack_meta(p)->frame_count && !*animated; f++) {
+        rtp_pack_camera(p, i, f, cur);
+        *animated = memcmp(cur, first, sizeof cur) != 0;
+    }
+    return name;
+}
+
 static int cmd_info(args *a)
 {
     if (a->input_count != 1) return cli_usage_error(TOOL, "info: expected one .rtpack file");
@@ -406,6 +420,24 @@ static int cmd_info(args *a)
             cj_end_obj(&j);
         }
         cj_end_arr(&j);
+        static const char *const vec_names[3] = {"eye", "target", "up"};
+        cj_arr(&j, "cameras");
+        for (uint32_t i = 0; i < rtp_pack_camera_count(p); i++) {
+            float c[10];
+            int animated;
+            const char *name = camera_summary(p, i, c, &animated);
+            cj_obj(&j, NULL);
+            cj_str(&j, "name", name);
+            cj_num(&j, "fov_deg", c[9]);
+            for (int v = 0; v < 3; v++) {
+                cj_arr(&j, vec_names[v]);
+                for (int k = 0; k < 3; k++) cj_num(&j, NULL, c[v * 3 + k]);
+                cj_end_arr(&j);
+            }
+            cj_bool(&j, "animated", animated);
+            cj_end_obj(&j);
+        }
+        cj_end_arr(&j);
         cj_arr(&j, "hierarchies");
         for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {
             rtp_hierarchy_view h = rtp_pack_hierarchy(p, i);
@@ -459,6 +491,15 @@ static int cmd_info(args *a)
                    rtp_class_name((rtp_class)objs[i].cls), objs[i].vertex_count, objs[i].triangle_count);
             if (objs[i].row_length) printf("  rows of %u", objs[i].row_length);
             printf("\n");
+        }
+        if (!rtp_pack_camera_count(p)) printf("  cameras:   none\n");
+        else printf("  cameras:\n");
+        for (uint32_t i = 0; i < rtp_pack_camera_count(p); i++) {
+            float c[10];
+            int animated;
+            const char *name = camera_summary(p, i, c, &animated);
+            printf("    %-32s fov %.4g deg  eye (%.4g, %.4g, %.4g)  target (%.4g, %.4g, %.4g)%s\n", name, c[9], c[0],
+                   c[1], c[2], c[3], c[4], c[5], animated ? "  (frame 0; animated)" : "");
         }
         printf("  hierarchies (keyframes, K = %.3g):\n", m->rebuild_threshold);
         for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p); i++) {

@@ -71,6 +71,33 @@ expect 0 "extract from source" "$RTPACK" extract "$input" --frame 5 -o "$T/s5.ob
 check '[ "$(grep -c "^f " "$T/f5.obj")" = "$(grep -c "^f " "$T/s5.obj")" ]' "extract: same triangle count from file and source"
 expect 1 "extract frame out of range" "$RTPACK" extract "$T/rigid.rtpack" --frame 99 -o "$T/f99.obj"
 
+# info lists the cameras: none for the rigid sample; a generated AFF scene's
+# static view and its animated BART camera (keyframe set "camera").
+expect 0 "info rigid" "$RTPACK" info "$T/rigid.rtpack"
+check 'grep -q "^  cameras:   none$" "$T/out"' "info: no cameras"
+expect 0 "info --json rigid" "$RTPACK" info "$T/rigid.rtpack" --json
+check 'python3 -c "import json; assert json.load(open(\"$T/out\"))[\"cameras\"] == []"' "info --json: no cameras"
+printf 'v from 0 0 5 at 0 0 0 up 0 1 0 angle 40\np 3 0 0 0 1 0 0 0 1 0\n' > "$T/cam.aff"
+expect 0 "compile AFF with a view" "$RTPACK" compile "$T/cam.aff" -o "$T/cam.rtpack" -q
+expect 0 "info with a camera" "$RTPACK" info "$T/cam.rtpack"
+check 'grep -Eq "^    camera +fov 40 deg  eye \(0, 0, 5\)  target \(0, 0, 0\)$" "$T/out"' "info lists the camera, its fov, eye and target"
+expect 0 "info --json with a camera" "$RTPACK" info "$T/cam.rtpack" --json
+check 'python3 -c "import json; c=json.load(open(\"$T/out\"))[\"cameras\"]; assert c == [{\"name\": \"camera\", \"fov_deg\": 40, \"eye\": [0, 0, 5], \"target\": [0, 0, 0], \"up\": [0, 1, 0], \"animated\": False}], c"' "info --json cameras"
+cat > "$T/camk.aff" <<'AFF'
+v from 0 0 5 at 0 0 0 up 0 1 0 angle 30
+a 0 1 2
+p 3 0 0 0 1 0 0 0 1 0
+k camera {
+  transl 4 -1 0 0 0 0 0 0  0 0 0 0 0 0 0  1 4 0 0 0 0 0  2 4 0 0 0 0 0
+  rot 4 -1 0 1 0 90 0 0 0  0 0 1 0 90 0 0 0  1 0 1 0 90 0 0 0  2 0 1 0 90 0 0 0
+}
+AFF
+expect 0 "compile AFF with an animated camera" "$RTPACK" compile "$T/camk.aff" -o "$T/camk.rtpack" -q --frames 3
+expect 0 "info --json animated camera" "$RTPACK" info "$T/camk.rtpack" --json
+check 'python3 -c "import json; c=json.load(open(\"$T/out\"))[\"cameras\"]; assert len(c) == 1 and c[0][\"animated\"] is True and c[0][\"fov_deg\"] == 30, c"' "info --json: the animated camera is flagged"
+expect 0 "info animated camera" "$RTPACK" info "$T/camk.rtpack"
+check 'grep -q "(frame 0; animated)" "$T/out"' "info text flags the animated camera"
+
 # Corrupt and truncated files: exit 3, message names the file.
 cp "$T/rigid.rtpack" "$T/corrupt.rtpack"
 printf '\xff' | dd of="$T/corrupt.rtpack" bs=1 seek=4000 conv=notrunc status=none
