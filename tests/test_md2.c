@@ -124,9 +124,10 @@ static void test_decode(void **state)
     assert_int_equal(o->indices[3], 0);
     assert_int_equal(o->indices[4], 2);
     assert_int_equal(o->indices[5], 3);
-    /* frame 2, vertex 3: v = (32, 74, 252) * (0.5, 0.25, 2) + (2, -1, 10) */
-    assert_vec(rtp_object_frame(&s, o, 2) + 9, 32 * 0.5 + 2, 74 * 0.25 - 1, 252 * 2 + 10);
-    assert_vec(rtp_object_frame(&s, o, 0), 0, -1, 255 * 2 + 10);
+    /* frame 2, vertex 3: v = (32, 74, 252) * (0.5, 0.25, 2) + (2, -1, 10) in
+     * the file, (x, y, z) -> (y, z, x) after the Z-up to Y-up rotation. */
+    assert_vec(rtp_object_frame(&s, o, 2) + 9, 74 * 0.25 - 1, 252 * 2 + 10, 32 * 0.5 + 2);
+    assert_vec(rtp_object_frame(&s, o, 0), -1, 255 * 2 + 10, 0);
     assert_int_equal(rtp_scene_classify(&s, 1e-6, &err), RTP_OK);
     assert_int_equal(o->cls, RTP_CLASS_DEFORMING);
     rtp_scene_free(&s);
@@ -146,7 +147,7 @@ static void test_groups(void **state)
     assert_int_equal(load_bytes(d, sizeof d, "walk", 0, 30, &s, &err), RTP_OK);
     assert_int_equal(s.frame_count, 1);
     assert_true(fabs(s.seconds_per_frame - 1.0 / 30) < 1e-12);
-    assert_vec(rtp_object_frame(&s, &s.objects[0], 0), 3, -1, 520);
+    assert_vec(rtp_object_frame(&s, &s.objects[0], 0), -1, 520, 3);
     rtp_scene_free(&s);
     assert_int_equal(load_bytes(d, sizeof d, "1", 0, 0, &s, &err), RTP_OK); /* by index */
     assert_string_equal(s.objects[0].name, "mini:walk");
@@ -158,8 +159,53 @@ static void test_groups(void **state)
     assert_int_equal(load_bytes(d, sizeof d, "run", 5, 0, &s, &err), RTP_OK);
     assert_int_equal(s.frame_count, 5);
     assert_true(fabs(s.seconds_per_frame - 0.1 / 4) < 1e-12);
-    assert_vec(rtp_object_frame(&s, &s.objects[0], 2), 0.25 + 0.5, -1, 520);
-    assert_vec(rtp_object_frame(&s, &s.objects[0], 4), 0.5 + 1, -1, 520);
+    assert_vec(rtp_object_frame(&s, &s.objects[0], 2), -1, 520, 0.25 + 0.5);
+    assert_vec(rtp_object_frame(&s, &s.objects[0], 4), -1, 520, 0.5 + 1);
+    rtp_scene_free(&s);
+}
+
+/* The import's axes: MD2 is Z up, facing +X; the file is Y up, facing +Z.
+ * Frame 0 made an axis tripod: vertex 0 at the origin, 1 on +X (10),
+ * 2 on +Y (20), 3 on +Z (30), unit scale, no translation. */
+static void test_axes(void **state)
+{
+    (void)state;
+    uint8_t d[MINI_SIZE];
+    build_mini(d);
+    uint8_t *fr = d + OFS_FRAMES;
+    for (int k = 0; k < 3; k++) {
+        putf(fr + 4 * k, 1.0f);
+        putf(fr + 12 + 4 * k, 0.0f);
+    }
+    memset(fr + 40, 0, 16);
+    fr[40 + 4 * 1 + 0] = 10;
+    fr[40 + 4 * 2 + 1] = 20;
+    fr[40 + 4 * 3 + 2] = 30;
+    rtp_scene s;
+    rtp_error err;
+    assert_int_equal(load_bytes(d, sizeof d, NULL, 0, 0, &s, &err), RTP_OK);
+    const float *p = rtp_object_frame(&s, &s.objects[0], 0);
+    assert_vec(p, 0, 0, 0);
+    assert_vec(p + 3, 0, 0, 10); /* forward +X -> +Z */
+    assert_vec(p + 6, 20, 0, 0); /* left +Y -> +X */
+    assert_vec(p + 9, 0, 30, 0); /* up +Z -> +Y */
+    /* A proper rotation: the images of the axes keep their orientation,
+     * det [R e_x, R e_y, R e_z] = +1 (here scaled by 10 * 20 * 30). */
+    const float *a = p + 3, *b = p + 6, *c = p + 9;
+    double det = a[0] * ((double)b[1] * c[2] - (double)b[2] * c[1]) - a[1] * ((double)b[0] * c[2] - (double)b[2] * c[0]) +
+                 a[2] * ((double)b[0] * c[1] - (double)b[1] * c[0]);
+    assert_true(fabs(det - 6000) < 1e-6);
+    /* Triangle (0, 1, 2) lies in the file's ground plane with its normal
+     * (by its winding) up +Z; after import the same winding gives +Y. */
+    const uint32_t *t = s.objects[0].indices;
+    const float *v0 = p + 3 * t[0], *v1 = p + 3 * t[1], *v2 = p + 3 * t[2];
+    float e1[3], e2[3];
+    for (int k = 0; k < 3; k++) {
+        e1[k] = v1[k] - v0[k];
+        e2[k] = v2[k] - v0[k];
+    }
+    assert_vec((float[3]){e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]},
+               0, 200, 0);
     rtp_scene_free(&s);
 }
 
@@ -263,6 +309,16 @@ static void test_sydney(void **state)
     double diag = sqrt((double)(b[0] - a[0]) * (b[0] - a[0]) + (double)(b[1] - a[1]) * (b[1] - a[1]) +
                        (double)(b[2] - a[2]) * (b[2] - a[2]));
     assert_true(diag > 1 && diag < 1e4);
+    /* Upright after import: in frame 0 ("stand01") the figure is taller
+     * along +Y than it is wide or deep. */
+    float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    const float *p0 = rtp_object_frame(&s, &s.objects[0], 0);
+    for (uint32_t v = 0; v < s.objects[0].vertex_count; v++)
+        for (int k = 0; k < 3; k++) {
+            lo[k] = fminf(lo[k], p0[v * 3 + k]);
+            hi[k] = fmaxf(hi[k], p0[v * 3 + k]);
+        }
+    assert_true(hi[1] - lo[1] > 2 * (hi[0] - lo[0]) && hi[1] - lo[1] > 2 * (hi[2] - lo[2]));
     rtp_scene_free(&s);
 
     const char *groups[] = {"stand", "run", "attack", "pain", "jump", "flip", "salute", "taunt",
@@ -303,6 +359,7 @@ int main(void)
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_decode),
         cmocka_unit_test(test_groups),
+        cmocka_unit_test(test_axes),
         cmocka_unit_test(test_hostile_headers),
         cmocka_unit_test(test_truncation_and_patch_sweep),
         cmocka_unit_test(test_sydney),

@@ -19,9 +19,17 @@
  * overflow-checked products), ofs_end not past the end of the file, vertex
  * indices < num_xyz, texture indices < num_st, scale / translate finite.
  *
- * The model is kept in the file's own space (Quake: z up, x forward) and
- * winding (Quake II draws clockwise front faces); no normals (the
- * 162-entry anorms table is not embedded), no skins or texture coordinates.
+ * Axes: Quake models are +Z up, facing +X, +Y to their left; the .rtpack
+ * frame is +Y up (FORMAT.md), as glTF, whose models face +Z. The import
+ * rotates every vertex by (x, y, z) -> (y, z, x): up Z becomes Y, forward
+ * X becomes Z, left Y becomes X. That is a cyclic permutation of the axes,
+ * a proper rotation (determinant +1, 120 degrees about (1, 1, 1)), so
+ * handedness and winding are kept: the file's winding stays (Quake II draws
+ * clockwise front faces). Players' automatic views (+Y up, looking from +Z)
+ * then show the model standing and facing them. verify --source and
+ * rtplay --reference re-import through this same code, so they compare in
+ * the rotated frame. No normals (the 162-entry anorms table is not
+ * embedded), no skins or texture coordinates.
  *
  * Animations: frame names carry a group name followed by a number
  * ("stand01".."stand40", "run1".."run6"); a group is a run of consecutive
@@ -44,6 +52,10 @@
 #define MD2_HEADER_SIZE 68
 #define MD2_FRAME_HEADER 40
 #define MD2_DEFAULT_FPS 10.0
+
+/* Where source axis k (x, y, z) goes in the output: (x, y, z) -> (y, z, x),
+ * i.e. out = (src y, src z, src x); see the header comment. */
+static const int md2_axis_dst[3] = {2, 0, 1};
 
 static uint32_t rd_u32(const uint8_t *p) { return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24; }
 static uint16_t rd_u16(const uint8_t *p) { return (uint16_t)(p[0] | p[1] << 8); }
@@ -236,10 +248,11 @@ static rtp_status parse_md2(const char *path, const uint8_t *d, size_t size, con
                     if (!isfinite(p))
                         return rtp_fail(err, RTP_ERR_INVALID, "%s: frame %llu: vertex %llu decodes to a non-finite position",
                                         path, (unsigned long long)(sel_first + kf), (unsigned long long)v);
+                    float *q = dst + v * 3 + md2_axis_dst[k];
                     if (pass == 0)
-                        dst[v * 3 + k] = p;
+                        *q = p;
                     else if (w > 0)
-                        dst[v * 3 + k] = (float)(dst[v * 3 + k] + (p - dst[v * 3 + k]) * w);
+                        *q = (float)(*q + (p - *q) * w);
                 }
             if (w <= 0) break;
         }
