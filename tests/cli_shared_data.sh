@@ -154,7 +154,9 @@ seq_case() {
      grep -qE "(static|rigid|deforming) " "$T/info"; then ok; else bad "$rel: info does not list classes"; fi
   case $rel in
     *.aff) if awk '$1 == "CAMERAS" && $2 > 0 { found = 1 } END { exit !found }' "$T/info"; then ok; else
-             bad "$rel: info shows no CAMERAS section (BART scenes have a camera)"; fi ;;
+             bad "$rel: info shows no CAMERAS section (BART scenes have a camera)"; fi
+           if grep -Eq "^    camera +fov [0-9.]+ deg" "$T/info"; then ok; else
+             bad "$rel: info does not list the camera"; fi ;;
   esac
 }
 cur=sequences
