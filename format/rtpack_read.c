@@ -96,6 +96,9 @@ static rtp_status validate_bvh(const char *name, uint32_t h, const rtp_bvh_node 
         visited++;
         if (n->flags) return BAD("%s: hierarchy %u: node %u: reserved flags not zero", name, h, i);
         if (n->count) {
+            /* Leaf sizes beyond the builders' 255 would overflow the packet
+             * kernels' per-leaf arrays (and the BVH8's u8 counts). */
+            if (n->count > 255) return BAD("%s: hierarchy %u: node %u: leaf of %u triangles (at most 255)", name, h, i, n->count);
             if (n->offset != next_tri || n->count > tris - next_tri)
                 return BAD("%s: hierarchy %u: node %u: leaf triangles [%u, +%u) out of order or range (%u triangles)",
                            name, h, i, n->offset, n->count, tris);
