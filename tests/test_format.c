@@ -1175,6 +1175,7 @@ static void test_hostile_hierarchies(void **state)
         {"unknown kind", "unknown kind", 5, 9},
         {"end_frame wrong", "end_frame", 6, 5},
         {"start_frame >= frame_count", "start_frame", 7, 100},
+        {"leaf of 256 triangles (packet kernels hold 255)", "at most 255", 8, 256},
     };
     for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
         blob b = blob_copy(&good);
@@ -1194,6 +1195,12 @@ static void test_hostile_hierarchies(void **state)
         case 5: r->kind = cases[c].value; break;
         case 6: r->end_frame = cases[c].value; break;
         case 7: r->start_frame = cases[c].value; break;
+        case 8: {
+            uint32_t k = 0;
+            while (n[k].count == 0) k++;
+            n[k].count = (uint16_t)cases[c].value;
+            break;
+        }
         }
         reseal(&b);
         rtp_error err;
