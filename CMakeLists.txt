@@ -32,6 +32,8 @@ find_package(nlohmann_json REQUIRED)
 # Debian 12's OpenImageIO CMake config insists on the openimageio-tools binaries;
 # the pkg-config file needs only the library.
 pkg_check_modules(OIIO REQUIRED IMPORTED_TARGET OpenImageIO)
+# PNG frames are written directly (render/image_png.c), not through OIIO.
+pkg_check_modules(SPNG REQUIRED IMPORTED_TARGET spng)
 
 set(RTPACK_WARN -Wall -Wextra -Wshadow -Wno-unused-parameter)
 if(RTPACK_WERROR)
@@ -83,11 +85,13 @@ target_link_libraries(rtpack_accel PUBLIC rtpack_format OpenMP::OpenMP_C m)
 file(GLOB RENDER_SRC CONFIGURE_DEPENDS render/*.c)
 add_library(rtpack_render STATIC ${RENDER_SRC})
 target_include_directories(rtpack_render PUBLIC render)
-target_link_libraries(rtpack_render PUBLIC rtpack_accel rtpack_format OpenMP::OpenMP_C ${CMAKE_DL_LIBS} Threads::Threads)
+target_link_libraries(rtpack_render PUBLIC rtpack_accel rtpack_format OpenMP::OpenMP_C ${CMAKE_DL_LIBS} Threads::Threads
+  PRIVATE PkgConfig::SPNG)
 include(GNUInstallDirs)
 target_compile_definitions(rtpack_render PRIVATE RTPACK_MODULE_DIR="${PROJECT_BINARY_DIR}"
   RTPACK_INSTALL_LIBDIR="${CMAKE_INSTALL_FULL_LIBDIR}")
-# OpenImageIO lives in a module loaded on the first image write, so the
+# OpenImageIO lives in a module loaded on the first image write in a format
+# other than PNG, PPM or PFM (render/image.c writes those itself), so the
 # players' start-up does not pay for loading its ~250 shared libraries.
 add_library(rtpack_oiio MODULE render/image_oiio.cc)
 target_include_directories(rtpack_oiio PRIVATE render accel format)

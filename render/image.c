@@ -1,16 +1,25 @@
-/* image.c - image output through the OpenImageIO module, loaded on first use.
+/* image.c - image output: PNG, PPM and PFM written here (image_png.c,
+ * image_pnm.c), every other format through the OpenImageIO module, loaded
+ * on the first image that needs it.
  *
  * The module is searched in order: $RTPACK_OIIO_MODULE (a path), the
  * executable's directory and its ../lib, the build tree (RTPACK_MODULE_DIR,
- * for tests), the install libdir, then the dynamic linker's default path. */
-#include "rtp_render.h"
+ * for tests), the install libdir, then the dynamic linker's default path.
+ * The module loader's state is the only global here (a pthread_once and what
+ * it found); the direct writers use none. */
+#include "rtp_image_internal.h"
+
+#include "rtp_file.h"
 
 #include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <strings.h>
 #include <unistd.h>
 
 #define MODULE_NAME "librtpack_oiio.so"
@@ -67,8 +76,82 @@ static rtp_status need_module(const char *path, rtp_error *err)
                     load_error[0] ? load_error : "not found");
 }
 
+rtp_status rtp_image_write_failed(rtp_error *err, const char *path, const char *what, int e)
+{
+    char msg[256] = "";
+    /* XSI strerror_r: strerror may use a static buffer. */
+    if (e && strerror_r(e, msg, sizeof msg) != 0) snprintf(msg, sizeof msg, "error %d", e);
+    if (!e) return rtp_fail(err, RTP_ERR_IO, "%s: %s", path, what);
+    return rtp_fail(err, RTP_ERR_IO, "%s: %s: %s", path, what, msg);
+}
+
+/* The direct writers by extension (compared case-insensitively), or NULL
+ * when the format goes through OpenImageIO. */
+static rtp_image_encode_fn direct_encoder(const char *path)
+{
+    const char *dot = strrchr(path, '.');
+    const char *slash = strrchr(path, '/');
+    if (!dot || (slash && dot < slash)) return NULL;
+    if (strcasecmp(dot, ".png") == 0) return rtp_image_encode_png;
+    if (strcasecmp(dot, ".ppm") == 0) return rtp_image_encode_ppm;
+    if (strcasecmp(dot, ".pfm") == 0) return rtp_image_encode_pfm;
+    return NULL;
+}
+
+int rtp_image_needs_module(const char *path) { return direct_encoder(path) == NULL; }
+
+/* Creates the temporary file "<path>.tmp.<pid>" (O_EXCL; ".<k>" appended
+ * while the name is taken, so two threads writing the same path never share
+ * a temporary file) with the permissions a plain fopen would give. */
+static rtp_status create_temp(const char *path, char *tmp, size_t tmp_size, FILE **out, rtp_error *err)
+{
+    *out = NULL;
+    for (unsigned k = 0; k < 64; k++) {
+        int n = k ? snprintf(tmp, tmp_size, "%s.tmp.%ld.%u", path, (long)getpid(), k)
+                  : snprintf(tmp, tmp_size, "%s.tmp.%ld", path, (long)getpid());
+        if (n < 0 || (size_t)n >= tmp_size) return rtp_fail(err, RTP_ERR_USAGE, "%s: path too long", path);
+        int fd = open(tmp, O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+        if (fd < 0 && errno == EEXIST) continue;
+        if (fd < 0) return rtp_image_write_failed(err, path, "cannot create", errno);
+        *out = fdopen(fd, "wb");
+        if (!*out) {
+            int e = errno;
+            close(fd);
+            remove(tmp);
+            return rtp_image_write_failed(err, path, "cannot create", e);
+        }
+        return RTP_OK;
+    }
+    return rtp_fail(err, RTP_ERR_IO, "%s: cannot create a temporary file: all names in use", path);
+}
+
+/* Encodes into the temporary file, then checks the stream's error flag, the
+ * flush and the close (where a delayed ENOSPC or EDQUOT, or a network file
+ * system's write-back error, shows up), and only then renames into place.
+ * On any failure the temporary file is removed and `path` is untouched.
+ * No fsync: a frame is cheap to render again after a crash, and a flush to
+ * the disk per frame would cost more than the encoding. */
+static rtp_status write_direct(const char *path, const rtp_image *img, rtp_image_encode_fn encode, rtp_error *err)
+{
+    char tmp[4200];
+    FILE *fp;
+    rtp_status st = create_temp(path, tmp, sizeof tmp, &fp, err);
+    if (st) return st;
+    st = encode(fp, img, path, err);
+    if (!st && ferror(fp)) st = rtp_image_write_failed(err, path, "write error", 0);
+    if (!st && fflush(fp) != 0) st = rtp_image_write_failed(err, path, "write error", errno);
+    if (fclose(fp) != 0 && !st) st = rtp_image_write_failed(err, path, "write error", errno);
+    if (st) {
+        remove(tmp);
+        return st;
+    }
+    return rtp_rename_into_place(tmp, path, err);
+}
+
 rtp_status rtp_image_write(const char *path, const rtp_image *img, rtp_error *err)
 {
+    rtp_image_encode_fn encode = direct_encoder(path);
+    if (encode) return write_direct(path, img, encode, err);
     rtp_status st = need_module(path, err);
     return st ? st : fn_write(path, img, err);
 }

@@ -90,18 +90,33 @@ typedef struct rtp_render_stats {
 void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_options *opt, rtp_image *img,
                 rtp_render_stats *stats);
 
-/* Writes img through OpenImageIO; the format follows the extension (PNG,
- * EXR, TIFF, JPEG...). EXR also gets Z, N.xyz and primitive-id channels.
- * Atomic: a temporary file renamed into place. */
+/* Writes img's RGB; the format follows the extension, compared
+ * case-insensitively. .png (8-bit RGB, libspng), .ppm (binary P6, 8-bit)
+ * and .pfm (float RGB, little-endian, rows bottom to top) are written
+ * directly and never load OpenImageIO; 8-bit values are round(clamp(x)*255),
+ * the same as OpenImageIO's conversion. Every other extension (EXR, TIFF,
+ * JPEG...) goes through the OpenImageIO module, loaded on the first such
+ * call; EXR also gets Z, N.xyz and primitive-id channels.
+ * Atomic: the bytes go to a temporary file next to path (removed on any
+ * failure), renamed into place only after every write, the flush and the
+ * close succeeded; a full disk gives RTP_ERR_IO and leaves path as it was.
+ * Thread-safe and reentrant for the direct formats (no shared state): a
+ * player may write frame N on one thread while it traces frame N+1. */
 rtp_status rtp_image_write(const char *path, const rtp_image *img, rtp_error *err);
+/* 1 when rtp_image_write(path, ...) would go through the OpenImageIO module
+ * (so a player should preload it, see below), 0 for the formats written
+ * directly (.png, .ppm, .pfm). Looks only at the extension; thread-safe. */
+int rtp_image_needs_module(const char *path);
 /* Loads the image module now (a player calls this on a second thread while
- * it decodes and traces its first frame). Thread-safe, idempotent. */
+ * it decodes and traces its first frame, when rtp_image_needs_module says
+ * the output needs it). Thread-safe, idempotent. */
 void rtp_image_preload(void);
 /* PSNR (dB, peak 1; inf when equal) and largest absolute channel
  * difference of two images' RGB, computed over the float pixels before any
  * 8-bit quantisation of the output file. */
 rtp_status rtp_image_compare(const rtp_image *a, const rtp_image *b, double *psnr, double *max_abs, rtp_error *err);
-/* Reads RGB of an image file (tests, comparisons); allocates img->rgb only. */
+/* Reads RGB of an image file (tests, comparisons) through the OpenImageIO
+ * module, whatever the format; allocates img->rgb only. */
 rtp_status rtp_image_read(const char *path, rtp_image *img, rtp_error *err);
 
 #ifdef __cplusplus
