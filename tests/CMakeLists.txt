@@ -15,6 +15,9 @@ foreach(src ${TEST_SRC})
   add_test(NAME ${name} COMMAND ${name} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   set_tests_properties(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "RTPACK_BIN_DIR=${PROJECT_BINARY_DIR}")
 endforeach()
+# Decodes the PNGs it writes with libspng, independently of render/.
+target_link_libraries(test_render_image PRIVATE PkgConfig::SPNG)
+add_dependencies(test_render_image rtpack_oiio)
 # The packet kernels again with the AVX-512 dispatch turned off, so an
 # AVX-512 machine tests both paths.
 add_test(NAME test_traverse_avx2 COMMAND test_traverse WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
