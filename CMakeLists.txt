@@ -85,6 +85,10 @@ target_link_libraries(rtpack_accel PUBLIC rtpack_format OpenMP::OpenMP_C m)
 file(GLOB RENDER_SRC CONFIGURE_DEPENDS render/*.c)
 add_library(rtpack_render STATIC ${RENDER_SRC})
 target_include_directories(rtpack_render PUBLIC render)
+# The float-to-8-bit row loop (rtp_unorm8_row) vectorizes only when GCC may
+# drop the FP-exception side effects of its compares: 2.5 -> 0.7 ms per
+# 1024x1024 frame. Same results (checked for all 2^32 floats).
+set_source_files_properties(render/image_png.c render/image_pnm.c PROPERTIES COMPILE_OPTIONS -fno-trapping-math)
 target_link_libraries(rtpack_render PUBLIC rtpack_accel rtpack_format OpenMP::OpenMP_C ${CMAKE_DL_LIBS} Threads::Threads
   PRIVATE PkgConfig::SPNG)
 include(GNUInstallDirs)

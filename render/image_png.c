@@ -11,9 +11,14 @@
 #include <stdlib.h>
 #include <zlib.h>
 
-/* zlib's fastest level, its default strategy, one fixed filter: a starting
- * point, to be replaced by a measured choice. */
-static const rtp_png_options png_default = {.level = 1, .strategy = Z_DEFAULT_STRATEGY, .filters = SPNG_FILTER_CHOICE_UP};
+/* Chosen by measurement (tests/bench/bench_image.c; the table is in
+ * README.md's rtplay section): on rendered 1024x1024 frames zlib level 1
+ * with Z_RLE and the "up" filter on every row was in the fastest group
+ * (~17 ms, against ~7-10 ms for no compression at all, 135-190 ms for
+ * level 6 with adaptive filtering) and the smallest of that group: 1.1-1.3x
+ * level 6's bytes, a tenth of a PPM. Adaptive filtering (trying all five
+ * filters per row) costs 2.5x the time for 10-20% fewer bytes. */
+static const rtp_png_options png_default = {.level = 1, .strategy = Z_RLE, .filters = SPNG_FILTER_CHOICE_UP};
 
 typedef struct png_sink {
     FILE *fp;
@@ -65,7 +70,7 @@ rtp_status rtp_image_encode_png_with(FILE *fp, const rtp_image *img, const rtp_p
     if (!r) r = spng_encode_image(ctx, NULL, 0, SPNG_FMT_PNG, SPNG_ENCODE_PROGRESSIVE | SPNG_ENCODE_FINALIZE);
     for (uint32_t y = 0; !r && y < img->height; y++) {
         const float *src = img->rgb + (size_t)y * row_bytes;
-        for (size_t i = 0; i < row_bytes; i++) row[i] = rtp_unorm8(src[i]);
+        rtp_unorm8_row(src, row, row_bytes);
         r = spng_encode_row(ctx, row, row_bytes);
         /* The last row returns SPNG_EOI once the file is finalized. */
         if (r == SPNG_EOI && y + 1 == img->height) r = 0;

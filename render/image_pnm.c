@@ -43,7 +43,7 @@ rtp_status rtp_image_encode_ppm(FILE *fp, const rtp_image *img, const char *path
     st = header(fp, "P6", img, "255", path, err);
     for (uint32_t y = 0; !st && y < img->height; y++) {
         const float *src = img->rgb + (size_t)y * row_bytes;
-        for (size_t i = 0; i < row_bytes; i++) row[i] = rtp_unorm8(src[i]);
+        rtp_unorm8_row(src, row, row_bytes);
         st = put(fp, row, row_bytes, path, err);
     }
     free(row);

@@ -34,15 +34,25 @@ rtp_status rtp_image_encode_png_with(FILE *fp, const rtp_image *img, const rtp_p
  * convert_type<float, uint8> computes clamp(roundf(x * 255), 0, 255), with
  * roundf halving away from zero (checked against its PNG output at every
  * k + 0.5 tie). s + 0.5 truncated equals roundf(s) for s >= 0.5 only: below,
- * 0.49999997 + 0.5 rounds up to 1.0 in float, hence the first test.
- * Equal to the roundf form for every non-NaN float (checked exhaustively
- * over all 2^32 bit patterns); NaN becomes 0, as in OpenImageIO's clamp. */
+ * 0.49999997 + 0.5 rounds up to 1.0 in float, hence the lower clamp at 0.5.
+ * Equal to the roundf form for all 2^32 bit patterns (checked exhaustively;
+ * NaN fails both comparisons' true side and becomes 0, as in OpenImageIO).
+ * Written as two selects so that the row loop below vectorizes (with
+ * -fno-trapping-math, set for the encoders' files in CMakeLists.txt). */
 static inline unsigned char rtp_unorm8(float x)
 {
     float s = x * 255.0f;
-    if (!(s >= 0.5f)) return 0;
-    if (s >= 254.5f) return 255;
-    return (unsigned char)(s + 0.5f);
+    s = s >= 0.5f ? s : 0.0f;
+    s = s < 254.5f ? s : 254.5f;
+    return (unsigned char)(int)(s + 0.5f);
+}
+
+/* One row (or any run) of floats to 8 bits; a loop of its own with
+ * restrict pointers, so that it vectorizes (same bytes as the scalar
+ * rtp_unorm8, checked for all 2^32 floats). */
+static inline void rtp_unorm8_row(const float *restrict src, unsigned char *restrict dst, size_t n)
+{
+    for (size_t i = 0; i < n; i++) dst[i] = rtp_unorm8(src[i]);
 }
 
 /* One message for a failed write of path; e is the errno value (0: none). */

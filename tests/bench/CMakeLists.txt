@@ -47,3 +47,10 @@ endif()
 # Run by hand: ./build/tests/bench/bench_format [--quick] [--data DIR]
 add_executable(bench_format bench_format.c bench_draco.cc)
 target_link_libraries(bench_format PRIVATE rtpack_accel rtpack_samples rtpack_import rtpack_format draco::draco m)
+
+# bench_image (owned by the image output work): bytes and write time of PNG
+# per zlib level / strategy / filter choice, and of PPM and PFM, on frames
+# rtplay rendered to PFM (the table in README.md's rtplay section). Run by hand:
+#   ./build/tests/bench/bench_image /tmp/gi/f_0.pfm
+add_executable(bench_image bench_image.c)
+target_link_libraries(bench_image PRIVATE rtpack_render rtpack_format PkgConfig::SPNG)
