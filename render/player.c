@@ -180,12 +180,6 @@ static int ends_with(const char *s, const char *ext)
     return n >= e && strcasecmp(s + n - e, ext) == 0;
 }
 
-/* Formats written without OpenImageIO (render/image.c). */
-static int needs_image_module(const char *path)
-{
-    return !ends_with(path, ".png") && !ends_with(path, ".ppm") && !ends_with(path, ".pfm");
-}
-
 static void *preload_main(void *arg)
 {
     (void)arg;
@@ -439,7 +433,7 @@ rtp_status rtp_player_run(rtp_pack *p, const rtp_player_options *o, rtp_player_r
      * the loader lock stretched them). */
     pthread_t preload;
     int preloading = 0;
-    const int needs_module = needs_image_module(o->output);
+    const int needs_module = rtp_image_needs_module(o->output);
 
     rtp_frame_report pending; /* the frame being written */
     int have_pending = 0;
