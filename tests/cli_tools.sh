@@ -97,6 +97,13 @@ expect 0 "info --json animated camera" "$RTPACK" info "$T/camk.rtpack" --json
 check 'python3 -c "import json; c=json.load(open(\"$T/out\"))[\"cameras\"]; assert len(c) == 1 and c[0][\"animated\"] is True and c[0][\"fov_deg\"] == 30, c"' "info --json: the animated camera is flagged"
 expect 0 "info animated camera" "$RTPACK" info "$T/camk.rtpack"
 check 'grep -q "(frame 0; animated)" "$T/out"' "info text flags the animated camera"
+printf 'ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nelement face 2\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n3 0 1 2\n2 0 1\n' > "$T/warn.ply"
+expect 0 "rtplay on a source with an import warning" "$RTPLAY" "$T/warn.ply" -o "$T/warn.ppm" --size 8x8
+grep_err "rtplay: warning: .*warn.ply: 1 faces with fewer than 3 vertices skipped" "rtplay prints the importer's warnings"
+expect 1 "rtplay unknown camera lists the file's cameras" "$RTPLAY" "$T/cam.rtpack" -o "$T/cam_%d.ppm" --camera nope --size 8x8
+grep_err "no camera named 'nope'; its cameras: 'camera'" "unknown camera: the names it knows"
+expect 0 "rtplay --json names the stored camera" "$RTPLAY" "$T/cam.rtpack" -o "$T/cam_%d.ppm" --size 8x8 --json
+check 'python3 -c "import json; assert json.load(open(\"$T/out\"))[\"summary\"][\"camera\"] == \"camera\""' "rtplay --json: the stored camera by name"
 
 # Corrupt and truncated files: exit 3, message names the file.
 cp "$T/rigid.rtpack" "$T/corrupt.rtpack"
@@ -145,9 +152,23 @@ expect 0 "rtplay through keyframe switches" "$RTPLAY" "$T/rigidk.rtpack" -o "$T/
 expect 1 "rtplay bad range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-99
 expect 1 "rtplay reversed range" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 5-3
 expect 1 "rtplay unknown camera" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --camera nosuchcam
+grep_err "no camera named 'nosuchcam'; the file has no cameras" "unknown camera: the file has none"
 grep_err "nosuchcam" "unknown camera named"
 expect 1 "rtplay bad camera vector" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --camera 1,2,3
 expect 1 "rtplay pattern without %d" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/frame.png"
+grep_err "frame number in the output path" "several frames need a %d"
+check '[ ! -e "$T/img/frame.png" ]' "no image written for a refused pattern"
+expect 0 "rtplay one frame to a plain path" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/one.png" --frames 4 --size 16x12
+check '[ -s "$T/img/one.png" ]' "the one frame is written to the path as given"
+expect 1 "rtplay --frames 1e3" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --frames 1e3
+expect 1 "rtplay empty -o" "$RTPLAY" "$T/rigid.rtpack" -o ""
+long=$(printf 'd%.0s' $(seq 1 5000))
+expect 1 "rtplay over-long output path" "$RTPLAY" "$T/rigid.rtpack" -o "$T/$long/%04d.png" --frames 0 --size 8x8
+grep_err "longer than" "an over-long path is named as such"
+expect 0 "rtplay --json names camera and traversal" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/cj_%04d.ppm" --frames 0-1 --size 16x12 --json --accel wide --packet 8x8
+check 'python3 -c "import json; s=json.load(open(\"$T/out\"))[\"summary\"]; assert s[\"camera\"]==\"auto\" and s[\"traversal\"]==\"bvh8 8x8\", s"' "rtplay --json camera auto, traversal bvh8 8x8"
+expect 0 "rtplay --stats names the camera" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/cs_%04d.ppm" --frames 0 --size 16x12 --stats --camera 0,0,5,0,0,0,0,1,0,40
+grep_err "camera explicit" "rtplay --stats camera line"
 expect 1 "rtplay bad size" "$RTPLAY" "$T/rigid.rtpack" -o "$T/img/%04d.png" --size 0x10
 mkdir -p "$T/ro"; chmod 555 "$T/ro"
 if [ "$(id -u)" != 0 ]; then
