@@ -56,19 +56,43 @@ static void decode_node(const rtp_wide_node *n, rtp_wide_fnode *f)
     f->nchild = n->nchild;
 }
 
-/* ---------------------------------------------------------------- build */
+/* ---------------------------------------------------------------- build
+ *
+ * First the BVH2's subtree sizes, saturated at RTP_WIDE_BLOCK + 1 (one
+ * byte per node: a wide leaf child is a subtree of at most one block),
+ * swept bottom-up in parallel over subtrees. Then two passes, both parallel
+ * over subtrees (OpenMP), giving the serial depth-first layout bit for bit
+ * whatever the thread count:
+ *  1. the top WIDE_TOP_LEVELS wide levels are collapsed serially; below
+ *     them, each remaining subtree (a "frontier" root) only counts its wide
+ *     nodes and the end of its triangle range;
+ *  2. the counts place every subtree in the depth-first array (a node, then
+ *     its inner children's subtrees in slot order), and every subtree is
+ *     collapsed again, now writing its nodes, float nodes and blocks in
+ *     place. Collapsing twice is cheaper than a buffer per subtree and a
+ *     copy (each new page of those costs a fault). */
+
+#define WIDE_TOP_LEVELS 3 /* up to 1 + 8 + 64 serial nodes and 512 subtrees */
+#define WIDE_TOP_MAX 73
+#define WIDE_FRONTIER_MAX 512
 
 typedef struct wctx {
     const rtp_bvh_node *b;
-    const uint32_t *sub;   /* triangles in the BVH2 subtree of each node */
-    const uint32_t *first; /* its first triangle (subtrees are contiguous in leaf order) */
+    uint32_t node_count;
     const float *pos;
     const uint32_t *idx;
-    float *tris;
+    uint8_t *sat; /* subtree sizes (sizes) */
+    float *tris;  /* pass 2 */
     rtp_wide_node *w;
-    uint32_t count, cap;
-    int fail;
+    rtp_wide_fnode *f;
 } wctx;
+
+/* One wide node's slots (BVH2 nodes); leaf slots with their triangles
+ * [first, first + cnt), inner slots with cnt 0. */
+typedef struct wsel {
+    uint32_t slot[RTP_WIDE_WIDTH], first[RTP_WIDE_WIDTH], cnt[RTP_WIDE_WIDTH];
+    int m;
+} wsel;
 
 static double half_area(const rtp_bvh_node *n)
 {
@@ -77,9 +101,137 @@ static double half_area(const rtp_bvh_node *n)
     return e0 * e1 + e1 * e2 + e2 * e0;
 }
 
+/* An inner node whose children break the depth-first layout. */
+static int bad_inner(const wctx *c, uint32_t n)
+{
+    const uint32_t o = c->b[n].offset;
+    return o <= n + 1 || o >= c->node_count || n + 1 >= c->node_count;
+}
+
+/* A BVH2 node becomes a wide leaf child when it is a leaf or its whole
+ * subtree fits one triangle block: one block test is about the cost of one
+ * node test, so the inner nodes below it would only add work. Returns 1
+ * with its triangle range (subtrees are contiguous in leaf order and the
+ * first child of node x is x + 1, so the range starts at the first leaf at
+ * or after n), 0 for an inner child. */
+static int leaf_range(const wctx *c, uint32_t n, uint32_t *first, uint32_t *count)
+{
+    const rtp_bvh_node *b = c->b;
+    if (!b[n].count && c->sat[n] > RTP_WIDE_BLOCK) return 0;
+    uint32_t x = n;
+    while (!b[x].count) x++; /* at most RTP_WIDE_BLOCK - 1 steps (sizes_range checked them) */
+    *first = b[x].offset;
+    *count = b[n].count ? b[n].count : c->sat[n];
+    return 1;
+}
+
+/* Subtree sizes saturated at RTP_WIDE_BLOCK + 1 (all leaf_range needs),
+ * one byte per BVH2 node, swept bottom-up over the subtree occupying
+ * [lo, hi): every child index must lie in it, which also keeps two
+ * threads' subtrees apart. 0 for a malformed tree. */
+static int sizes_range(const wctx *c, uint32_t lo, uint32_t hi)
+{
+    for (uint32_t n = hi; n-- > lo;) {
+        const rtp_bvh_node *b = &c->b[n];
+        uint32_t s;
+        if (b->count) {
+            s = b->count;
+        } else {
+            if (b->offset <= n + 1 || b->offset >= hi || n + 1 >= hi) return 0;
+            s = (uint32_t)c->sat[n + 1] + c->sat[b->offset];
+        }
+        c->sat[n] = (uint8_t)(s > RTP_WIDE_BLOCK ? RTP_WIDE_BLOCK + 1 : s);
+    }
+    return 1;
+}
+
+/* The sweep's split: the BVH2's top WIDE_SIZE_LEVELS levels serially, the
+ * subtrees below them (contiguous node ranges, in depth-first order) in
+ * parallel. */
+#define WIDE_SIZE_LEVELS 6
+typedef struct wsplit {
+    uint32_t lo[1 << WIDE_SIZE_LEVELS], hi[1 << WIDE_SIZE_LEVELS], top[1 << WIDE_SIZE_LEVELS];
+    int nr, nt;
+} wsplit;
+
+static int split_sizes(const wctx *c, wsplit *sp, uint32_t n, int level)
+{
+    const rtp_bvh_node *b = c->b;
+    if (b[n].count || level == WIDE_SIZE_LEVELS) {
+        uint32_t x = n; /* the subtree ends with its last leaf, down the second children */
+        while (!b[x].count) {
+            if (bad_inner(c, x)) return 0;
+            x = b[x].offset;
+        }
+        if (sp->nr && n < sp->hi[sp->nr - 1]) return 0; /* ranges overlap */
+        sp->lo[sp->nr] = n, sp->hi[sp->nr] = x + 1, sp->nr++;
+        return 1;
+    }
+    if (bad_inner(c, n)) return 0;
+    sp->top[sp->nt++] = n;
+    return split_sizes(c, sp, n + 1, level + 1) && split_sizes(c, sp, b[n].offset, level + 1);
+}
+
+/* All of sat (threads: par); 0 for a malformed tree. */
+static int sizes(const wctx *c, int par)
+{
+    wsplit sp;
+    sp.nr = sp.nt = 0;
+    if (!split_sizes(c, &sp, 0, 0)) return 0;
+    int bad = 0;
+#pragma omp parallel for schedule(dynamic, 1) reduction(| : bad) if (par)
+    for (int i = 0; i < sp.nr; i++) bad |= !sizes_range(c, sp.lo[i], sp.hi[i]);
+    for (int t = sp.nt; t-- > 0;) { /* children before parents: they have larger indices */
+        const uint32_t n = sp.top[t], s = (uint32_t)c->sat[n + 1] + c->sat[c->b[n].offset];
+        c->sat[n] = (uint8_t)(s > RTP_WIDE_BLOCK ? RTP_WIDE_BLOCK + 1 : s);
+    }
+    return !bad;
+}
+
+/* Adds BVH2 node n as slot i (its area: inner slots only). */
+static int put_slot(const wctx *c, wsel *s, double *area, int i, uint32_t n)
+{
+    s->slot[i] = n;
+    if (!leaf_range(c, n, &s->first[i], &s->cnt[i])) {
+        /* An inner slot is likely split next; its second child is far away
+         * in the array (the first is the next node). */
+        const uint32_t o = c->b[n].offset;
+        if (o < c->node_count) __builtin_prefetch(&c->b[o]), __builtin_prefetch(&c->sat[o]);
+        s->cnt[i] = 0, area[i] = half_area(&c->b[n]);
+    }
+    return 1;
+}
+
+/* The slots of the wide node made from BVH2 node n: starting from its two
+ * children, the inner slot of largest surface area (the first of equal
+ * ones) is replaced by its two children until eight slots are used or only
+ * leaves remain. 0 for a malformed tree. */
+static int select_slots(const wctx *c, uint32_t n, wsel *s)
+{
+    double area[RTP_WIDE_WIDTH];
+    s->m = 1;
+    if (!put_slot(c, s, area, 0, n)) return 0;
+    if (s->cnt[0]) return 1; /* the root alone is a leaf */
+    if (!put_slot(c, s, area, 0, n + 1) || !put_slot(c, s, area, 1, c->b[n].offset)) return 0;
+    s->m = 2;
+    while (s->m < RTP_WIDE_WIDTH) {
+        int best = -1;
+        double best_a = -1;
+        for (int i = 0; i < s->m; i++)
+            if (!s->cnt[i] && area[i] > best_a) best_a = area[i], best = i;
+        if (best < 0) break;
+        const uint32_t x = s->slot[best];
+        if (bad_inner(c, x) || !put_slot(c, s, area, best, x + 1) || !put_slot(c, s, area, s->m, c->b[x].offset))
+            return 0;
+        s->m++;
+    }
+    return 1;
+}
+
 /* Finds the smallest power-of-two scale for which every child's bounds
  * round outward into 0..255 and decode (fmaf) to a box containing the
- * original. Returns 0 only for non-finite input. */
+ * original. Returns 0 only for non-finite input. Dividing by s is
+ * multiplying by 1 / s: both powers of two, so the double product is exact. */
 static int quantize_axis(float origin, float top, const float *clo, const float *chi, int m, float *scale,
                          uint8_t *qlo, uint8_t *qhi)
 {
@@ -91,9 +243,10 @@ static int quantize_axis(float origin, float top, const float *clo, const float 
     }
     for (; e <= 127; e++) {
         const float s = ldexpf(1.0f, e);
+        const double is = ldexp(1.0, -e);
         int ok = 1;
         for (int i = 0; i < m && ok; i++) {
-            double fl = floor(((double)clo[i] - origin) / s), fh = ceil(((double)chi[i] - origin) / s);
+            double fl = floor(((double)clo[i] - origin) * is), fh = ceil(((double)chi[i] - origin) * is);
             if (fl < 0) fl = 0;
             if (fl > 255) fl = 255;
             if (fh < 0) fh = 0;
@@ -116,10 +269,32 @@ static int quantize_axis(float origin, float top, const float *clo, const float 
     return 0;
 }
 
-/* A BVH2 node becomes a wide leaf child when it is a leaf or its whole
- * subtree fits one triangle block: one block test is about the cost of one
- * node test, so the inner nodes below it would only add work. */
-static int as_leaf(const wctx *c, uint32_t n) { return c->b[n].count || c->sub[n] <= RTP_WIDE_BLOCK; }
+/* The quantized node of a selection; child[] and count[] of its leaf
+ * slots set, inner slots' child[] left to the caller. 0: not quantizable. */
+static int make_node(const wctx *c, const wsel *s, rtp_wide_node *w)
+{
+    const rtp_bvh_node *b = c->b;
+    const int m = s->m;
+    memset(w, 0, sizeof *w);
+    w->nchild = (uint8_t)m;
+    for (int k = 0; k < 3; k++) {
+        float lo = INFINITY, hi = -INFINITY, clo[RTP_WIDE_WIDTH], chi[RTP_WIDE_WIDTH];
+        for (int i = 0; i < m; i++) {
+            clo[i] = b[s->slot[i]].bmin[k];
+            chi[i] = b[s->slot[i]].bmax[k];
+            lo = clo[i] < lo ? clo[i] : lo;
+            hi = chi[i] > hi ? chi[i] : hi;
+        }
+        w->origin[k] = lo;
+        uint8_t ql[RTP_WIDE_WIDTH], qh[RTP_WIDE_WIDTH];
+        if (!quantize_axis(lo, hi, clo, chi, m, &w->scale[k], ql, qh)) return 0;
+        memcpy(w->qlo[k], ql, (size_t)m);
+        memcpy(w->qhi[k], qh, (size_t)m);
+    }
+    for (int i = 0; i < m; i++)
+        if (s->cnt[i]) w->child[i] = s->first[i], w->count[i] = (uint8_t)s->cnt[i];
+    return 1;
+}
 
 /* Copies the leaf's triangles into their blocks (layout: rtp_wide.h). */
 static void gather(const wctx *c, uint32_t first, uint32_t count)
@@ -135,70 +310,102 @@ static void gather(const wctx *c, uint32_t first, uint32_t count)
     }
 }
 
-static uint32_t emit(wctx *c, uint32_t n)
+/* Node `me` and its leaves' blocks out of a finished node. */
+static void store(const wctx *c, const wsel *s, const rtp_wide_node *w, uint32_t me)
 {
-    const rtp_bvh_node *b = c->b;
-    uint32_t slot[RTP_WIDE_WIDTH];
-    int m;
-    if (as_leaf(c, n)) {
-        slot[0] = n;
-        m = 1;
-    } else {
-        slot[0] = n + 1;
-        slot[1] = b[n].offset;
-        m = 2;
-        while (m < RTP_WIDE_WIDTH) {
-            int best = -1;
-            double best_a = -1;
-            for (int i = 0; i < m; i++) {
-                if (as_leaf(c, slot[i])) continue;
-                double a = half_area(&b[slot[i]]);
-                if (a > best_a) best_a = a, best = i;
-            }
-            if (best < 0) break;
-            uint32_t s = slot[best];
-            slot[best] = s + 1;
-            slot[m++] = b[s].offset;
+    for (int i = 0; i < s->m; i++)
+        if (s->cnt[i]) gather(c, s->first[i], s->cnt[i]);
+    c->w[me] = *w;
+    decode_node(w, &c->f[me]);
+}
+
+/* Pass 1: wide nodes in the subtree made from BVH2 node n (0: malformed);
+ * *tri_end grows to the end of its triangles. */
+static uint32_t count_subtree(const wctx *c, uint32_t n, uint32_t *tri_end)
+{
+    wsel s;
+    if (!select_slots(c, n, &s)) return 0;
+    uint32_t k = 1;
+    for (int i = 0; i < s.m; i++) {
+        if (s.cnt[i]) {
+            if (s.first[i] + s.cnt[i] > *tri_end) *tri_end = s.first[i] + s.cnt[i];
+            continue;
         }
+        const uint32_t ck = count_subtree(c, s.slot[i], tri_end);
+        if (!ck) return 0;
+        k += ck;
     }
-    if (c->count >= c->cap) {
-        c->fail = 1;
-        return 0;
-    }
-    const uint32_t me = c->count++;
+    return k;
+}
+
+/* Pass 2: the subtree made from BVH2 node n, depth-first from index me;
+ * returns the index after it (0: not quantizable). */
+static uint32_t emit_subtree(const wctx *c, uint32_t n, uint32_t me)
+{
+    wsel s;
     rtp_wide_node w;
-    memset(&w, 0, sizeof w);
-    w.nchild = (uint8_t)m;
-    for (int k = 0; k < 3; k++) {
-        float lo = INFINITY, hi = -INFINITY, clo[RTP_WIDE_WIDTH], chi[RTP_WIDE_WIDTH];
-        for (int i = 0; i < m; i++) {
-            clo[i] = b[slot[i]].bmin[k];
-            chi[i] = b[slot[i]].bmax[k];
-            lo = clo[i] < lo ? clo[i] : lo;
-            hi = chi[i] > hi ? chi[i] : hi;
+    if (!select_slots(c, n, &s) || !make_node(c, &s, &w)) return 0;
+    uint32_t next = me + 1;
+    for (int i = 0; i < s.m && next; i++)
+        if (!s.cnt[i]) w.child[i] = next, next = emit_subtree(c, s.slot[i], next);
+    if (next) store(c, &s, &w, me);
+    return next;
+}
+
+/* The serially collapsed top: nodes in depth-first order; an inner slot's
+ * kid is a top node (>= 0) or a frontier subtree (-1 - its index). */
+typedef struct wtop {
+    wsel s;
+    int kid[RTP_WIDE_WIDTH];
+    uint32_t idx;
+} wtop;
+
+typedef struct wfront {
+    uint32_t n, count, base, tri_end;
+} wfront;
+
+typedef struct wplan {
+    wtop top[WIDE_TOP_MAX];
+    wfront fr[WIDE_FRONTIER_MAX];
+    int ntop, nfr;
+} wplan;
+
+static int plan_top(const wctx *c, wplan *p, uint32_t n, int level)
+{
+    const int t = p->ntop++;
+    wtop *tp = &p->top[t];
+    if (!select_slots(c, n, &tp->s)) return -1;
+    for (int i = 0; i < tp->s.m; i++) {
+        tp->kid[i] = 0;
+        if (tp->s.cnt[i]) continue;
+        if (level + 1 < WIDE_TOP_LEVELS) {
+            const int k = plan_top(c, p, tp->s.slot[i], level + 1);
+            if (k < 0) return -1;
+            p->top[t].kid[i] = k;
+        } else {
+            p->fr[p->nfr] = (wfront){tp->s.slot[i], 0, 0, 0};
+            tp->kid[i] = -1 - p->nfr++;
         }
-        w.origin[k] = lo;
-        uint8_t ql[RTP_WIDE_WIDTH], qh[RTP_WIDE_WIDTH];
-        if (!quantize_axis(lo, hi, clo, chi, m, &w.scale[k], ql, qh)) {
-            c->fail = 1;
-            return 0;
-        }
-        memcpy(w.qlo[k], ql, (size_t)m);
-        memcpy(w.qhi[k], qh, (size_t)m);
     }
-    for (int i = 0; i < m; i++)
-        if (as_leaf(c, slot[i])) {
-            w.child[i] = c->first[slot[i]];
-            w.count[i] = (uint8_t)c->sub[slot[i]];
-            gather(c, w.child[i], w.count[i]);
+    return t;
+}
+
+/* Depth-first indices of the top nodes and the frontier subtrees. */
+static uint32_t place(wplan *p, int t, uint32_t next)
+{
+    wtop *tp = &p->top[t];
+    tp->idx = next++;
+    for (int i = 0; i < tp->s.m; i++) {
+        if (tp->s.cnt[i]) continue;
+        if (tp->kid[i] >= 0) {
+            next = place(p, tp->kid[i], next);
+        } else {
+            wfront *f = &p->fr[-1 - tp->kid[i]];
+            f->base = next;
+            next += f->count;
         }
-    c->w[me] = w;
-    for (int i = 0; i < m && !c->fail; i++)
-        if (!as_leaf(c, slot[i])) {
-            uint32_t ci = emit(c, slot[i]);
-            c->w[me].child[i] = ci;
-        }
-    return me;
+    }
+    return next;
 }
 
 rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const float *positions,
@@ -207,76 +414,97 @@ rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const 
     memset(out, 0, sizeof *out);
     if (!nodes || node_count == 0 || !positions || !indices)
         return rtp_fail(err, RTP_ERR_USAGE, "wide BVH: empty BVH2 or no triangles");
-    /* Subtree sizes bottom-up (children have larger indices than parents);
-     * a leaf or a merged subtree takes at most RTP_BVH_MAX_LEAF_SIZE
-     * triangles, so a leaf child's count fits its uint8. */
-    uint32_t *sub = malloc((size_t)node_count * 2 * sizeof *sub);
-    if (!sub) return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u nodes", node_count);
-    uint32_t *first = sub + node_count, tri_count = 0;
-    for (uint32_t n = node_count; n-- > 0;) {
-        const rtp_bvh_node *b = &nodes[n];
-        if (b->count) {
-            sub[n] = b->count;
-            first[n] = b->offset;
-            if (b->offset + b->count > tri_count) tri_count = b->offset + b->count;
-        } else if (b->offset <= n + 1 || b->offset >= node_count || n + 1 >= node_count) {
-            free(sub);
-            return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: malformed BVH2 at node %u", n);
-        } else {
-            sub[n] = sub[n + 1] + sub[b->offset];
-            first[n] = first[n + 1];
-        }
-    }
-    /* Each wide node consumes at least one distinct BVH2 inner node (or the
-     * single root leaf), so node_count bounds the output. The block array
-     * gets 32 bytes of slack: masked block loads never touch it, but then no
-     * tool has to know that. */
-    size_t bytes = (size_t)node_count * sizeof(rtp_wide_node);
-    rtp_wide_node *w = aligned_alloc(64, bytes);
-    float *tris = malloc((size_t)tri_count * 9 * sizeof(float) + 32);
-    if (!w || !tris) {
-        free(sub);
-        free(w);
-        free(tris);
+    /* Threads only pay off on large trees (a parallel region costs tens of
+     * microseconds to wake a sleeping team). */
+    const int par = node_count >= 65536;
+    wctx c = {nodes, node_count, positions, indices, NULL, NULL, NULL, NULL};
+    c.sat = rtp_big_alloc(node_count);
+    wplan *p = malloc(sizeof *p);
+    if (!p || !c.sat) {
+        free(p);
+        rtp_big_free(c.sat);
         return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u nodes", node_count);
     }
-    wctx c = {nodes, sub, first, positions, indices, tris, w, 0, node_count, 0};
-    emit(&c, 0);
-    free(sub);
-    if (c.fail) {
-        free(w);
-        free(tris);
+    p->ntop = p->nfr = 0;
+    if (!sizes(&c, par) || plan_top(&c, p, 0, 0) < 0) {
+        free(p);
+        rtp_big_free(c.sat);
+        return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: malformed BVH2");
+    }
+    int bad = 0;
+#pragma omp parallel for schedule(dynamic, 1) reduction(| : bad) if (par)
+    for (int i = 0; i < p->nfr; i++) {
+        p->fr[i].count = count_subtree(&c, p->fr[i].n, &p->fr[i].tri_end);
+        bad |= !p->fr[i].count;
+    }
+    if (bad) {
+        free(p);
+        rtp_big_free(c.sat);
+        return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: malformed BVH2");
+    }
+    uint32_t tri_count = 0;
+    for (int t = 0; t < p->ntop; t++)
+        for (int i = 0; i < p->top[t].s.m; i++)
+            if (p->top[t].s.cnt[i] && p->top[t].s.first[i] + p->top[t].s.cnt[i] > tri_count)
+                tri_count = p->top[t].s.first[i] + p->top[t].s.cnt[i];
+    for (int i = 0; i < p->nfr; i++) tri_count = p->fr[i].tri_end > tri_count ? p->fr[i].tri_end : tri_count;
+    const uint32_t count = place(p, 0, 0);
+    /* Big buffers (rtp_base.h): on grid1m 36 MB of blocks, 9.6 MB of float
+     * nodes and 4.8 MB of nodes, whose 4 KB pages alone cost more than the
+     * collapse. The block array gets 32 bytes of slack: masked block loads
+     * never touch it, but then no tool has to know that. */
+    c.w = rtp_big_alloc((size_t)count * sizeof *c.w);
+    c.f = rtp_big_alloc((size_t)count * sizeof *c.f);
+    c.tris = rtp_big_alloc((size_t)tri_count * 9 * sizeof(float) + 32);
+    if (!c.w || !c.f || !c.tris) {
+        rtp_big_free(c.w);
+        rtp_big_free(c.f);
+        rtp_big_free(c.tris);
+        rtp_big_free(c.sat);
+        free(p);
+        return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u nodes", count);
+    }
+    memset(c.tris + (size_t)tri_count * 9, 0, 32);
+    const int jobs = p->ntop + p->nfr;
+#pragma omp parallel for schedule(dynamic, 1) reduction(| : bad) if (par)
+    for (int j = 0; j < jobs; j++) {
+        if (j < p->nfr) {
+            const wfront *f = &p->fr[j];
+            bad |= emit_subtree(&c, f->n, f->base) != f->base + f->count;
+        } else {
+            const wtop *tp = &p->top[j - p->nfr];
+            rtp_wide_node w;
+            if (!make_node(&c, &tp->s, &w)) {
+                bad = 1;
+                continue;
+            }
+            for (int i = 0; i < tp->s.m; i++)
+                if (!tp->s.cnt[i]) w.child[i] = tp->kid[i] >= 0 ? p->top[tp->kid[i]].idx : p->fr[-1 - tp->kid[i]].base;
+            store(&c, &tp->s, &w, tp->idx);
+        }
+    }
+    free(p);
+    rtp_big_free(c.sat);
+    if (bad) {
+        rtp_big_free(c.w);
+        rtp_big_free(c.f);
+        rtp_big_free(c.tris);
         return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: cannot quantize (non-finite boxes or malformed tree)");
     }
-    /* The bound is loose (grid1m: 37k wide nodes for 1M BVH2 nodes), so
-     * keep only what was used. */
-    rtp_wide_node *fit = aligned_alloc(64, (size_t)c.count * sizeof(rtp_wide_node));
-    if (fit) {
-        memcpy(fit, w, (size_t)c.count * sizeof(rtp_wide_node));
-        free(w);
-        w = fit;
-    }
-    rtp_wide_fnode *fn = aligned_alloc(64, (size_t)c.count * sizeof *fn);
-    if (!fn) {
-        free(w);
-        free(tris);
-        return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u nodes", c.count);
-    }
-    for (uint32_t n = 0; n < c.count; n++) decode_node(&w[n], &fn[n]);
-    out->nodes = w;
-    out->node_count = c.count;
-    out->tris = tris;
+    out->nodes = c.w;
+    out->node_count = count;
+    out->tris = c.tris;
     out->tri_count = tri_count;
-    out->fnodes = fn;
+    out->fnodes = c.f;
     return RTP_OK;
 }
 
 void rtp_wide_free(rtp_wide *w)
 {
     if (!w) return;
-    free(w->nodes);
-    free(w->tris);
-    free(w->fnodes);
+    rtp_big_free(w->nodes);
+    rtp_big_free(w->tris);
+    rtp_big_free(w->fnodes);
     memset(w, 0, sizeof *w);
 }
 

@@ -15,6 +15,7 @@
 
 #include <immintrin.h> /* _mm_getcsr / _mm_setcsr: x86-64 has SSE in every build */
 #include <math.h>
+#include <omp.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -1177,6 +1178,63 @@ static void test_wide_daz(void **state)
     rtp_bvh_free(&bvh);
 }
 
+/* The collapse runs in parallel over subtrees on large trees (a BVH2 of
+ * 64k nodes or more): its output must be the same bytes at any thread count
+ * and pass the checker; out-of-range child offsets anywhere in the BVH2 are
+ * refused without reading out of bounds. */
+static void test_wide_threads(void **state)
+{
+    (void)state;
+    mesh m = soup(90000, -1, 2, 0.02, 11);
+    rtp_error err = {0};
+    rtp_bvh bvh;
+    assert_int_equal(rtp_bvh_build(m.pos, m.nv, m.idx, m.nt, NULL, &bvh, &err), RTP_OK);
+    assert_true(bvh.node_count >= 65536);
+    uint32_t *bidx = permute(&m, bvh.prim_order);
+    const int saved = omp_get_max_threads();
+    rtp_wide ref = {0};
+    for (int t = 1; t <= 4; t++) {
+        omp_set_num_threads(t);
+        rtp_wide w;
+        assert_int_equal(rtp_wide_build(bvh.nodes, bvh.node_count, m.pos, bidx, &w, &err), RTP_OK);
+        if (t == 1) {
+            assert_int_equal(rtp_wide_check(&w, m.pos, m.nv, bidx, m.nt, &err), RTP_OK);
+            ref = w;
+            continue;
+        }
+        assert_int_equal(w.node_count, ref.node_count);
+        assert_int_equal(w.tri_count, ref.tri_count);
+        assert_memory_equal(w.nodes, ref.nodes, (size_t)w.node_count * sizeof *w.nodes);
+        assert_memory_equal(w.fnodes, ref.fnodes, (size_t)w.node_count * sizeof *w.fnodes);
+        assert_memory_equal(w.tris, ref.tris, (size_t)w.tri_count * 9 * sizeof(float));
+        rtp_wide_free(&w);
+    }
+    rtp_wide_free(&ref);
+    /* Broken child offsets: near the root (the serial top), in the middle
+     * and near the end (inside the parallel subtrees). */
+    rtp_bvh_node *copy = malloc((size_t)bvh.node_count * sizeof *copy);
+    assert_non_null(copy);
+    const uint32_t at[] = {0, 1, bvh.node_count / 3, bvh.node_count / 2, bvh.node_count - 40};
+    const uint32_t bad[] = {0, 1, 2, UINT32_MAX};
+    for (size_t i = 0; i < sizeof at / sizeof *at; i++) {
+        uint32_t n = at[i];
+        while (bvh.nodes[n].count) n++; /* the next inner node */
+        for (size_t j = 0; j < sizeof bad / sizeof *bad; j++) {
+            memcpy(copy, bvh.nodes, (size_t)bvh.node_count * sizeof *copy);
+            copy[n].offset = bad[j] == 2 ? n + 1 : bad[j] == UINT32_MAX ? bvh.node_count : bad[j];
+            omp_set_num_threads(2);
+            rtp_wide w;
+            assert_int_equal(rtp_wide_build(copy, bvh.node_count, m.pos, bidx, &w, &err), RTP_ERR_INVALID);
+            assert_null(w.nodes);
+        }
+    }
+    omp_set_num_threads(saved);
+    free(copy);
+    free(bidx);
+    rtp_bvh_free(&bvh);
+    mesh_free(&m);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1185,7 +1243,7 @@ int main(void)
         cmocka_unit_test(test_self_intersection), cmocka_unit_test(test_deep_tree),
         cmocka_unit_test(test_packet_sizes), cmocka_unit_test(test_packet_avx512),
         cmocka_unit_test(test_wide_blocks), cmocka_unit_test(test_wide_packets),
-        cmocka_unit_test(test_wide_daz),
+        cmocka_unit_test(test_wide_daz), cmocka_unit_test(test_wide_threads),
     };
     /* RTP_TEST_FILTER=test_packet_sizes (a cmocka pattern) runs a subset */
     if (getenv("RTP_TEST_FILTER")) cmocka_set_test_filter(getenv("RTP_TEST_FILTER"));

@@ -47,3 +47,11 @@ endif()
 # Run by hand: ./build/tests/bench/bench_format [--quick] [--data DIR]
 add_executable(bench_format bench_format.c bench_draco.cc)
 target_link_libraries(bench_format PRIVATE rtpack_accel rtpack_samples rtpack_import rtpack_format draco::draco m)
+
+# bench_wide: the BVH2 -> BVH8 collapse (rtp_wide_build) at 1 and 2 threads,
+# median of fresh collapses, and a hash of the output that must not depend
+# on the thread count (exit 1 when it does). Run by hand:
+#   ./build/tests/bench/bench_wide --threads 1,2
+add_executable(bench_wide bench_wide.c)
+target_link_libraries(bench_wide PRIVATE rtpack_accel rtpack_samples rtpack_import rtpack_format OpenMP::OpenMP_C m)
+target_compile_definitions(bench_wide PRIVATE RTPACK_SHARED_DATA_DEFAULT="${RTPACK_SHARED_DATA}")
