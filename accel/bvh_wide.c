@@ -72,6 +72,7 @@ static void decode_node(const rtp_wide_node *n, rtp_wide_fnode *f)
  *     place. Collapsing twice is cheaper than a buffer per subtree and a
  *     copy (each new page of those costs a fault). */
 
+#define RTP_WIDE_PARALLEL_NODES (1u << 18) /* BVH2 nodes from which the collapse uses threads */
 #define WIDE_TOP_LEVELS 3 /* up to 1 + 8 + 64 serial nodes and 512 subtrees */
 #define WIDE_TOP_MAX 73
 #define WIDE_FRONTIER_MAX 512
@@ -414,9 +415,12 @@ rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const 
     memset(out, 0, sizeof *out);
     if (!nodes || node_count == 0 || !positions || !indices)
         return rtp_fail(err, RTP_ERR_USAGE, "wide BVH: empty BVH2 or no triangles");
-    /* Threads only pay off on large trees (a parallel region costs tens of
-     * microseconds to wake a sleeping team). */
-    const int par = node_count >= 65536;
+    /* Threads only pay off on large trees: below ~130k triangles the serial
+     * collapse takes a few ms, and on a shared machine each of the three
+     * parallel regions may wait a time slice for a descheduled thread
+     * (bench_trace saw horse's 103k-node collapse take 17 ms wall at 2
+     * threads, 2-3 ms serial). */
+    const int par = node_count >= RTP_WIDE_PARALLEL_NODES;
     wctx c = {nodes, node_count, positions, indices, NULL, NULL, NULL, NULL};
     c.sat = rtp_big_alloc(node_count);
     wplan *p = malloc(sizeof *p);

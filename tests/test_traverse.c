@@ -1179,17 +1179,17 @@ static void test_wide_daz(void **state)
 }
 
 /* The collapse runs in parallel over subtrees on large trees (a BVH2 of
- * 64k nodes or more): its output must be the same bytes at any thread count
+ * 2^18 nodes or more): its output must be the same bytes at any thread count
  * and pass the checker; out-of-range child offsets anywhere in the BVH2 are
  * refused without reading out of bounds. */
 static void test_wide_threads(void **state)
 {
     (void)state;
-    mesh m = soup(90000, -1, 2, 0.02, 11);
+    mesh m = soup(300000, -1, 2, 0.01, 11);
     rtp_error err = {0};
     rtp_bvh bvh;
     assert_int_equal(rtp_bvh_build(m.pos, m.nv, m.idx, m.nt, NULL, &bvh, &err), RTP_OK);
-    assert_true(bvh.node_count >= 65536);
+    assert_true(bvh.node_count >= 1u << 18);
     uint32_t *bidx = permute(&m, bvh.prim_order);
     const int saved = omp_get_max_threads();
     rtp_wide ref = {0};
