@@ -54,3 +54,11 @@ target_link_libraries(bench_format PRIVATE rtpack_accel rtpack_samples rtpack_im
 #   ./build/tests/bench/bench_image /tmp/gi/f_0.pfm
 add_executable(bench_image bench_image.c)
 target_link_libraries(bench_image PRIVATE rtpack_render rtpack_format PkgConfig::SPNG)
+
+# bench_wide: the BVH2 -> BVH8 collapse (rtp_wide_build) at 1 and 2 threads,
+# median of fresh collapses, and a hash of the output that must not depend
+# on the thread count (exit 1 when it does). Run by hand:
+#   ./build/tests/bench/bench_wide --threads 1,2
+add_executable(bench_wide bench_wide.c)
+target_link_libraries(bench_wide PRIVATE rtpack_accel rtpack_samples rtpack_import rtpack_format OpenMP::OpenMP_C m)
+target_compile_definitions(bench_wide PRIVATE RTPACK_SHARED_DATA_DEFAULT="${RTPACK_SHARED_DATA}")
