@@ -114,11 +114,15 @@ static uint64_t embree_frame(RTCScene scene, const cam *c, int packet, uint8_t *
     const uint32_t w = c->w, h = c->h;
     uint64_t hits = 0;
     if (packet == 1) {
-#pragma omp parallel for schedule(dynamic, 4) reduction(+ : hits)
-        for (uint32_t y = 0; y < h; y++) {
+        /* 8x8 tiles, a row of tiles per task: the order rtplay traces
+         * single rays in (neighbouring rays share nodes in cache). */
+#pragma omp parallel for schedule(dynamic, 1) reduction(+ : hits)
+        for (uint32_t ty = 0; ty < (h + 7) / 8; ty++) {
             struct RTCIntersectContext ctx;
             rtcInitIntersectContext(&ctx);
-            for (uint32_t x = 0; x < w; x++) {
+            for (uint32_t q = 0; q < (w + 7) / 8 * 64; q++) {
+                const uint32_t x = q / 64 * 8 + q % 8, y = ty * 8 + q % 64 / 8;
+                if (x >= w || y >= h) continue;
                 float d[3];
                 ray_dir(c, x, y, d);
                 struct RTCRayHit rh;
