@@ -56,9 +56,12 @@
  *
  * Memory (1M triangles): references 32 MB; per thread a scratch of
  *   task_min references (2 MB) and one pair of bin sets per depth (touched
- *   only to the depth used); node slots 2N-1 * 32 bytes reserved but only
- *   touched where used (about 1.06 N nodes), shrunk at the end; prim_order
- *   4 MB, written at the leaves. Allocation per top node only.
+ *   only to the depth used); node slots 2N-1 * 32 bytes reserved, touched
+ *   where used (about 1.06 N nodes, rounded up to huge pages), kept as is;
+ *   prim_order 4 MB, written at the leaves. The big arrays come from
+ *   rtp_big_alloc: with 4 KB pages their first touch alone cost more than
+ *   the rest of the build (about 2.3 ms per MB here). Allocation per top
+ *   node only.
  */
 #include "rtp_accel.h"
 
@@ -1151,7 +1154,7 @@ static scratch *scratch_new(uint32_t nrefs)
 {
     scratch *ws = aligned_malloc(sizeof *ws);
     if (!ws) return NULL;
-    ws->refs = aligned_malloc((size_t)nrefs * sizeof *ws->refs);
+    ws->refs = rtp_big_alloc((size_t)nrefs * sizeof *ws->refs);
     if (!ws->refs) {
         free(ws);
         return NULL;
@@ -1162,7 +1165,7 @@ static scratch *scratch_new(uint32_t nrefs)
 static void scratch_free(scratch *ws)
 {
     if (!ws) return;
-    free(ws->refs);
+    rtp_big_free(ws->refs);
     free(ws);
 }
 
@@ -1529,9 +1532,9 @@ static rtp_status build_sah(const float *positions, const uint32_t *indices, uin
     int par = ctx.threads > 1 && tri_count >= ctx.task_min;
 
     size_t nslots = 2 * (size_t)tri_count - 1;
-    ctx.refs = aligned_malloc((size_t)tri_count * sizeof *ctx.refs);
-    ctx.order = malloc((size_t)tri_count * sizeof *ctx.order);
-    ctx.nodes = malloc(nslots * sizeof *ctx.nodes);
+    ctx.refs = rtp_big_alloc((size_t)tri_count * sizeof *ctx.refs);
+    ctx.order = rtp_big_alloc((size_t)tri_count * sizeof *ctx.order);
+    ctx.nodes = rtp_big_alloc(nslots * sizeof *ctx.nodes);
     node_bins *root_bins = aligned_malloc(sizeof *root_bins);
     refs_acc *acc = aligned_malloc((size_t)ctx.threads * sizeof *acc);
     bin_set *loc = aligned_malloc((size_t)ctx.threads * sizeof *loc);
@@ -1582,15 +1585,17 @@ done:
     free(acc);
     free(ctx.blocks);
     free(root_bins);
-    free(ctx.refs);
+    rtp_big_free(ctx.refs);
     if (st != RTP_OK) {
-        free(ctx.nodes);
-        free(ctx.order);
+        rtp_big_free(ctx.nodes);
+        rtp_big_free(ctx.order);
         memset(out, 0, sizeof *out);
         return st;
     }
-    rtp_bvh_node *shrunk = realloc(ctx.nodes, (size_t)out->node_count * sizeof *shrunk);
-    out->nodes = shrunk ? shrunk : ctx.nodes;
+    /* Not shrunk: the slots past node_count were never touched (or, with
+     * huge pages, share pages with used ones), and a copy would pay the
+     * first-touch cost again. */
+    out->nodes = ctx.nodes;
     out->prim_order = ctx.order;
     out->prim_count = tri_count;
     return RTP_OK;
@@ -1614,7 +1619,7 @@ rtp_status rtp_bvh_build(const float *positions, uint32_t vertex_count, const ui
 void rtp_bvh_free(rtp_bvh *bvh)
 {
     if (!bvh) return;
-    free(bvh->nodes);
-    free(bvh->prim_order);
+    rtp_big_free(bvh->nodes);
+    rtp_big_free(bvh->prim_order);
     memset(bvh, 0, sizeof *bvh);
 }

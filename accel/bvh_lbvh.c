@@ -25,7 +25,9 @@
  *  4. Boxes: leaves from their triangle, inner nodes as each task's
  *     recursion returns, then the few top nodes by a reverse sweep.
  * Memory: 8 bytes per triangle of keys, 64 bytes per triangle of nodes
- * (also the scratch of steps 1-2), prim_order 4.
+ * (also the scratch of steps 1-2), prim_order 4, all from rtp_big_alloc
+ * (huge pages: with 4 KB pages the first touch of these 76 MB per million
+ * triangles cost more than the build itself).
  */
 #include "rtp_accel.h"
 
@@ -85,10 +87,6 @@ static inline void tri_box(const float *pos, const uint32_t *idx, uint32_t t, fl
     }
 }
 
-/* Plain malloc: transparent huge pages (madvise) were tried and dropped:
- * with the kernel's default defrag=madvise, a first fault can stall on
- * direct compaction (225 ms seen here). */
-static void *lbvh_alloc(size_t bytes) { return malloc(bytes); }
 
 #ifndef LBVH_PDEP
 /* Spreads the low 21 bits of v to every third bit. */
@@ -287,15 +285,15 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
     uint32_t node_count = 2 * n - 1;
     uint32_t tmin = n / 16 > 4096 ? n / 16 : 4096; /* a function of n only */
     uint32_t cap = 2 * (n / tmin + 1) * (RTP_BVH_MAX_DEPTH + 1);
-    rtp_bvh_node *nodes = lbvh_alloc((size_t)node_count * sizeof *nodes);
-    uint64_t *key = lbvh_alloc((size_t)n * sizeof *key);
-    uint32_t *order = malloc((size_t)n * sizeof *order);
+    rtp_bvh_node *nodes = rtp_big_alloc((size_t)node_count * sizeof *nodes);
+    uint64_t *key = rtp_big_alloc((size_t)n * sizeof *key);
+    uint32_t *order = rtp_big_alloc((size_t)n * sizeof *order);
     uint32_t *top = malloc((size_t)cap * sizeof *top);
     lbvh_task *tasks = malloc((size_t)cap * sizeof *tasks);
     if (!nodes || !key || !order || !top || !tasks) {
-        free(nodes);
-        free(key);
-        free(order);
+        rtp_big_free(nodes);
+        rtp_big_free(key);
+        rtp_big_free(order);
         free(top);
         free(tasks);
         return rtp_fail(err, RTP_ERR_NOMEM, "bvh build: out of memory for %u triangles", (unsigned)n);
@@ -337,9 +335,9 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
         }
     }
     if (bad != UINT32_MAX) {
-        free(nodes);
-        free(key);
-        free(order);
+        rtp_big_free(nodes);
+        rtp_big_free(key);
+        rtp_big_free(order);
         free(top);
         free(tasks);
         return rtp_fail(err, RTP_ERR_INVALID, "bvh build: triangle %u has a non-finite vertex coordinate",
@@ -363,9 +361,9 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
         key[t] = (m >> cshift) << ibits | t;
     }
     if (!radix_sort(key, (uint64_t *)(void *)nodes, n, ibits, threads)) {
-        free(nodes);
-        free(key);
-        free(order);
+        rtp_big_free(nodes);
+        rtp_big_free(key);
+        rtp_big_free(order);
         free(top);
         free(tasks);
         return rtp_fail(err, RTP_ERR_NOMEM, "bvh build: out of memory");
@@ -385,10 +383,10 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
     }
     free(top);
     free(tasks);
-    free(key);
+    rtp_big_free(key);
     if (!ok) { /* cannot happen: cap bounds the top tree */
-        free(nodes);
-        free(order);
+        rtp_big_free(nodes);
+        rtp_big_free(order);
         return rtp_fail(err, RTP_ERR_RUNTIME, "bvh build: LBVH top tree overflow");
     }
     out->nodes = nodes;

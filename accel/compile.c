@@ -48,8 +48,9 @@ typedef struct tree {
 
 static void tree_free(tree *t)
 {
-    free(t->nodes);
-    free(t->leaf_tris);
+    if (t->kind == RTP_HIER_BVH2) rtp_big_free(t->nodes); /* rtp_bvh_build's array */
+    else free(t->nodes);
+    rtp_big_free(t->leaf_tris);
     memset(t, 0, sizeof *t);
 }
 
@@ -85,14 +86,16 @@ static rtp_status tree_build(rtp_hier_kind kind, const float *pos, uint32_t nv, 
         memcpy(t->bounds + 3, k.bmax, 12);
         t->cost = rtp_skd_sah_cost(k.nodes, k.node_count, k.bmin, k.bmax);
     }
-    t->leaf_tris = malloc((size_t)nt * 12 + 16);
+    t->leaf_tris = rtp_big_alloc((size_t)nt * 12 + 16);
     if (!t->leaf_tris) {
-        free(order);
+        if (kind == RTP_HIER_BVH2) rtp_big_free(order);
+        else free(order);
         tree_free(t);
         return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     }
     for (uint32_t k = 0; k < nt; k++) memcpy(t->leaf_tris + (size_t)k * 3, tris + (size_t)order[k] * 3, 12);
-    free(order);
+    if (kind == RTP_HIER_BVH2) rtp_big_free(order);
+    else free(order);
     return RTP_OK;
 }
 

@@ -40,7 +40,10 @@ typedef struct rtp_build_options {
  * (leaf_indices[3k + v] = indices[3 * prim_order[k] + v]). A leaf's `offset`
  * indexes that leaf order, and the leaves met in depth-first order cover
  * [0, prim_count) consecutively. tri_count == 0 gives node_count == 0 and
- * nodes == NULL: callers must not traverse an empty tree. */
+ * nodes == NULL: callers must not traverse an empty tree. Both arrays come
+ * from rtp_big_alloc (huge pages: a fresh build's first touch is most of
+ * its cost otherwise) and are released with rtp_bvh_free, or each with
+ * rtp_big_free; never with free(). */
 typedef struct rtp_bvh {
     rtp_bvh_node *nodes;
     uint32_t node_count;
