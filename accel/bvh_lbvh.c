@@ -7,12 +7,13 @@
  *     the shift-and-mask spread under RTPACK_NO_SIMD).
  *  2. Sort keys: the top 64 - b Morton bits above the triangle index in
  *     the low b = max(ceil(log2 n), 64 - LBVH_KEY_CODE_BITS) bits, so one
- *     64-bit array carries both. Stable LSD radix sort over the code bits
- *     only (ceil((64 - b) / 12) passes of equal digits of at most 12 bits),
- *     fixed chunks, per-chunk histograms with a fixed prefix: the order is
- *     the unique stable order, whatever the thread count. Equal (truncated)
- *     codes therefore stay in index order. Passes whose digit is the same
- *     for every key are skipped. The node array is the sort's scratch.
+ *     64-bit array carries both. Stable radix sort over the code bits only:
+ *     one MSD pass on the 8 highest differing bits over fixed chunks
+ *     (per-chunk histograms, fixed prefix), then each bucket LSD-sorted in
+ *     cache (radix_sort, the parallel LSD over fixed chunks, for a bucket
+ *     too big for that). The order is the unique stable order, whatever the
+ *     thread count; equal (truncated) codes stay in index order. The node
+ *     array is the sort's scratch.
  *  3. Topology top-down on the truncated codes: a range [f, l] of sorted
  *     triangles splits where the highest bit differing between code[f] and
  *     code[l] flips (binary search); ranges of equal codes split at the
@@ -47,6 +48,15 @@ int rtp_accel_threads_(int requested); /* bvh_build.c */
 
 #define LBVH_CHUNK 65536u
 #define LBVH_MAX_DIGIT_BITS 12
+/* msd_sort: the first digit's bits (256 buckets: few enough write streams
+ * for the scatter, a few thousand keys per bucket at 1M), the digit bits of
+ * the in-cache passes, the bucket size sorted in cache (larger ones, from
+ * clustered input, go through radix_sort), and the size below which a
+ * bucket is insertion-sorted. */
+#define LBVH_MSD_BITS 8
+#define LBVH_BUCKET_DIGIT_BITS 10
+#define LBVH_BUCKET_MAX 65536u
+#define LBVH_INSERTION_MAX 32u
 #define LBVH_MORTON_BITS 21
 /* Morton bits kept in a sort key (fewer if the index needs more than 28):
  * 12 per axis, three 12-bit radix passes. Measured on spheres, soups and
@@ -277,6 +287,118 @@ static int radix_sort(uint64_t *key, uint64_t *tmp, uint32_t n, int lo_bit, int 
     return 1;
 }
 
+/* Stable LSD sort of a (cache-sized) bucket on bits [lo_bit, hi_bit) of
+ * its keys, from a, with b as scratch (both of n keys); returns which of
+ * the two holds the result. */
+static uint64_t *bucket_sort(uint64_t *a, uint64_t *b, uint32_t n, int lo_bit, int hi_bit)
+{
+    if (n < 2 || hi_bit <= lo_bit) return a;
+    const uint64_t m = (hi_bit >= 64 ? ~(uint64_t)0 : ((uint64_t)1 << hi_bit) - 1) & ~(((uint64_t)1 << lo_bit) - 1);
+    if (n <= LBVH_INSERTION_MAX) { /* stable insertion sort on the masked bits */
+        for (uint32_t i = 1; i < n; i++) {
+            uint64_t k = a[i];
+            uint32_t j = i;
+            while (j > 0 && (a[j - 1] & m) > (k & m)) {
+                a[j] = a[j - 1];
+                j--;
+            }
+            a[j] = k;
+        }
+        return a;
+    }
+    int cb = hi_bit - lo_bit;
+    int passes = (cb + LBVH_BUCKET_DIGIT_BITS - 1) / LBVH_BUCKET_DIGIT_BITS;
+    int dbits = (cb + passes - 1) / passes;
+    uint32_t buckets = 1u << dbits, dmask = buckets - 1;
+    uint32_t h[1u << LBVH_BUCKET_DIGIT_BITS];
+    uint64_t *src = a, *dst = b;
+    for (int p = 0; p < passes; p++) {
+        int shift = lo_bit + p * dbits;
+        memset(h, 0, buckets * sizeof *h);
+        for (uint32_t i = 0; i < n; i++) h[(src[i] >> shift) & dmask]++;
+        uint32_t run = 0;
+        int trivial = 0;
+        for (uint32_t d = 0; d < buckets; d++) {
+            uint32_t v = h[d];
+            trivial |= v == n;
+            h[d] = run;
+            run += v;
+        }
+        if (trivial) continue;
+        for (uint32_t i = 0; i < n; i++) {
+            uint64_t k = src[i];
+            dst[h[(k >> shift) & dmask]++] = k;
+        }
+        uint64_t *t = src;
+        src = dst;
+        dst = t;
+    }
+    return src;
+}
+
+/* The same order as radix_sort (the unique stable order on bits [lo_bit,
+ * 64); the keys are distinct anyway), with far fewer passes over memory:
+ * one most-significant-digit pass (LBVH_MSD_BITS below the highest bit
+ * that differs between keys, `varying`) over fixed chunks into tmp, then
+ * every bucket, a few thousand keys, sorted in cache by bucket_sort in
+ * parallel and written back to key. A bucket too big for that (clustered
+ * input) goes through radix_sort. */
+static int msd_sort(uint64_t *key, uint64_t *tmp, uint32_t n, int lo_bit, uint64_t varying, int threads)
+{
+    varying &= ~(((uint64_t)1 << lo_bit) - 1);
+    if (!varying) return 1; /* one code: index order is the order */
+    int top = 64 - clz64(varying);
+    int dbits = top - lo_bit < LBVH_MSD_BITS ? top - lo_bit : LBVH_MSD_BITS;
+    int shift = top - dbits;
+    uint32_t buckets = 1u << dbits, dmask = buckets - 1;
+    uint32_t nch = (n + LBVH_CHUNK - 1) / LBVH_CHUNK;
+    uint32_t *hist = malloc(((size_t)nch + 1) * buckets * sizeof *hist);
+    if (!hist) return 0;
+    uint32_t *start = hist + (size_t)nch * buckets; /* first key of each bucket */
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (n >= LBVH_PAR_MIN)
+    for (uint32_t ch = 0; ch < nch; ch++) {
+        uint32_t *h = hist + (size_t)ch * buckets;
+        memset(h, 0, buckets * sizeof *h);
+        uint32_t b = ch * LBVH_CHUNK, e = n - b > LBVH_CHUNK ? b + LBVH_CHUNK : n;
+        for (uint32_t i = b; i < e; i++) h[(key[i] >> shift) & dmask]++;
+    }
+    uint32_t run = 0;
+    for (uint32_t d = 0; d < buckets; d++) {
+        start[d] = run;
+        for (uint32_t ch = 0; ch < nch; ch++) {
+            uint32_t *h = hist + (size_t)ch * buckets + d;
+            uint32_t v = *h;
+            *h = run;
+            run += v;
+        }
+    }
+#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (n >= LBVH_PAR_MIN)
+    for (uint32_t ch = 0; ch < nch; ch++) {
+        uint32_t *h = hist + (size_t)ch * buckets;
+        uint32_t b = ch * LBVH_CHUNK, e = n - b > LBVH_CHUNK ? b + LBVH_CHUNK : n;
+        for (uint32_t i = b; i < e; i++) {
+            uint64_t k = key[i];
+            tmp[h[(k >> shift) & dmask]++] = k;
+        }
+    }
+#pragma omp parallel for schedule(dynamic, 4) num_threads(threads) if (n >= LBVH_PAR_MIN)
+    for (uint32_t d = 0; d < buckets; d++) {
+        uint32_t b = start[d], e = d + 1 < buckets ? start[d + 1] : n;
+        if (e - b > LBVH_BUCKET_MAX) continue;
+        if (bucket_sort(tmp + b, key + b, e - b, lo_bit, shift) == tmp + b)
+            memcpy(key + b, tmp + b, (size_t)(e - b) * sizeof *key);
+    }
+    int ok = 1;
+    for (uint32_t d = 0; d < buckets && ok; d++) {
+        uint32_t b = start[d], e = d + 1 < buckets ? start[d + 1] : n;
+        if (e - b <= LBVH_BUCKET_MAX) continue;
+        ok = radix_sort(tmp + b, key + b, e - b, lo_bit, threads);
+        memcpy(key + b, tmp + b, (size_t)(e - b) * sizeof *key);
+    }
+    free(hist);
+    return ok;
+}
+
 rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, uint32_t tri_count,
                                const rtp_build_options *opt, rtp_bvh *out, rtp_error *err)
 {
@@ -353,14 +475,19 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
     if (ibits < 64 - LBVH_KEY_CODE_BITS) ibits = 64 - LBVH_KEY_CODE_BITS;
     int cshift = 63 - (64 - ibits); /* Morton bits dropped */
     uint64_t imask = ((uint64_t)1 << ibits) - 1;
-#pragma omp parallel for schedule(dynamic, 16384) num_threads(threads) if (n >= LBVH_PAR_MIN)
+    uint64_t kand = ~(uint64_t)0, kor = 0; /* bits that differ between keys: kand ^ kor */
+#pragma omp parallel for schedule(dynamic, 16384) num_threads(threads) if (n >= LBVH_PAR_MIN) \
+    reduction(&: kand) reduction(|: kor)
     for (uint32_t t = 0; t < n; t++) {
         const float *cc = cent + 3 * (size_t)t;
         uint64_t m = morton3(quantise(cc[0], clo[0], scale[0]), quantise(cc[1], clo[1], scale[1]),
                              quantise(cc[2], clo[2], scale[2]));
-        key[t] = (m >> cshift) << ibits | t;
+        uint64_t k = (m >> cshift) << ibits | t;
+        key[t] = k;
+        kand &= k;
+        kor |= k;
     }
-    if (!radix_sort(key, (uint64_t *)(void *)nodes, n, ibits, threads)) {
+    if (!msd_sort(key, (uint64_t *)(void *)nodes, n, ibits, kand ^ kor, threads)) {
         rtp_big_free(nodes);
         rtp_big_free(key);
         rtp_big_free(order);
