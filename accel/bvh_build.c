@@ -1345,7 +1345,7 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
                                const rtp_build_options *opt, rtp_bvh *out, rtp_error *err);
 int rtp_accel_threads_(int requested);
 rtp_status rtp_accel_check_input_(const float *positions, uint32_t vertex_count, const uint32_t *indices,
-                                  uint32_t tri_count, rtp_error *err);
+                                  uint32_t tri_count, int threads, rtp_error *err);
 
 int rtp_accel_threads_(int requested)
 {
@@ -1358,18 +1358,36 @@ int rtp_accel_threads_(int requested)
     return t > 0 ? t : 1;
 }
 
+/* The index check reads every index: parallel above this many, since it
+ * runs before either builder's first parallel pass. The first bad index is
+ * a min-reduction, so the message does not depend on the thread count. */
+#define CHECK_PAR_MIN 786432u
+
 rtp_status rtp_accel_check_input_(const float *positions, uint32_t vertex_count, const uint32_t *indices,
-                                  uint32_t tri_count, rtp_error *err)
+                                  uint32_t tri_count, int threads, rtp_error *err)
 {
     if (tri_count > RTP_BVH_MAX_TRIANGLES)
         return rtp_fail(err, RTP_ERR_INVALID, "bvh build: %u triangles exceed the limit of %u",
                         (unsigned)tri_count, (unsigned)RTP_BVH_MAX_TRIANGLES);
     if (tri_count && (!positions || !indices))
         return rtp_fail(err, RTP_ERR_USAGE, "bvh build: NULL positions or indices");
-    for (uint64_t i = 0; i < (uint64_t)tri_count * 3; i++)
-        if (indices[i] >= vertex_count)
-            return rtp_fail(err, RTP_ERR_INVALID, "bvh build: triangle %u: vertex index %u >= vertex count %u",
-                            (unsigned)(i / 3), (unsigned)indices[i], (unsigned)vertex_count);
+    const uint64_t ni = (uint64_t)tri_count * 3;
+    uint64_t first = UINT64_MAX;
+#pragma omp parallel for schedule(static) num_threads(threads) reduction(min: first) if (threads > 1 && ni >= CHECK_PAR_MIN)
+    for (uint64_t c = 0; c < ni; c += PAR_CHUNK) {
+        uint64_t e = ni - c > PAR_CHUNK ? c + PAR_CHUNK : ni;
+        uint32_t worst = 0; /* branch-free scan, then find the first */
+        for (uint64_t i = c; i < e; i++) worst = indices[i] > worst ? indices[i] : worst;
+        if (worst < vertex_count) continue;
+        for (uint64_t i = c; i < e; i++)
+            if (indices[i] >= vertex_count) {
+                first = i < first ? i : first;
+                break;
+            }
+    }
+    if (first != UINT64_MAX)
+        return rtp_fail(err, RTP_ERR_INVALID, "bvh build: triangle %u: vertex index %u >= vertex count %u",
+                        (unsigned)(first / 3), (unsigned)indices[first], (unsigned)vertex_count);
     return RTP_OK;
 }
 
@@ -1606,7 +1624,8 @@ rtp_status rtp_bvh_build(const float *positions, uint32_t vertex_count, const ui
 {
     if (!out) return rtp_fail(err, RTP_ERR_USAGE, "bvh build: NULL output");
     memset(out, 0, sizeof *out);
-    rtp_status s = rtp_accel_check_input_(positions, vertex_count, indices, tri_count, err);
+    rtp_status s =
+        rtp_accel_check_input_(positions, vertex_count, indices, tri_count, rtp_accel_threads_(opt ? opt->threads : 0), err);
     if (s != RTP_OK) return s;
     if (tri_count == 0) return RTP_OK; /* empty tree: node_count 0, nodes NULL */
     if (opt && opt->builder == RTP_BUILDER_LBVH)

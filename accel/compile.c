@@ -7,6 +7,8 @@
 #include <string.h>
 #include <time.h>
 
+int rtp_accel_threads_(int requested); /* bvh_build.c */
+
 /* Compiles retried on a finer grid at most (see rtp_compile). */
 #define RTP_GRID_RETRIES 6
 
@@ -93,6 +95,9 @@ static rtp_status tree_build(rtp_hier_kind kind, const float *pos, uint32_t nv, 
         tree_free(t);
         return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     }
+    /* a gather from all over tris: parallel, like the build it follows */
+    int threads = rtp_accel_threads_(bo ? bo->threads : 0);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && nt >= 262144)
     for (uint32_t k = 0; k < nt; k++) memcpy(t->leaf_tris + (size_t)k * 3, tris + (size_t)order[k] * 3, 12);
     if (kind == RTP_HIER_BVH2) rtp_big_free(order);
     else free(order);

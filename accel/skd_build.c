@@ -34,7 +34,7 @@
 
 int rtp_accel_threads_(int requested); /* bvh_build.c */
 rtp_status rtp_accel_check_input_(const float *positions, uint32_t vertex_count, const uint32_t *indices,
-                                  uint32_t tri_count, rtp_error *err);
+                                  uint32_t tri_count, int threads, rtp_error *err);
 
 #define SKD_COST_TRAV 1.0f
 #define SKD_COST_ISECT 1.0f
@@ -356,10 +356,10 @@ rtp_status rtp_skd_build(const float *positions, uint32_t vertex_count, const ui
 {
     if (!out) return rtp_fail(err, RTP_ERR_USAGE, "skd build: NULL output");
     memset(out, 0, sizeof *out);
-    rtp_status st = rtp_accel_check_input_(positions, vertex_count, indices, tri_count, err);
+    int threads = rtp_accel_threads_(opt ? opt->threads : 0);
+    rtp_status st = rtp_accel_check_input_(positions, vertex_count, indices, tri_count, threads, err);
     if (st != RTP_OK) return st;
     if (tri_count == 0) return RTP_OK;
-    int threads = rtp_accel_threads_(opt ? opt->threads : 0);
     skd_ctx ctx;
     memset(&ctx, 0, sizeof ctx);
     uint32_t ml = opt && opt->max_leaf_size ? opt->max_leaf_size : RTP_SKD_DEFAULT_LEAF_SIZE;
