@@ -56,9 +56,12 @@
  *
  * Memory (1M triangles): references 32 MB; per thread a scratch of
  *   task_min references (2 MB) and one pair of bin sets per depth (touched
- *   only to the depth used); node slots 2N-1 * 32 bytes reserved but only
- *   touched where used (about 1.06 N nodes), shrunk at the end; prim_order
- *   4 MB, written at the leaves. Allocation per top node only.
+ *   only to the depth used); node slots 2N-1 * 32 bytes reserved, touched
+ *   where used (about 1.06 N nodes, rounded up to huge pages), kept as is;
+ *   prim_order 4 MB, written at the leaves. The big arrays come from
+ *   rtp_big_alloc: with 4 KB pages their first touch alone cost more than
+ *   the rest of the build (about 2.3 ms per MB here). Allocation per top
+ *   node only.
  */
 #include "rtp_accel.h"
 
@@ -1151,7 +1154,7 @@ static scratch *scratch_new(uint32_t nrefs)
 {
     scratch *ws = aligned_malloc(sizeof *ws);
     if (!ws) return NULL;
-    ws->refs = aligned_malloc((size_t)nrefs * sizeof *ws->refs);
+    ws->refs = rtp_big_alloc((size_t)nrefs * sizeof *ws->refs);
     if (!ws->refs) {
         free(ws);
         return NULL;
@@ -1162,7 +1165,7 @@ static scratch *scratch_new(uint32_t nrefs)
 static void scratch_free(scratch *ws)
 {
     if (!ws) return;
-    free(ws->refs);
+    rtp_big_free(ws->refs);
     free(ws);
 }
 
@@ -1342,7 +1345,7 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
                                const rtp_build_options *opt, rtp_bvh *out, rtp_error *err);
 int rtp_accel_threads_(int requested);
 rtp_status rtp_accel_check_input_(const float *positions, uint32_t vertex_count, const uint32_t *indices,
-                                  uint32_t tri_count, rtp_error *err);
+                                  uint32_t tri_count, int threads, rtp_error *err);
 
 int rtp_accel_threads_(int requested)
 {
@@ -1355,18 +1358,36 @@ int rtp_accel_threads_(int requested)
     return t > 0 ? t : 1;
 }
 
+/* The index check reads every index: parallel above this many, since it
+ * runs before either builder's first parallel pass. The first bad index is
+ * a min-reduction, so the message does not depend on the thread count. */
+#define CHECK_PAR_MIN 786432u
+
 rtp_status rtp_accel_check_input_(const float *positions, uint32_t vertex_count, const uint32_t *indices,
-                                  uint32_t tri_count, rtp_error *err)
+                                  uint32_t tri_count, int threads, rtp_error *err)
 {
     if (tri_count > RTP_BVH_MAX_TRIANGLES)
         return rtp_fail(err, RTP_ERR_INVALID, "bvh build: %u triangles exceed the limit of %u",
                         (unsigned)tri_count, (unsigned)RTP_BVH_MAX_TRIANGLES);
     if (tri_count && (!positions || !indices))
         return rtp_fail(err, RTP_ERR_USAGE, "bvh build: NULL positions or indices");
-    for (uint64_t i = 0; i < (uint64_t)tri_count * 3; i++)
-        if (indices[i] >= vertex_count)
-            return rtp_fail(err, RTP_ERR_INVALID, "bvh build: triangle %u: vertex index %u >= vertex count %u",
-                            (unsigned)(i / 3), (unsigned)indices[i], (unsigned)vertex_count);
+    const uint64_t ni = (uint64_t)tri_count * 3;
+    uint64_t first = UINT64_MAX;
+#pragma omp parallel for schedule(static) num_threads(threads) reduction(min: first) if (threads > 1 && ni >= CHECK_PAR_MIN)
+    for (uint64_t c = 0; c < ni; c += PAR_CHUNK) {
+        uint64_t e = ni - c > PAR_CHUNK ? c + PAR_CHUNK : ni;
+        uint32_t worst = 0; /* branch-free scan, then find the first */
+        for (uint64_t i = c; i < e; i++) worst = indices[i] > worst ? indices[i] : worst;
+        if (worst < vertex_count) continue;
+        for (uint64_t i = c; i < e; i++)
+            if (indices[i] >= vertex_count) {
+                first = i < first ? i : first;
+                break;
+            }
+    }
+    if (first != UINT64_MAX)
+        return rtp_fail(err, RTP_ERR_INVALID, "bvh build: triangle %u: vertex index %u >= vertex count %u",
+                        (unsigned)(first / 3), (unsigned)indices[first], (unsigned)vertex_count);
     return RTP_OK;
 }
 
@@ -1529,9 +1550,9 @@ static rtp_status build_sah(const float *positions, const uint32_t *indices, uin
     int par = ctx.threads > 1 && tri_count >= ctx.task_min;
 
     size_t nslots = 2 * (size_t)tri_count - 1;
-    ctx.refs = aligned_malloc((size_t)tri_count * sizeof *ctx.refs);
-    ctx.order = malloc((size_t)tri_count * sizeof *ctx.order);
-    ctx.nodes = malloc(nslots * sizeof *ctx.nodes);
+    ctx.refs = rtp_big_alloc((size_t)tri_count * sizeof *ctx.refs);
+    ctx.order = rtp_big_alloc((size_t)tri_count * sizeof *ctx.order);
+    ctx.nodes = rtp_big_alloc(nslots * sizeof *ctx.nodes);
     node_bins *root_bins = aligned_malloc(sizeof *root_bins);
     refs_acc *acc = aligned_malloc((size_t)ctx.threads * sizeof *acc);
     bin_set *loc = aligned_malloc((size_t)ctx.threads * sizeof *loc);
@@ -1582,15 +1603,17 @@ done:
     free(acc);
     free(ctx.blocks);
     free(root_bins);
-    free(ctx.refs);
+    rtp_big_free(ctx.refs);
     if (st != RTP_OK) {
-        free(ctx.nodes);
-        free(ctx.order);
+        rtp_big_free(ctx.nodes);
+        rtp_big_free(ctx.order);
         memset(out, 0, sizeof *out);
         return st;
     }
-    rtp_bvh_node *shrunk = realloc(ctx.nodes, (size_t)out->node_count * sizeof *shrunk);
-    out->nodes = shrunk ? shrunk : ctx.nodes;
+    /* Not shrunk: the slots past node_count were never touched (or, with
+     * huge pages, share pages with used ones), and a copy would pay the
+     * first-touch cost again. */
+    out->nodes = ctx.nodes;
     out->prim_order = ctx.order;
     out->prim_count = tri_count;
     return RTP_OK;
@@ -1601,7 +1624,8 @@ rtp_status rtp_bvh_build(const float *positions, uint32_t vertex_count, const ui
 {
     if (!out) return rtp_fail(err, RTP_ERR_USAGE, "bvh build: NULL output");
     memset(out, 0, sizeof *out);
-    rtp_status s = rtp_accel_check_input_(positions, vertex_count, indices, tri_count, err);
+    rtp_status s =
+        rtp_accel_check_input_(positions, vertex_count, indices, tri_count, rtp_accel_threads_(opt ? opt->threads : 0), err);
     if (s != RTP_OK) return s;
     if (tri_count == 0) return RTP_OK; /* empty tree: node_count 0, nodes NULL */
     if (opt && opt->builder == RTP_BUILDER_LBVH)
@@ -1614,7 +1638,7 @@ rtp_status rtp_bvh_build(const float *positions, uint32_t vertex_count, const ui
 void rtp_bvh_free(rtp_bvh *bvh)
 {
     if (!bvh) return;
-    free(bvh->nodes);
-    free(bvh->prim_order);
+    rtp_big_free(bvh->nodes);
+    rtp_big_free(bvh->prim_order);
     memset(bvh, 0, sizeof *bvh);
 }
