@@ -98,7 +98,9 @@ static int parse_args(int argc, char **argv, args *a)
     memset(a, 0, sizeof *a);
     a->imp.scene_index = -1;
     /* Provenance: the options exactly as given, minus the output path (which
-     * would make identical compiles to different paths differ) and the inputs. */
+     * would make identical compiles to different paths differ), the inputs,
+     * and what cannot change the result (--threads, --json, --quiet), so a
+     * file is byte-identical whatever the thread count. */
     for (int i = 2; i < argc; i++) {
         const char *o = argv[i];
         if (o[0] != '-') continue;
@@ -109,7 +111,12 @@ static int parse_args(int argc, char **argv, args *a)
             i++;
             continue;
         }
-        if (strncmp(o, "--output=", 9) == 0) continue;
+        if (strncmp(o, "--output=", 9) == 0 || strncmp(o, "--threads=", 10) == 0) continue;
+        if (strcmp(o, "--threads") == 0) {
+            i++;
+            continue;
+        }
+        if (strcmp(o, "--json") == 0 || strcmp(o, "--quiet") == 0 || strcmp(o, "-q") == 0) continue;
         size_t len = strlen(a->options);
         snprintf(a->options + len, sizeof a->options - len, "%s%s", len ? " " : "", o);
         if (takes_value && i + 1 < argc) {

@@ -52,6 +52,9 @@ expect 0 "sample rigid" "$RTPACK" sample rigid -o "$T/rigid" --frames 12
 input=$(cat "$T/out")
 expect 0 "compile rigid" "$RTPACK" compile "$input" -o "$T/rigid.rtpack" --json
 check 'python3 -c "import json,sys; d=json.load(open(\"$T/out\")); assert d[\"classes\"][\"rigid\"]==3 and d[\"classes\"][\"static\"]==1 and d[\"triangles\"]>0 and d[\"file_bytes\"]>0 and \"build_ms\" in d and \"sah_cost\" in d"' "compile --json fields and classes"
+expect 0 "compile rigid on 1 thread" "$RTPACK" compile "$input" -o "$T/rigid-t1.rtpack" --threads 1 --json
+expect 0 "compile rigid on 2 threads" "$RTPACK" compile "$input" -o "$T/rigid-t2.rtpack" --threads 2 -q
+check 'cmp -s "$T/rigid-t1.rtpack" "$T/rigid-t2.rtpack" && cmp -s "$T/rigid.rtpack" "$T/rigid-t2.rtpack"' "byte-identical files whatever the thread count (--threads, --json, -q not recorded)"
 expect 0 "info" "$RTPACK" info "$T/rigid.rtpack"
 check 'grep -q "rigid" "$T/out" && grep -q "static" "$T/out"' "info lists classes"
 check '! grep -q NORMALS "$T/out"' "no NORMALS section by default"
