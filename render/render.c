@@ -225,6 +225,15 @@ rtp_tracer rtp_tracer_select(rtp_trace_kind kind, uint32_t packet, int precise)
     return t;
 }
 
+/* A tile's traced rays, shaded together. */
+typedef struct tile_hits {
+    uint32_t n;
+    uint32_t px[RTP_PACKET_MAX];                 /* ray index in the tile */
+    rtp_hit hit[RTP_PACKET_MAX];                 /* prim RTP_NO_HIT: a miss */
+    const struct rtp_geometry *geom[RTP_PACKET_MAX];
+    uint32_t base[RTP_PACKET_MAX];
+} tile_hits;
+
 typedef struct frame_ctx {
     const rtp_geometry *g;
     const rtp_tracer *tr; /* one per geometry of the list, chosen once a frame */
@@ -436,7 +445,8 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
     const rtp_tracer *t0r = &tr[0];
     const int use_packets = t0r->packet != NULL;
     /* Single rays go tile by tile too (8x8): neighbouring rays visit the
-     * same nodes, so a tile's rays find them in cache where a row's do not. */
+     * same nodes, so a tile's rays find them in cache where a row's do not,
+     * and a tile's hits are shaded together (below). */
     const uint32_t tile = use_packets ? t0r->tile : 8;
     const uint32_t tiles_x = (w + tile - 1) / tile, tiles_y = (h + tile - 1) / tile;
     uint64_t hits = 0, secondary = 0;
@@ -447,12 +457,13 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
     {
         rtp_packet_stats local;
         memset(&local, 0, sizeof local);
-        rtp_ray_packet *pk = use_packets ? aligned_alloc(64, (sizeof(rtp_ray_packet) + 63) / 64 * 64) : NULL;
-        rtp_packet_hits *ph = use_packets ? aligned_alloc(64, (sizeof(rtp_packet_hits) + 63) / 64 * 64) : NULL;
+        rtp_ray_packet *pk = aligned_alloc(64, (sizeof(rtp_ray_packet) + 63) / 64 * 64);
+        rtp_packet_hits *ph = aligned_alloc(64, (sizeof(rtp_packet_hits) + 63) / 64 * 64);
+        tile_hits *th = malloc(sizeof *th);
 #pragma omp for schedule(dynamic, 1)
         for (uint32_t ty = 0; ty < tiles_y; ty++) {
             for (uint32_t tx = 0; tx < tiles_x; tx++) {
-                if (!use_packets || !pk || !ph) {
+                if (!pk || !ph || !th) { /* out of memory for a few KB: pixel by pixel */
                     for (uint32_t y = ty * tile; y < ty * tile + tile && y < h; y++)
                         for (uint32_t x = tx * tile; x < tx * tile + tile && x < w; x++) {
                             rtp_ray r;
@@ -467,36 +478,75 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                         }
                     continue;
                 }
-                /* One packet per tile: ray i is pixel (i % tile, i / tile). */
+                /* The tile's rays: ray i is pixel (i % tile, i / tile);
+                 * pixels outside the image are inactive fillers. */
                 memset(pk->active, 0, sizeof pk->active);
                 pk->size = tile * tile;
                 for (uint32_t i = 0; i < tile * tile; i++) {
                     uint32_t x = tx * tile + i % tile, y = ty * tile + i / tile;
                     rtp_ray r;
-                    if (x >= w || y >= h) {
-                        primary_ray(&c, tx * tile, ty * tile, &r); /* inactive filler */
-                        rtp_packet_set(pk, i, &r);
-                        pk->active[i / 32] &= ~(1u << (i % 32));
-                        continue;
-                    }
-                    primary_ray(&c, x, y, &r);
+                    const int inside = x < w && y < h;
+                    primary_ray(&c, inside ? x : tx * tile, inside ? y : ty * tile, &r);
                     rtp_packet_set(pk, i, &r);
+                    if (!inside) pk->active[i / 32] &= ~(1u << (i % 32));
                 }
-                t0r->packet(g, pk, ph, &local);
-                for (uint32_t i = 0; i < tile * tile; i++) {
-                    uint32_t x = tx * tile + i % tile, y = ty * tile + i / tile;
-                    if (x >= w || y >= h) continue;
+                /* Trace: one packet, or the tile's rays one by one. */
+                th->n = 0;
+                if (use_packets) {
+                    t0r->packet(g, pk, ph, &local);
+                    for (uint32_t i = 0; i < tile * tile; i++) {
+                        if (!(pk->active[i / 32] >> (i % 32) & 1)) continue;
+                        th->px[th->n] = i;
+                        th->hit[th->n] = (rtp_hit){ph->t[i], ph->u[i], ph->v[i], ph->prim[i]};
+                        th->geom[th->n] = g;
+                        th->base[th->n++] = 0;
+                    }
+                } else {
+                    for (uint32_t i = 0; i < tile * tile; i++) {
+                        if (!(pk->active[i / 32] >> (i % 32) & 1)) continue;
+                        const rtp_ray r = {{pk->ox[i], pk->oy[i], pk->oz[i]}, pk->tmin[i],
+                                           {pk->dx[i], pk->dy[i], pk->dz[i]}, pk->tmax[i]};
+                        rtp_hit hit;
+                        hit.prim = RTP_NO_HIT;
+                        const rtp_geometry *hg;
+                        uint32_t base;
+                        if (!trace(&c, &r, &hit, &hg, &base)) hit.prim = RTP_NO_HIT;
+                        th->px[th->n] = i;
+                        th->hit[th->n] = hit;
+                        th->geom[th->n] = hg;
+                        th->base[th->n++] = base;
+                    }
+                }
+                /* Shade in three passes: what the hits read (triangle
+                 * indices, then their vertices and normals) is fetched for
+                 * the whole tile first, so the cache misses overlap instead
+                 * of following one another pixel by pixel (they had been a
+                 * quarter of a 1M-triangle frame). */
+                for (uint32_t k = 0; k < th->n; k++)
+                    if (th->hit[k].prim != RTP_NO_HIT)
+                        __builtin_prefetch(th->geom[k]->triangles + (size_t)th->hit[k].prim * 3);
+                for (uint32_t k = 0; k < th->n; k++) {
+                    if (th->hit[k].prim == RTP_NO_HIT) continue;
+                    const rtp_geometry *hg = th->geom[k];
+                    const uint32_t *t = hg->triangles + (size_t)th->hit[k].prim * 3;
+                    for (int q = 0; q < 3; q++) {
+                        __builtin_prefetch(hg->positions + (size_t)t[q] * 3);
+                        if (hg->normals) __builtin_prefetch(hg->normals + (size_t)t[q] * 3);
+                    }
+                }
+                for (uint32_t k = 0; k < th->n; k++) {
+                    const uint32_t i = th->px[k], x = tx * tile + i % tile, y = ty * tile + i / tile;
                     const rtp_ray r = {{pk->ox[i], pk->oy[i], pk->oz[i]}, pk->tmin[i],
                                        {pk->dx[i], pk->dy[i], pk->dz[i]}, pk->tmax[i]};
-                    rtp_hit hit = {ph->t[i], ph->u[i], ph->v[i], ph->prim[i]};
-                    int got = hit.prim != RTP_NO_HIT;
+                    const int got = th->hit[k].prim != RTP_NO_HIT;
                     hits += got;
-                    secondary += shade(&c, x, y, &r, &hit, got, g, 0);
+                    secondary += shade(&c, x, y, &r, &th->hit[k], got, th->geom[k], th->base[k]);
                 }
             }
         }
         free(pk);
         free(ph);
+        free(th);
 #pragma omp critical
         add_packet_stats(&total, &local);
     }
