@@ -619,7 +619,14 @@ rtp_status rtp_pack_open(const char *path, rtp_pack **out, rtp_error *err)
         close(fd);
         return rtp_fail(err, RTP_ERR_INVALID, "%s: byte 0: empty file", path);
     }
-    void *map = mmap(NULL, size, PROT_READ, MAP_PRIVATE, fd, 0);
+    /* MAP_POPULATE: validation reads every byte (checksums), so the page
+     * tables are filled in one call instead of fault by fault (the 1M grid's
+     * 50 MB: 27 ms to open instead of 30 in a fresh process here). read()
+     * into huge pages opened in 17 ms and traces with fewer TLB misses, but
+     * its first 50 MB of huge pages after a while idle took 89 ms (the
+     * kernel compacting memory), and the copy is not evictable page cache:
+     * not worth it. */
+    void *map = mmap(NULL, size, PROT_READ, MAP_PRIVATE | MAP_POPULATE, fd, 0);
     close(fd);
     if (map == MAP_FAILED) return rtp_fail(err, RTP_ERR_IO, "%s: cannot map: %s", path, strerror(errno));
     rtp_status st = rtp_pack_open_memory(map, size, path, out, err);
