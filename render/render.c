@@ -225,6 +225,8 @@ rtp_tracer rtp_tracer_select(rtp_trace_kind kind, uint32_t packet, int precise)
     return t;
 }
 
+#define RTP_MAX_TILE 16 /* the largest packet's side */
+
 /* A tile's traced rays, shaded together. */
 typedef struct tile_hits {
     uint32_t n;
@@ -293,6 +295,12 @@ static void primary_ray(const frame_ctx *c, uint32_t x, uint32_t y, rtp_ray *r)
     r->tmax = INFINITY;
 }
 
+static inline void background(uint32_t y, uint32_t h, float col[3])
+{
+    const float b = 0.10f + 0.08f * (float)y / h;
+    col[0] = srgb(b), col[1] = srgb(b), col[2] = srgb(b * 1.2f);
+}
+
 /* Shades pixel (x, y) from its primary ray and hit; returns secondary rays. */
 static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray *r, const rtp_hit *hit, int got,
                       const rtp_geometry *hg, uint32_t prim_base)
@@ -305,9 +313,9 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
     float *col = img->rgb + px * 3;
     const int aovs = !opt->rgb_only;
     if (!got) {
-        /* A quiet vertical gradient for the background. */
-        float b = 0.10f + 0.08f * (float)y / h;
-        col[0] = srgb(b), col[1] = srgb(b), col[2] = srgb(b * 1.2f);
+        /* A quiet vertical gradient for the background (one row's colour:
+         * the tile loop caches it, most pixels of a view miss). */
+        background(y, h, col);
         if (aovs) {
             float *nrm = img->normal + px * 3;
             img->depth[px] = INFINITY;
@@ -479,16 +487,28 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                     continue;
                 }
                 /* The tile's rays: ray i is pixel (i % tile, i / tile);
-                 * pixels outside the image are inactive fillers. */
+                 * pixels outside the image are inactive fillers. The
+                 * screen coordinates are computed once per column and row
+                 * of the tile, with primary_ray's very operations. */
+                float sxs[RTP_MAX_TILE], sys[RTP_MAX_TILE];
+                for (uint32_t k = 0; k < tile; k++) {
+                    const uint32_t x = tx * tile + k < w ? tx * tile + k : tx * tile;
+                    const uint32_t y = ty * tile + k < h ? ty * tile + k : ty * tile;
+                    sxs[k] = (2 * (x + 0.5f) / w - 1) * c.tw;
+                    sys[k] = (1 - 2 * (y + 0.5f) / h) * c.th;
+                }
                 memset(pk->active, 0, sizeof pk->active);
                 pk->size = tile * tile;
                 for (uint32_t i = 0; i < tile * tile; i++) {
-                    uint32_t x = tx * tile + i % tile, y = ty * tile + i / tile;
-                    rtp_ray r;
-                    const int inside = x < w && y < h;
-                    primary_ray(&c, inside ? x : tx * tile, inside ? y : ty * tile, &r);
-                    rtp_packet_set(pk, i, &r);
-                    if (!inside) pk->active[i / 32] &= ~(1u << (i % 32));
+                    const uint32_t x = tx * tile + i % tile, y = ty * tile + i / tile;
+                    const float sx = x < w && y < h ? sxs[i % tile] : sxs[0], sy = x < w && y < h ? sys[i / tile] : sys[0];
+                    pk->ox[i] = c.eye[0], pk->oy[i] = c.eye[1], pk->oz[i] = c.eye[2];
+                    pk->dx[i] = c.fwd[0] + sx * c.right[0] + sy * c.up[0];
+                    pk->dy[i] = c.fwd[1] + sx * c.right[1] + sy * c.up[1];
+                    pk->dz[i] = c.fwd[2] + sx * c.right[2] + sy * c.up[2];
+                    pk->tmin[i] = 0;
+                    pk->tmax[i] = INFINITY;
+                    if (x < w && y < h) pk->active[i >> 5] |= 1u << (i & 31);
                 }
                 /* Trace: one packet, or the tile's rays one by one. */
                 th->n = 0;
@@ -534,11 +554,17 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                         if (hg->normals) __builtin_prefetch(hg->normals + (size_t)t[q] * 3);
                     }
                 }
+                float bg[RTP_MAX_TILE][3];
+                for (uint32_t k = 0; k < tile && ty * tile + k < h; k++) background(ty * tile + k, h, bg[k]);
                 for (uint32_t k = 0; k < th->n; k++) {
                     const uint32_t i = th->px[k], x = tx * tile + i % tile, y = ty * tile + i / tile;
+                    const int got = th->hit[k].prim != RTP_NO_HIT;
+                    if (!got && opt->rgb_only) {
+                        memcpy(img->rgb + ((size_t)y * w + x) * 3, bg[i / tile], 12);
+                        continue;
+                    }
                     const rtp_ray r = {{pk->ox[i], pk->oy[i], pk->oz[i]}, pk->tmin[i],
                                        {pk->dx[i], pk->dy[i], pk->dz[i]}, pk->tmax[i]};
-                    const int got = th->hit[k].prim != RTP_NO_HIT;
                     hits += got;
                     secondary += shade(&c, x, y, &r, &th->hit[k], got, th->geom[k], th->base[k]);
                 }
