@@ -214,10 +214,13 @@ int main(int argc, char **argv)
         return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
     cli_set_threads(threads);
     const char *path = argv[optind];
-    /* OpenMP's pool first: the image module (OpenImageIO, for EXR, TIFF,
-     * JPEG...) may load on another thread while the first frame is traced,
-     * and dlopen holds the loader lock that thread creation also takes. */
-    cli_start_threads();
+    /* OpenMP's pool first when the image module (OpenImageIO, for EXR,
+     * TIFF, JPEG...) will load on another thread while the first frame is
+     * traced: dlopen holds the loader lock that thread creation also takes.
+     * Otherwise the pool starts with the first parallel loop, whose first
+     * thread gets on with the work while the others start (an empty region
+     * here had the main thread wait 5-12 ms for them in this VM). */
+    if (rtp_image_needs_module(output)) cli_start_threads();
 
     rtp_error err = {0};
     rtp_pack *p;
