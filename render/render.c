@@ -5,6 +5,7 @@
 #include "rtp_scene.h"
 
 #include <math.h>
+#include <omp.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -140,9 +141,42 @@ int rtp_shade_parse(const char *s)
     return -1;
 }
 
+/* Area-weighted vertex normals on every thread, bit for bit those of
+ * rtp_normals_compute (format/normals.c): thread k owns a contiguous range
+ * of vertices and walks all triangles in order, adding each face normal only
+ * to the vertices it owns, so every vertex sums the same terms in the same
+ * order as the serial loop, whatever the thread count. The index array is
+ * read once per thread; the cross products of triangles that straddle two
+ * ranges are computed twice. Below ~64k triangles the serial loop wins. */
 void rtp_vertex_normals(const float *pos, uint32_t nv, const uint32_t *tris, uint32_t nt, float *out)
 {
-    rtp_normals_compute(pos, nv, tris, nt, out);
+    if (nt < (1u << 16)) {
+        rtp_normals_compute(pos, nv, tris, nt, out);
+        return;
+    }
+#pragma omp parallel
+    {
+        const uint32_t parts = (uint32_t)omp_get_num_threads(), k = (uint32_t)omp_get_thread_num();
+        const uint32_t lo = (uint32_t)((uint64_t)nv * k / parts), hi = (uint32_t)((uint64_t)nv * (k + 1) / parts);
+        memset(out + (size_t)lo * 3, 0, (size_t)(hi - lo) * 12);
+        for (uint32_t t = 0; t < nt; t++) {
+            const uint32_t *v = tris + (size_t)t * 3;
+            const int own0 = v[0] - lo < hi - lo, own1 = v[1] - lo < hi - lo, own2 = v[2] - lo < hi - lo;
+            if (!(own0 | own1 | own2)) continue;
+            const float *a = pos + (size_t)v[0] * 3, *b = pos + (size_t)v[1] * 3, *c = pos + (size_t)v[2] * 3;
+            const float e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, e2[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
+            const float n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
+            const int own[3] = {own0, own1, own2};
+            for (int q = 0; q < 3; q++)
+                if (own[q])
+                    for (int j = 0; j < 3; j++) out[(size_t)v[q] * 3 + j] += n[j];
+        }
+        for (uint32_t i = lo; i < hi; i++) {
+            float *n = out + (size_t)i * 3;
+            const float l = sqrtf(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
+            if (l > 0) n[0] /= l, n[1] /= l, n[2] /= l;
+        }
+    }
 }
 
 /* A small counter-based hash: deterministic noise for AO directions. */

@@ -16,7 +16,11 @@
 #include "rtp_live.h"
 #include "rtp_player.h"
 #include "rtp_render.h"
+#include "rtp_samples.h"
+#include "rtp_scene.h"
 #include "rtpack.h"
+
+#include <omp.h>
 
 #include <math.h>
 #include <stdio.h>
@@ -220,12 +224,38 @@ static void test_write_error_stops(void **state)
     rtp_pack_close(p);
 }
 
+/* The player's parallel vertex normals equal the serial ones bit for bit,
+ * at any thread count (the 1M grid: above the parallel threshold). */
+static void test_parallel_normals_bitwise(void **state)
+{
+    (void)state;
+    rtp_scene s;
+    rtp_error err = {0};
+    assert_int_equal(rtp_sample_generate("grid1m", 1, &s, &err), RTP_OK);
+    const rtp_object *o = &s.objects[0];
+    const size_t n = (size_t)o->vertex_count * 3;
+    float *want = malloc(n * 4), *got = malloc(n * 4);
+    assert_non_null(want);
+    assert_non_null(got);
+    rtp_normals_compute(o->positions, o->vertex_count, o->indices, o->triangle_count, want);
+    for (int threads = 1; threads <= 3; threads++) {
+        omp_set_num_threads(threads);
+        memset(got, 0xFF, n * 4);
+        rtp_vertex_normals(o->positions, o->vertex_count, o->indices, o->triangle_count, got);
+        assert_memory_equal(got, want, n * 4);
+    }
+    free(want);
+    free(got);
+    rtp_scene_free(&s);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
         cmocka_unit_test(test_frames_in_order_and_equal_to_direct),
         cmocka_unit_test(test_every_tracer_same_image),
         cmocka_unit_test(test_write_error_stops),
+        cmocka_unit_test(test_parallel_normals_bitwise),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
