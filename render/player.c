@@ -266,12 +266,14 @@ static rtp_status stage_decode(player *pl, uint32_t f, rtp_frame_report *r, rtp_
 }
 
 /* The first frame's vertex normals on the writer thread, beside the BVH8
- * collapse on the others (the 1M grid: 15 ms serial, hidden behind 35 ms of
- * collapse work): the same serial code, so the same bits. */
+ * collapse on the others (the 1M grid: ~6 ms serial beside ~35 ms of
+ * collapse work). */
 static void normals_job(void *arg)
 {
     player *pl = arg;
-    rtp_vertex_normals(pl->npos, (uint32_t)pl->nv, pl->ntris, (uint32_t)pl->nt, pl->normals);
+    /* The serial loop (the parallel one would start a second team from
+     * this thread); both give the same bits. */
+    rtp_normals_compute(pl->npos, (uint32_t)pl->nv, pl->ntris, (uint32_t)pl->nt, pl->normals);
 }
 
 /* Stage 2: refit, rebuild by policy, the BVH8, normals and the
