@@ -16,9 +16,11 @@ const char *const rtp_sample_names[] = {"cloth", "twist", "rigid", "hard", "skin
 
 static const double PI = 3.14159265358979323846;
 
-/* A (nu x nv) grid of vertices: triangles only; positions filled by caller. */
-static rtp_status grid_object(rtp_scene *s, const char *name, uint32_t nu, uint32_t nv, rtp_object **out,
-                              rtp_error *err)
+/* A (nu x nv) grid of vertices: triangles only; positions filled by caller.
+ * Each cell (a, b = a + 1, c = a + nu, d = c + 1) is split along b-c, or
+ * with split_ad along a-d as (a, b, d), (a, d, c) (BENCH-SCENES.md's grid). */
+static rtp_status grid_cells(rtp_scene *s, const char *name, uint32_t nu, uint32_t nv, int split_ad, rtp_object **out,
+                             rtp_error *err)
 {
     *out = NULL;
     rtp_object *o = rtp_scene_add_object(s, name);
@@ -32,11 +34,22 @@ static rtp_status grid_object(rtp_scene *s, const char *name, uint32_t nu, uint3
     for (uint32_t j = 0; j + 1 < nv; j++)
         for (uint32_t i = 0; i + 1 < nu; i++) {
             uint32_t a = j * nu + i, b = a + 1, c = a + nu, d = c + 1;
-            *t++ = a; *t++ = c; *t++ = b;
-            *t++ = b; *t++ = c; *t++ = d;
+            if (split_ad) {
+                *t++ = a; *t++ = b; *t++ = d;
+                *t++ = a; *t++ = d; *t++ = c;
+            } else {
+                *t++ = a; *t++ = c; *t++ = b;
+                *t++ = b; *t++ = c; *t++ = d;
+            }
         }
     *out = o;
     return RTP_OK;
+}
+
+static rtp_status grid_object(rtp_scene *s, const char *name, uint32_t nu, uint32_t nv, rtp_object **out,
+                              rtp_error *err)
+{
+    return grid_cells(s, name, nu, nv, 0, out, err);
 }
 
 static rtp_status gen_cloth(rtp_scene *s, rtp_error *err)
@@ -226,13 +239,9 @@ static rtp_status gen_terrain(rtp_scene *s, rtp_error *err)
 static rtp_status gen_grid1m(rtp_scene *s, rtp_error *err)
 {
     const uint32_t n = 709;
-    rtp_object *o = rtp_scene_add_object(s, "grid1m");
-    if (!o) return rtp_fail(err, RTP_ERR_NOMEM, "sample: out of memory");
-    o->vertex_count = n * n;
-    o->triangle_count = 2 * (n - 1) * (n - 1);
-    o->indices = malloc((size_t)o->triangle_count * 3 * sizeof(uint32_t));
-    o->positions = malloc((size_t)s->frame_count * o->vertex_count * 3 * sizeof(float));
-    if (!o->indices || !o->positions) return rtp_fail(err, RTP_ERR_NOMEM, "sample: out of memory");
+    rtp_object *o = NULL;
+    rtp_status st = grid_cells(s, "grid1m", n, n, 1, &o, err);
+    if (st) return st;
     float *p = o->positions;
     for (uint32_t j = 0; j < n; j++)
         for (uint32_t i = 0; i < n; i++) {
@@ -240,13 +249,6 @@ static rtp_status gen_grid1m(rtp_scene *s, rtp_error *err)
             *p++ = x;
             *p++ = y;
             *p++ = 0.1f * sinf(6 * x) * cosf(5 * y) + 0.02f * sinf(23 * x + 17 * y);
-        }
-    uint32_t *t = o->indices;
-    for (uint32_t j = 0; j + 1 < n; j++)
-        for (uint32_t i = 0; i + 1 < n; i++) {
-            const uint32_t a = j * n + i, b = a + 1, c = a + n, d = c + 1;
-            *t++ = a, *t++ = b, *t++ = d;
-            *t++ = a, *t++ = d, *t++ = c;
         }
     for (uint32_t f = 1; f < s->frame_count; f++)
         memcpy(o->positions + (size_t)f * o->vertex_count * 3, o->positions, (size_t)o->vertex_count * 12);
