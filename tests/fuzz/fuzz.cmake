@@ -1,16 +1,23 @@
-# tests/fuzz/fuzz.cmake - the reader fuzz target built with the project's
-# compiler and a replay main: ctest fuzz_replay feeds every seed of
-# tests/fuzz/corpus/ (and crash files added there) whole, truncated at every
-# length and with header bytes flipped. Like the libFuzzer build
-# (tests/fuzz/run.sh) it compiles the reader with
-# FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION (checksums not enforced) so that
-# fuzzer-found inputs reproduce.
-add_executable(fuzz_replay
-  ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_reader.c ${PROJECT_SOURCE_DIR}/tests/fuzz/replay_main.c
-  ${PROJECT_SOURCE_DIR}/format/rtpack_read.c ${PROJECT_SOURCE_DIR}/format/frame_codec.c ${PROJECT_SOURCE_DIR}/format/normals.c
-  ${PROJECT_SOURCE_DIR}/format/rtp_base.c)
-target_include_directories(fuzz_replay PRIVATE ${PROJECT_SOURCE_DIR}/format)
-target_compile_definitions(fuzz_replay PRIVATE FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION)
-target_link_libraries(fuzz_replay PRIVATE zstd::libzstd_shared PkgConfig::XXHASH meshoptimizer::meshoptimizer Threads::Threads m)
+# tests/fuzz/fuzz.cmake - the two fuzz targets built with the project's
+# compiler and a replay main (replay_main.c), so saved inputs become ctest
+# regressions:
+#   fuzz_replay        the gate (fuzz_reader.c): the bytes as they are,
+#                      checksums enforced as in a release build;
+#   fuzz_trace_replay  behind the gate (fuzz_trace.c): checksums re-sealed,
+#                      then every frame decoded and every traversal run.
+# Both feed every file of tests/fuzz/corpus/ (seeds and fixed crashers)
+# whole, truncated at every length and with header bytes flipped. The
+# libFuzzer builds are tests/fuzz/run.sh. Neither defines
+# FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION: re-sealing reaches what skipping
+# the checksums did, with the reader as shipped.
+add_executable(fuzz_replay ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_reader.c ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_pack.c
+  ${PROJECT_SOURCE_DIR}/tests/fuzz/replay_main.c)
+target_link_libraries(fuzz_replay PRIVATE rtpack_format)
 add_test(NAME fuzz_replay COMMAND fuzz_replay ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus)
 set_tests_properties(fuzz_replay PROPERTIES TIMEOUT 300)
+
+add_executable(fuzz_trace_replay ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_trace.c ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_pack.c
+  ${PROJECT_SOURCE_DIR}/tests/fuzz/replay_main.c)
+target_link_libraries(fuzz_trace_replay PRIVATE rtpack_render rtpack_accel rtpack_format)
+add_test(NAME fuzz_trace_replay COMMAND fuzz_trace_replay ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus)
+set_tests_properties(fuzz_trace_replay PROPERTIES TIMEOUT 300 ENVIRONMENT "RTPACK_FUZZ_STRICT=1;OMP_NUM_THREADS=1")
