@@ -14,9 +14,10 @@
  * borrowed from the mapping at its start frame, copied and refitted to the
  * decoded positions after it (rtp_live), the BVH8 re-collapsed from the
  * BVH2 (rtp_live_update_wide). Each structure then traces a 16x16 image
- * three times (rays from a common origin, the same with invalid and inactive
- * rays mixed in, and parallel rays without a common origin): single rays
- * (closest and any hit) and packets of 2x2, 8x8 and 16x16.
+ * four times (make_rays: rays from a common origin, the same with invalid
+ * and inactive rays mixed in, parallel rays without a common origin, and
+ * rays aimed at triangles): single rays (closest and any hit) and packets
+ * of 2x2, 8x8 and 16x16.
  *
  * RTPACK_FUZZ_STRICT=1 in the environment also aborts when a traversal
  * disagrees with the single-ray closest hit of its structure (rtp_accel.h
@@ -54,6 +55,7 @@ typedef struct target {
     const void *nodes;
     const uint32_t *tris;
     const float *pos;
+    uint32_t tri_count;
     float bmin[3], bmax[3];
     const rtp_wide *wide;
 } target;
@@ -145,12 +147,16 @@ static int finite_box(const float lo[3], const float hi[3])
     return 1;
 }
 
-/* The three ray sets over the box (a unit box when it is not finite):
- * 0 a pinhole camera outside the box looking at its centre, 1 the same
- * with invalid rays (NaN, zero direction, tmin > tmax) and inactive ones
- * mixed in, 2 parallel rays from a plane in front of the box. tmax is
- * finite (rtp_wide.h: the one documented difference needs tmax = inf). */
-static void make_rays(int set, const float lo_[3], const float hi_[3])
+/* The ray sets over the box (a unit box when it is not finite): 0 a
+ * pinhole camera outside the box looking at its centre, 1 the same with
+ * invalid rays (NaN, zero direction, tmin > tmax) and inactive ones mixed
+ * in, 2 parallel rays from a plane in front of the box, 3 rays from the
+ * same eye through the centroids of triangles spread over the leaf order
+ * (hits however the geometry sits in its box: the "hard" sample's two
+ * clusters 1e6 apart). tmax is finite (rtp_wide.h: the one documented
+ * difference needs tmax = inf). */
+#define RAY_SETS 4
+static void make_rays(int set, const target *g, const float lo_[3], const float hi_[3])
 {
     float lo[3] = {-1, -1, -1}, hi[3] = {1, 1, 1};
     if (finite_box(lo_, hi_)) memcpy(lo, lo_, 12), memcpy(hi, hi_, 12);
@@ -174,6 +180,12 @@ static void make_rays(int set, const float lo_[3], const float hi_[3])
                 continue;
             }
             memcpy(ray->org, eye, 12);
+            if (set == 3 && g->tri_count) {
+                const uint32_t *t3 = g->tris + (size_t)((uint64_t)i * g->tri_count / NRAYS) * 3;
+                for (int k = 0; k < 3; k++)
+                    target_pt[k] = (g->pos[(size_t)t3[0] * 3 + k] + g->pos[(size_t)t3[1] * 3 + k] +
+                                    g->pos[(size_t)t3[2] * 3 + k]) / 3;
+            }
             for (int k = 0; k < 3; k++) ray->dir[k] = target_pt[k] - eye[k];
             if (set == 1) {
                 switch (i % 11) {
@@ -196,8 +208,8 @@ static void trace_target(target *g)
         memcpy(lo, root->bmin, 12), memcpy(hi, root->bmax, 12);
     }
     traced++;
-    for (int set = 0; set < 3; set++) {
-        make_rays(set, lo, hi);
+    for (int set = 0; set < RAY_SETS; set++) {
+        make_rays(set, g, lo, hi);
         trace_all(g, 0);
         if (g->wide && g->wide->nodes) trace_all(g, 1);
     }
@@ -248,7 +260,7 @@ static void decode_and_trace(rtp_pack *p)
             rtp_live_refit(&live[k], pos);
             if (rtp_live_update_wide(&live[k], pos, &err) != RTP_OK) rtp_wide_free(&live[k].wide);
             target g = {.kind = live[k].kind, .nodes = live[k].view_nodes, .tris = live[k].view_triangles, .pos = pos,
-                        .wide = live[k].wide.nodes ? &live[k].wide : NULL};
+                        .tri_count = live[k].triangle_count, .wide = live[k].wide.nodes ? &live[k].wide : NULL};
             memcpy(g.bmin, live[k].bmin, 12), memcpy(g.bmax, live[k].bmax, 12);
             trace_target(&g);
         }
