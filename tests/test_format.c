@@ -1609,7 +1609,11 @@ static void test_stored_normals(void **state)
 }
 
 /* Writes the fuzz seed corpus (RTPACK_UPDATE_CORPUS=1): small valid files
- * of each frame encoding and accel kind. */
+ * of each frame encoding and accel kind, and two of the project's samples
+ * small enough for the decode-and-trace fuzz target (tests/fuzz/fuzz_trace.c:
+ * at most 4096 vertices, 64 KiB inputs, so one hierarchy each): "rigid"
+ * (a BVH over rigid transforms and a static floor) and "hard" (an skd-tree
+ * over degenerate triangles and a copy at +1e6). */
 static void test_fuzz_corpus(void **state)
 {
     (void)state;
@@ -1655,25 +1659,32 @@ static void test_fuzz_corpus(void **state)
         double tol;
         rtp_frame_mode mode;
         uint32_t accel, frames, gop;
+        const char *sample; /* rtp_sample_generate name, or NULL */
     } seeds[] = {
-        {"quantized_bvh", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 8, 4},
-        {"lossless_skd", 0, RTP_FRAMES_AUTO, RTP_ACCEL_SKD, 6, 3},
-        {"raw_both", 1e-3, RTP_FRAMES_RAW, RTP_ACCEL_BVH | RTP_ACCEL_SKD, 4, 1},
-        {"static_one_frame", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 1, 1},
-        {"stored_normals", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 5, 2},
-        {"delta_widths", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 7, 16},
+        {"quantized_bvh", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 8, 4, NULL},
+        {"lossless_skd", 0, RTP_FRAMES_AUTO, RTP_ACCEL_SKD, 6, 3, NULL},
+        {"raw_both", 1e-3, RTP_FRAMES_RAW, RTP_ACCEL_BVH | RTP_ACCEL_SKD, 4, 1, NULL},
+        {"static_one_frame", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 1, 1, NULL},
+        {"stored_normals", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 5, 2, NULL},
+        {"delta_widths", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 7, 16, NULL},
+        {"sample_rigid", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_BVH, 4, 2, "rigid"},
+        {"sample_hard", 1e-3, RTP_FRAMES_AUTO, RTP_ACCEL_SKD, 2, 2, "hard"},
     };
     for (size_t i = 0; i < sizeof seeds / sizeof seeds[0]; i++) {
         rtp_scene s;
         const int normals = strcmp(seeds[i].name, "stored_normals") == 0;
         const int widths = strcmp(seeds[i].name, "delta_widths") == 0;
-        if (normals) normals_scene(&s, seeds[i].frames);
+        if (seeds[i].sample) {
+            rtp_error err = {0};
+            assert_int_equal(rtp_sample_generate(seeds[i].sample, seeds[i].frames, &s, &err), RTP_OK);
+        } else if (normals) normals_scene(&s, seeds[i].frames);
         else if (widths) widths_scene(&s);
         else small_scene(&s, seeds[i].frames);
         char path[4600];
         snprintf(path, sizeof path, "%s/%s.rtpack", dir_, seeds[i].name);
         rtp_compile_options co = {.tolerance = seeds[i].tol, .tolerance_relative = !widths, .frame_mode = seeds[i].mode,
-                                  .accel = seeds[i].accel, .gop = seeds[i].gop, .rebuild_threshold = 1.0001,
+                                  .accel = seeds[i].accel, .gop = seeds[i].gop,
+                                  .rebuild_threshold = seeds[i].sample ? -1 : 1.0001,
                                   .options_string = "seed", .store_normals = normals};
         compile_ok(&s, &co, path, NULL);
         rtp_scene_free(&s);
