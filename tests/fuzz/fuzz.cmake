@@ -21,3 +21,8 @@ add_executable(fuzz_trace_replay ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_trace.c $
 target_link_libraries(fuzz_trace_replay PRIVATE rtpack_render rtpack_accel rtpack_format)
 add_test(NAME fuzz_trace_replay COMMAND fuzz_trace_replay ${PROJECT_SOURCE_DIR}/tests/fuzz/corpus)
 set_tests_properties(fuzz_trace_replay PROPERTIES TIMEOUT 300 ENVIRONMENT "RTPACK_FUZZ_STRICT=1;OMP_NUM_THREADS=1")
+
+# fuzz_reseal IN OUT: a saved fuzz_trace input as the checksum-valid file it
+# stands for (to reproduce with rtpack verify / rtplay).
+add_executable(fuzz_reseal ${PROJECT_SOURCE_DIR}/tests/fuzz/reseal_main.c ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_pack.c)
+target_link_libraries(fuzz_reseal PRIVATE rtpack_format)

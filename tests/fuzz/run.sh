@@ -15,7 +15,8 @@
 # timeout-, oom-); to turn one into a regression once it is fixed, add it to
 # tests/fuzz/corpus/ (ctest fuzz_replay / fuzz_trace_replay replay it).
 # Exit status: 0, or the first failing run's libFuzzer status (all runs
-# are made either way).
+# are made either way). RTPACK_FUZZ_CFLAGS adds compiler flags (e.g.
+# -fno-sanitize=float-cast-overflow to look past a known finding locally).
 set -euo pipefail
 secs=${1:-60}
 root="$(cd "$(dirname "$0")/../.." && pwd)"
@@ -27,7 +28,7 @@ xx_libs=$(pkg-config --libs libxxhash 2>/dev/null || echo -lxxhash)
 arch=(-mavx2 -mfma -mf16c -mbmi2 -mlzcnt -mpopcnt)
 cflags=(-std=c11 -O1 -g -fno-omit-frame-pointer -fsanitize=address,undefined -fno-sanitize-recover=undefined
   -fopenmp "${arch[@]}" -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE -DRTPACK_VERSION_STRING='"fuzz"'
-  -DRTPACK_AVX512=1 -I"$root/format" -I"$root/accel" -I"$root/render" $xx_cflags)
+  -DRTPACK_AVX512=1 -I"$root/format" -I"$root/accel" -I"$root/render" $xx_cflags ${RTPACK_FUZZ_CFLAGS:-})
 # The project's code as a static library (only what a target uses is
 # linked), instrumented for coverage without libFuzzer's main.
 objs=()
