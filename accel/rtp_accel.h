@@ -30,8 +30,8 @@ typedef struct rtp_build_options {
  * 1..RTP_BVH_MAX_LEAF_SIZE triangles (SAH: max_leaf_size, default
  * RTP_BVH_DEFAULT_LEAF_SIZE, clamped to the maximum; the SAH cost decides
  * below it. LBVH: always one triangle per leaf, max_leaf_size ignored). */
-#define RTP_BVH_MAX_DEPTH 64
-#define RTP_BVH_MAX_LEAF_SIZE 255u
+#define RTP_BVH_MAX_DEPTH RTP_MAX_TREE_DEPTH   /* rtp_nodes.h: the format's limits */
+#define RTP_BVH_MAX_LEAF_SIZE RTP_MAX_LEAF_SIZE
 #define RTP_BVH_DEFAULT_LEAF_SIZE 4u
 #define RTP_BVH_MAX_TRIANGLES 0x7FFFFFFFu /* 2N - 1 node slots fit in uint32 */
 

@@ -35,13 +35,12 @@ extern "C" {
 
 /* No leaf is deeper than this (root depth 0; one-child cut-off nodes count),
  * so a traversal stack of RTP_SKD_MAX_DEPTH entries suffices. */
-#define RTP_SKD_MAX_DEPTH 64
-#define RTP_SKD_MAX_LEAF_SIZE 255u
+#define RTP_SKD_MAX_DEPTH RTP_MAX_TREE_DEPTH   /* rtp_nodes.h: the format's limits */
+#define RTP_SKD_MAX_LEAF_SIZE RTP_MAX_LEAF_SIZE
 #define RTP_SKD_DEFAULT_LEAF_SIZE 4u
 /* Empty-space cut-off: a one-child node is emitted when the triangles leave
  * more than this fraction of the region's extent empty on one side. */
 #define RTP_SKD_CUTOFF 0.15f
-#define RTP_SKD_COUNT_SHIFT 4
 
 typedef struct rtp_skd {
     rtp_skd_node *nodes;

@@ -77,45 +77,26 @@ rtp_status rtp_skd_validate(const rtp_skd_node *nodes, uint32_t node_count, cons
                             const float *positions, uint32_t vertex_count, const uint32_t *indices,
                             uint32_t tri_count, rtp_error *err)
 {
-    if (tri_count == 0) {
-        if (node_count) return rtp_fail(err, RTP_ERR_INVALID, "skd: %u nodes for 0 triangles", (unsigned)node_count);
-        return RTP_OK;
-    }
-    if (!nodes || node_count == 0)
-        return rtp_fail(err, RTP_ERR_INVALID, "skd: no nodes for %u triangles", (unsigned)tri_count);
+    /* The layout: the format's one structural validator (rtp_nodes.h). */
+    rtp_error e = {0};
+    if (rtp_skd_check_nodes(nodes, node_count, tri_count, &e)) return rtp_fail(err, e.code, "skd: %s", e.message);
+    if (node_count == 0) return RTP_OK;
     if (!bmin || !bmax || !positions || !indices)
         return rtp_fail(err, RTP_ERR_USAGE, "skd validate: NULL argument");
     for (int a = 0; a < 3; a++)
         if (!(isfinite(bmin[a]) && isfinite(bmax[a]) && bmin[a] <= bmax[a]))
             return rtp_fail(err, RTP_ERR_INVALID, "skd: root box axis %d is not finite and ordered", a);
+    /* Then the geometry: every leaf's vertices inside the region the planes
+     * above it cut, walked with the layout already known to be a tree of
+     * bounded depth. */
     walk st[SKD_STACK];
     uint32_t sp = 0;
-    uint64_t next = 0;
     st[sp++] = (walk){0, node_count, 0, {bmin[0], bmin[1], bmin[2]}, {bmax[0], bmax[1], bmax[2]}};
     while (sp) {
         walk w = st[--sp];
         const rtp_skd_node *n = &nodes[w.i];
-        if (w.depth > RTP_SKD_MAX_DEPTH)
-            return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: depth %u exceeds %d", (unsigned)w.i,
-                            (unsigned)w.depth, RTP_SKD_MAX_DEPTH);
-        uint32_t axis = n->meta & 3u, has = n->meta & (RTP_SKD_HAS_LEFT | RTP_SKD_HAS_RIGHT);
-        if (axis == RTP_SKD_LEAF) {
-            uint32_t cnt = n->meta >> RTP_SKD_COUNT_SHIFT;
-            if (has) return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: leaf with child bits", (unsigned)w.i);
-            if (w.end != w.i + 1)
-                return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: leaf followed by %u unreachable slots",
-                                (unsigned)w.i, (unsigned)(w.end - w.i - 1));
-            if (cnt == 0 || cnt > RTP_SKD_MAX_LEAF_SIZE)
-                return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: leaf count %u outside 1..%u", (unsigned)w.i,
-                                (unsigned)cnt, (unsigned)RTP_SKD_MAX_LEAF_SIZE);
-            if (n->child != next)
-                return rtp_fail(err, RTP_ERR_INVALID,
-                                "skd node %u: leaf starts at triangle %u, expected %u (leaves must cover the "
-                                "triangles in order, each once)",
-                                (unsigned)w.i, (unsigned)n->child, (unsigned)next);
-            if (!rtp_range_ok(n->child, cnt, tri_count))
-                return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: triangles [%u, +%u) outside %u",
-                                (unsigned)w.i, (unsigned)n->child, (unsigned)cnt, (unsigned)tri_count);
+        if ((n->meta & 3u) == RTP_SKD_LEAF) {
+            const uint32_t cnt = n->meta >> RTP_SKD_COUNT_SHIFT;
             for (uint32_t t = n->child; t < n->child + cnt; t++)
                 for (int v = 0; v < 3; v++) {
                     uint32_t vi = indices[3 * (size_t)t + v];
@@ -130,30 +111,13 @@ rtp_status rtp_skd_validate(const rtp_skd_node *nodes, uint32_t node_count, cons
                                             "(planes above it inconsistent)",
                                             (unsigned)w.i, (unsigned)t, (unsigned)vi, a);
                 }
-            next += cnt;
             continue;
         }
-        if (!has) return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: inner node without children", (unsigned)w.i);
-        if (n->meta >> RTP_SKD_COUNT_SHIFT)
-            return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: inner node with nonzero bits 4-31", (unsigned)w.i);
         if (!isfinite(n->plane[0]) || !isfinite(n->plane[1]))
             return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: plane not finite", (unsigned)w.i);
-        if (w.end - w.i < 2)
-            return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: no room for its child", (unsigned)w.i);
-        if (has == (RTP_SKD_HAS_LEFT | RTP_SKD_HAS_RIGHT)) {
-            if (!(n->child > w.i + 1 && n->child < w.end))
-                return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: second child %u outside (%u, %u)",
-                                (unsigned)w.i, (unsigned)n->child, (unsigned)(w.i + 1), (unsigned)w.end);
-        } else if (n->child != w.i + 1) {
-            return rtp_fail(err, RTP_ERR_INVALID, "skd node %u: one-child node's child %u is not %u", (unsigned)w.i,
-                            (unsigned)n->child, (unsigned)(w.i + 1));
-        }
         walk c[2];
         int k = children(n, &w, c);
         for (int j = k; j-- > 0;) st[sp++] = c[j];
     }
-    if (next != tri_count)
-        return rtp_fail(err, RTP_ERR_INVALID, "skd: leaves cover %u of %u triangles", (unsigned)next,
-                        (unsigned)tri_count);
     return RTP_OK;
 }

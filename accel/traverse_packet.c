@@ -567,8 +567,10 @@ static inline void leaf(pctx *c, uint32_t g0, uint32_t e, unsigned m0, const flo
                         const float *pos, const uint32_t *idx, uint32_t first, uint32_t count, int ifc)
 {
     /* Group-major: each group tests its lanes against the leaf box once,
-     * then against every (not culled) triangle. */
-    uint8_t culled[RTP_BVH_MAX_LEAF_SIZE + 1];
+     * then against every (not culled) triangle. BVH2 and skd leaves alike
+     * hold at most RTP_MAX_LEAF_SIZE triangles (rtp_nodes.h: the reader and
+     * the validators refuse larger ones). */
+    uint8_t culled[RTP_MAX_LEAF_SIZE + 1];
     for (uint32_t i = 0; i < count; i++) {
         culled[i] = 0;
         if (ifc) {

@@ -10,6 +10,8 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "rtp_base.h"
+
 #ifdef __cplusplus
 extern "C" {
 #define RTP_STATIC_ASSERT(c, m) static_assert(c, m)
@@ -54,13 +56,42 @@ typedef struct rtp_skd_node {
 
 RTP_STATIC_ASSERT(sizeof(rtp_skd_node) == 16, "skd node is 16 bytes on disk");
 
-/* Depth bound of every stored tree (root depth 0): readers refuse deeper
- * trees, so traversal stacks of RTP_MAX_TREE_DEPTH + 1 entries never overflow. */
+/* Limits every kernel relies on, part of the format (FORMAT.md, "1.0
+ * (reader rule)"): never change them without a format change.
+ * RTP_MAX_TREE_DEPTH: no node deeper (root depth 0), so traversal stacks of
+ * RTP_MAX_TREE_DEPTH + 1 entries never overflow. RTP_MAX_LEAF_SIZE: a leaf
+ * (BVH2 or skd) holds 1..255 triangles: the packet kernels keep per-leaf
+ * state in arrays of 256 and the BVH8 keeps leaf counts in a byte. */
 #define RTP_MAX_TREE_DEPTH 64
+#define RTP_MAX_LEAF_SIZE 255u
 
 #define RTP_SKD_LEAF 3u
 #define RTP_SKD_HAS_LEFT 4u
 #define RTP_SKD_HAS_RIGHT 8u
+#define RTP_SKD_COUNT_SHIFT 4
+
+/* The structural validator of the node layouts, shared by the reader (at
+ * open) and accel/ (rtp_bvh_validate, rtp_skd_validate, the builders'
+ * tests, rtp_wide_build's input): every rule a traversal, refit or
+ * collapse relies on for memory safety and termination, in one pass over
+ * the nodes (linear time, no allocation, reads only nodes[0 .. node_count)).
+ * The rules (FORMAT.md "BVH2 node", "skd node"):
+ *  - tri_count == 0 exactly when node_count == 0;
+ *  - pre-order layout: the subtree of node i occupies the slots [i, end),
+ *    its first child is i + 1 and a second child c lies in (i + 1, end), so
+ *    the walk meets node i as the i-th node, every node exactly once: a node
+ *    reached twice (a DAG) or never fails at once, before anything below it;
+ *  - depth <= RTP_MAX_TREE_DEPTH;
+ *  - leaves hold 1..RTP_MAX_LEAF_SIZE triangles and, in walk order, cover
+ *    [0, tri_count) consecutively;
+ *  - BVH2: flags zero, axis 0..2. skd: meta bits 0-1 axis or leaf; inner
+ *    nodes have bits 4-31 zero and at least one of bits 2-3; a one-child
+ *    node's `child` is i + 1; a leaf has bits 2-3 zero.
+ * Boxes and planes are not looked at (a NaN only makes rays miss);
+ * rtp_bvh_validate / rtp_skd_validate add the geometric checks. On failure
+ * the message names the node ("node 17: ..."); callers prefix the file. */
+rtp_status rtp_bvh_check_nodes(const rtp_bvh_node *nodes, uint32_t node_count, uint32_t tri_count, rtp_error *err);
+rtp_status rtp_skd_check_nodes(const rtp_skd_node *nodes, uint32_t node_count, uint32_t tri_count, rtp_error *err);
 
 #ifdef __cplusplus
 }

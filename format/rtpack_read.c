@@ -77,94 +77,17 @@ static uint64_t first_at_least(const uint32_t *a, uint64_t n, uint64_t limit)
     return i;
 }
 
-static rtp_status validate_bvh(const char *name, uint32_t h, const rtp_bvh_node *nodes, uint32_t count,
-                               uint32_t tris, rtp_error *err)
+/* Node layout of hierarchy h: the shared structural validator
+ * (rtp_nodes_validate.c), its message prefixed with the file and the
+ * hierarchy. */
+static rtp_status validate_nodes(const char *name, uint32_t h, const rtp_hierarchy_rec *r, const uint8_t *nodes,
+                                 rtp_error *err)
 {
-    if (count == 0) return tris == 0 ? RTP_OK : BAD("%s: hierarchy %u: no nodes for %u triangles", name, h, tris);
-    /* Depth-first walk: with child > parent there are no cycles; requiring
-     * leaves to appear in increasing contiguous order covering every
-     * triangle, and every node reached once, makes it exactly a tree. */
-    uint32_t stack[RTP_MAX_TREE_DEPTH + 2], depth[RTP_MAX_TREE_DEPTH + 2];
-    int sp = 0;
-    uint32_t next_tri = 0, visited = 0;
-    stack[sp] = 0;
-    depth[sp++] = 0;
-    while (sp) {
-        sp--;
-        uint32_t i = stack[sp], d = depth[sp];
-        const rtp_bvh_node *n = &nodes[i];
-        visited++;
-        if (n->flags) return BAD("%s: hierarchy %u: node %u: reserved flags not zero", name, h, i);
-        if (n->count) {
-            /* Leaf sizes beyond the builders' 255 would overflow the packet
-             * kernels' per-leaf arrays (and the BVH8's u8 counts). */
-            if (n->count > 255) return BAD("%s: hierarchy %u: node %u: leaf of %u triangles (at most 255)", name, h, i, n->count);
-            if (n->offset != next_tri || n->count > tris - next_tri)
-                return BAD("%s: hierarchy %u: node %u: leaf triangles [%u, +%u) out of order or range (%u triangles)",
-                           name, h, i, n->offset, n->count, tris);
-            next_tri += n->count;
-            continue;
-        }
-        if (n->axis > 2) return BAD("%s: hierarchy %u: node %u: axis %u", name, h, i, n->axis);
-        if (i + 1 >= count || n->offset <= i + 1 || n->offset >= count)
-            return BAD("%s: hierarchy %u: node %u: child index %u out of range (%u nodes)", name, h, i, n->offset,
-                       count);
-        if (d + 1 > RTP_MAX_TREE_DEPTH)
-            return BAD("%s: hierarchy %u: node %u: deeper than %d", name, h, i, RTP_MAX_TREE_DEPTH);
-        /* Right pushed first so the left subtree is walked first. */
-        stack[sp] = n->offset;
-        depth[sp++] = d + 1;
-        stack[sp] = i + 1;
-        depth[sp++] = d + 1;
-    }
-    if (visited != count) return BAD("%s: hierarchy %u: %u of %u nodes reachable", name, h, visited, count);
-    if (next_tri != tris) return BAD("%s: hierarchy %u: leaves cover %u of %u triangles", name, h, next_tri, tris);
-    return RTP_OK;
-}
-
-static rtp_status validate_skd(const char *name, uint32_t h, const rtp_skd_node *nodes, uint32_t count,
-                               uint32_t tris, rtp_error *err)
-{
-    if (count == 0) return tris == 0 ? RTP_OK : BAD("%s: hierarchy %u: no nodes for %u triangles", name, h, tris);
-    uint32_t stack[2 * (RTP_MAX_TREE_DEPTH + 1)], depth[2 * (RTP_MAX_TREE_DEPTH + 1)];
-    int sp = 0;
-    uint32_t next_tri = 0, visited = 0;
-    stack[sp] = 0;
-    depth[sp++] = 0;
-    while (sp) {
-        sp--;
-        uint32_t i = stack[sp], d = depth[sp];
-        const rtp_skd_node *n = &nodes[i];
-        visited++;
-        uint32_t axis = n->meta & 3u;
-        if (axis == RTP_SKD_LEAF) {
-            uint32_t c = n->meta >> 4;
-            if (n->meta & 12u) return BAD("%s: hierarchy %u: node %u: leaf with child bits", name, h, i);
-            if (n->child != next_tri || c > tris - next_tri)
-                return BAD("%s: hierarchy %u: node %u: leaf triangles [%u, +%u) out of order or range", name, h, i,
-                           n->child, c);
-            next_tri += c;
-            continue;
-        }
-        if (n->meta >> 4) return BAD("%s: hierarchy %u: node %u: reserved bits not zero", name, h, i);
-        int has_l = (n->meta & RTP_SKD_HAS_LEFT) != 0, has_r = (n->meta & RTP_SKD_HAS_RIGHT) != 0;
-        if (!has_l && !has_r) return BAD("%s: hierarchy %u: node %u: inner node without children", name, h, i);
-        if (d + 1 > RTP_MAX_TREE_DEPTH)
-            return BAD("%s: hierarchy %u: node %u: deeper than %d", name, h, i, RTP_MAX_TREE_DEPTH);
-        if (i + 1 >= count) return BAD("%s: hierarchy %u: node %u: child out of range", name, h, i);
-        if (has_l && has_r) {
-            if (n->child <= i + 1 || n->child >= count)
-                return BAD("%s: hierarchy %u: node %u: child index %u out of range (%u nodes)", name, h, i, n->child,
-                           count);
-            stack[sp] = n->child;
-            depth[sp++] = d + 1;
-        }
-        stack[sp] = i + 1;
-        depth[sp++] = d + 1;
-    }
-    if (visited != count) return BAD("%s: hierarchy %u: %u of %u nodes reachable", name, h, visited, count);
-    if (next_tri != tris) return BAD("%s: hierarchy %u: leaves cover %u of %u triangles", name, h, next_tri, tris);
-    return RTP_OK;
+    rtp_error e = {0};
+    rtp_status st = r->kind == RTP_HIER_BVH2
+                        ? rtp_bvh_check_nodes((const rtp_bvh_node *)nodes, r->node_count, r->triangle_count, &e)
+                        : rtp_skd_check_nodes((const rtp_skd_node *)nodes, r->node_count, r->triangle_count, &e);
+    return st ? rtp_fail(err, st, "%s: hierarchy %u: %s", name, h, e.message) : RTP_OK;
 }
 
 /* META frame fields and FRAME_TABLE: every record's type, chain, range and
@@ -560,10 +483,7 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
         if (q < (uint64_t)r->triangle_count * 3)
             return BAD("%s: hierarchy %u: triangle %llu: vertex %u out of range (%llu vertices)", name, hk,
                        (unsigned long long)(q / 3), tri[q], (unsigned long long)nv);
-        st = r->kind == RTP_HIER_BVH2
-                 ? validate_bvh(name, hk, (const rtp_bvh_node *)(base + r->node_offset), r->node_count, r->triangle_count, err)
-                 : validate_skd(name, hk, (const rtp_skd_node *)(base + r->node_offset), r->node_count, r->triangle_count, err);
-        if (st) return st;
+        if ((st = validate_nodes(name, hk, r, base + r->node_offset, err))) return st;
         p->hier[hk].rec = r;
         p->hier[hk].nodes = base + r->node_offset;
         p->hier[hk].triangles = tri;

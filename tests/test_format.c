@@ -1215,6 +1215,160 @@ static void test_hostile_hierarchies(void **state)
     free(good.data);
 }
 
+/* The twist sample (12,160 triangles, more than a leaf may hold) with a
+ * BVH2 and an skd, compiled once. */
+static blob twist_file(void)
+{
+    static char path[4400];
+    if (!path[0]) {
+        const char *d = rtp_test_tmpdir("format_twist");
+        assert_non_null(d);
+        char sd[4300];
+        snprintf(sd, sizeof sd, "%s/src", d);
+        rtp_scene s;
+        rtp_test_import_sample("twist", 2, sd, &s);
+        snprintf(path, sizeof path, "%s/twist.rtpack", d);
+        rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .gop = 4,
+                                  .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD, .rebuild_threshold = 0};
+        compile_ok(&s, &co, path, NULL);
+        rtp_scene_free(&s);
+    }
+    return read_blob(path);
+}
+
+static rtp_hierarchy_rec *hier_of_kind(const blob *b, uint32_t kind)
+{
+    for (uint32_t k = 0;; k++) {
+        rtp_hierarchy_rec *r = sec_data(b, RTP_SEC_HIERARCHY, k);
+        if (r->kind == kind) return r;
+    }
+}
+
+
+/* A valid skd layout from slot k over triangles [first, first + n): a chain
+ * of two-child nodes, each with a leaf of 255 first; returns the slot after
+ * it. Planes 0 (the reader does not look at them). */
+static uint32_t skd_chain(rtp_skd_node *sn, uint32_t k, uint32_t first, uint32_t n)
+{
+    for (; n > 255; k += 2, first += 255, n -= 255) {
+        sn[k] = (rtp_skd_node){{0, 0}, k + 2, RTP_SKD_HAS_LEFT | RTP_SKD_HAS_RIGHT};
+        sn[k + 1] = (rtp_skd_node){{0, 0}, first, (255u << RTP_SKD_COUNT_SHIFT) | RTP_SKD_LEAF};
+    }
+    sn[k] = (rtp_skd_node){{0, 0}, first, (n << RTP_SKD_COUNT_SHIFT) | RTP_SKD_LEAF};
+    return k + 1;
+}
+
+/* Node layouts the kernels cannot run on, each otherwise valid and
+ * resealed, so only the shared layout validator (rtp_nodes_validate.c)
+ * stands in the way: leaves over 255 triangles (the packet kernels' per-leaf
+ * arrays hold 256; the old reader took 28 bits for skd), an skd DAG (node i
+ * -> i + 1 and i + 2 over empty leaves: the old walk took exponential time,
+ * hours at 66 nodes; now refused in microseconds), empty skd leaves, the
+ * child field of a one-child node, leaf child bits, and a BVH2 whose
+ * subtrees are not contiguous (accepted by the old reader, refused by
+ * verify). */
+static void test_hostile_node_layouts(void **state)
+{
+    (void)state;
+    blob good = twist_file();
+    {
+        rtp_error err;
+        assert_int_equal(open_blob(&good, &err), RTP_OK);
+    }
+    const uint32_t tris = hier_of_kind(&good, RTP_HIER_SKD)->triangle_count;
+    assert_true(tris > 255 && tris <= 65535);
+    assert_true(hier_of_kind(&good, RTP_HIER_SKD)->node_count > 2 * (tris / 255) + 4); /* room for skd_chain */
+    enum {
+        SKD_ONE_LEAF, SKD_LEAF_256, SKD_DAG, SKD_EMPTY_LEAF, SKD_LONE_CHILD, SKD_LEAF_BITS, BVH_ONE_LEAF,
+        BVH_NOT_PREORDER, SKD_LONE_CONTROL, NCASES
+    };
+    static const char *const what[NCASES] = {
+        "skd: the root one leaf of every triangle", "skd: a leaf of 256 triangles", "skd: a DAG of 66 nodes",
+        "skd: an empty leaf", "skd: one-child node's child not i + 1", "skd: leaf with child bits",
+        "bvh: the root one leaf of every triangle", "bvh: subtrees not contiguous", "skd: the crafted layout itself",
+    };
+    static const char *const needle[NCASES] = {
+        "at most 255", "at most 255", "child index", "leaf of 0 triangles", "one-child node", "child bits",
+        "at most 255", "child index", NULL,
+    };
+    for (int c = 0; c < NCASES; c++) {
+        blob b = blob_copy(&good);
+        rtp_hierarchy_rec *r = hier_of_kind(&b, c == BVH_ONE_LEAF || c == BVH_NOT_PREORDER ? RTP_HIER_BVH2 : RTP_HIER_SKD);
+        rtp_skd_node *sn = (rtp_skd_node *)((uint8_t *)r + r->node_offset);
+        rtp_bvh_node *bn = (rtp_bvh_node *)((uint8_t *)r + r->node_offset);
+        switch (c) {
+        case SKD_ONE_LEAF:
+            r->node_count = 1;
+            sn[0] = (rtp_skd_node){{0, 0}, 0, (tris << RTP_SKD_COUNT_SHIFT) | RTP_SKD_LEAF};
+            break;
+        case SKD_LEAF_256: /* a leaf of 256, then the rest */
+            sn[0] = (rtp_skd_node){{0, 0}, 2, RTP_SKD_HAS_LEFT | RTP_SKD_HAS_RIGHT};
+            sn[1] = (rtp_skd_node){{0, 0}, 0, (256u << RTP_SKD_COUNT_SHIFT) | RTP_SKD_LEAF};
+            r->node_count = skd_chain(sn, 2, 256, tris - 256);
+            break;
+        case SKD_DAG:
+            assert_true(r->node_count >= 66);
+            r->node_count = 66;
+            for (uint32_t i = 0; i < 64; i++) sn[i] = (rtp_skd_node){{0, 0}, i + 2, RTP_SKD_HAS_LEFT | RTP_SKD_HAS_RIGHT};
+            sn[64] = sn[65] = (rtp_skd_node){{0, 0}, 0, RTP_SKD_LEAF};
+            break;
+        case SKD_EMPTY_LEAF: /* an empty leaf, then every triangle */
+            sn[0] = (rtp_skd_node){{0, 0}, 2, RTP_SKD_HAS_LEFT | RTP_SKD_HAS_RIGHT};
+            sn[1] = (rtp_skd_node){{0, 0}, 0, RTP_SKD_LEAF};
+            r->node_count = skd_chain(sn, 2, 0, tris);
+            break;
+        case SKD_LONE_CHILD:
+        case SKD_LONE_CONTROL: /* a one-child node above the chain: its child field i + 1, or not */
+            sn[0] = (rtp_skd_node){{0, 0}, c == SKD_LONE_CHILD ? 5 : 1, RTP_SKD_HAS_RIGHT};
+            r->node_count = skd_chain(sn, 1, 0, tris);
+            break;
+        case SKD_LEAF_BITS: /* the chain's first leaf with a child bit */
+            r->node_count = skd_chain(sn, 0, 0, tris);
+            sn[1].meta |= RTP_SKD_HAS_LEFT;
+            break;
+        case BVH_ONE_LEAF:
+            r->node_count = 1;
+            bn[0].count = (uint16_t)tris, bn[0].offset = 0, bn[0].axis = 0;
+            break;
+        case BVH_NOT_PREORDER: {
+            /* An inner node whose first child is an inner node over two
+             * leaves (a at i + 2, b at i + 3) and whose second child is a
+             * leaf at i + 4: put the second child's leaf at i + 3 and
+             * leaf b at i + 4. Still a tree, every node once, leaves in
+             * walk order. */
+            uint32_t i = 0;
+            while (!(i + 4 < r->node_count && !bn[i].count && bn[i].offset == i + 4 && !bn[i + 1].count &&
+                     bn[i + 1].offset == i + 3 && bn[i + 2].count && bn[i + 3].count && bn[i + 4].count))
+                i++;
+            rtp_bvh_node lb = bn[i + 3], rl = bn[i + 4];
+            bn[i + 3] = rl, bn[i + 4] = lb;
+            bn[i].offset = i + 3, bn[i + 1].offset = i + 4;
+            break;
+        }
+        }
+        reseal(&b);
+        rtp_error err;
+        struct timespec t0, t1;
+        clock_gettime(CLOCK_MONOTONIC, &t0);
+        rtp_status st = open_blob(&b, &err);
+        clock_gettime(CLOCK_MONOTONIC, &t1);
+        const double ms = (double)(t1.tv_sec - t0.tv_sec) * 1e3 + (double)(t1.tv_nsec - t0.tv_nsec) * 1e-6;
+        if (!needle[c]) { /* the control: the crafting alone breaks nothing */
+            if (st) fprintf(stderr, "%s: %s\n", what[c], err.message);
+            assert_int_equal(st, RTP_OK);
+            free(b.data);
+            continue;
+        }
+        if (st == RTP_OK) fprintf(stderr, "accepted: %s\n", what[c]);
+        assert_int_equal(st, RTP_ERR_INVALID);
+        if (!strstr(err.message, needle[c])) fprintf(stderr, "%s: message '%s' lacks '%s'\n", what[c], err.message, needle[c]);
+        assert_non_null(strstr(err.message, needle[c]));
+        if (ms > 200) fail_msg("%s: refused after %.1f ms", what[c], ms); /* the file opens in a few */
+        free(b.data);
+    }
+    free(good.data);
+}
+
 static void test_hostile_counts_and_sections(void **state)
 {
     (void)state;
@@ -1704,6 +1858,7 @@ int main(void)
         cmocka_unit_test(test_large_file_checksum_wins),
         cmocka_unit_test(test_truncation_at_every_length),
         cmocka_unit_test(test_hostile_hierarchies),
+        cmocka_unit_test(test_hostile_node_layouts),
         cmocka_unit_test(test_hostile_counts_and_sections),
         cmocka_unit_test(test_hostile_frames),
         cmocka_unit_test(test_fuzz_corpus),

@@ -8,7 +8,7 @@
 add_executable(fuzz_replay
   ${PROJECT_SOURCE_DIR}/tests/fuzz/fuzz_reader.c ${PROJECT_SOURCE_DIR}/tests/fuzz/replay_main.c
   ${PROJECT_SOURCE_DIR}/format/rtpack_read.c ${PROJECT_SOURCE_DIR}/format/frame_codec.c ${PROJECT_SOURCE_DIR}/format/normals.c
-  ${PROJECT_SOURCE_DIR}/format/rtp_base.c)
+  ${PROJECT_SOURCE_DIR}/format/rtp_base.c ${PROJECT_SOURCE_DIR}/format/rtp_nodes_validate.c)
 target_include_directories(fuzz_replay PRIVATE ${PROJECT_SOURCE_DIR}/format)
 target_compile_definitions(fuzz_replay PRIVATE FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION)
 target_link_libraries(fuzz_replay PRIVATE zstd::libzstd_shared PkgConfig::XXHASH meshoptimizer::meshoptimizer Threads::Threads m)

@@ -16,7 +16,7 @@ xx_libs=$(pkg-config --libs libxxhash 2>/dev/null || echo -lxxhash)
   -fno-sanitize-recover=undefined -D_POSIX_C_SOURCE=200809L -D_DEFAULT_SOURCE \
   -DFUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION -DRTPACK_VERSION_STRING='"fuzz"' -I"$root/format" $xx_cflags \
   "$root/tests/fuzz/fuzz_reader.c" "$root/format/rtpack_read.c" "$root/format/frame_codec.c" \
-  "$root/format/normals.c" "$root/format/rtp_base.c" -o "$build/fuzz_reader" -lmeshoptimizer -lzstd $xx_libs -lm -pthread
+  "$root/format/normals.c" "$root/format/rtp_base.c" "$root/format/rtp_nodes_validate.c" -o "$build/fuzz_reader" -lmeshoptimizer -lzstd $xx_libs -lm -pthread
 cd "$build"
 export ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1
 # libFuzzer logs every new input; keep the log and show only its end.
