@@ -129,13 +129,19 @@ static int leaf_range(const wctx *c, uint32_t n, uint32_t *first, uint32_t *coun
 /* Subtree sizes saturated at RTP_WIDE_BLOCK + 1 (all leaf_range needs),
  * one byte per BVH2 node, swept bottom-up over the subtree occupying
  * [lo, hi): every child index must lie in it, which also keeps two
- * threads' subtrees apart. 0 for a malformed tree. */
+ * threads' subtrees apart, and every leaf must hold at most
+ * RTP_MAX_LEAF_SIZE triangles. 0 for a malformed tree. */
 static int sizes_range(const wctx *c, uint32_t lo, uint32_t hi)
 {
     for (uint32_t n = hi; n-- > lo;) {
         const rtp_bvh_node *b = &c->b[n];
         uint32_t s;
         if (b->count) {
+            /* A wide leaf child keeps its count in a byte (rtp_wide_node):
+             * a larger leaf would wrap (256 reads as an inner child, 12,160
+             * as 128 triangles), so it is refused here, where every
+             * reachable node passes once. */
+            if (b->count > RTP_MAX_LEAF_SIZE) return 0;
             s = b->count;
         } else {
             if (b->offset <= n + 1 || b->offset >= hi || n + 1 >= hi) return 0;

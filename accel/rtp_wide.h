@@ -117,9 +117,13 @@ typedef struct rtp_wide {
     rtp_wide_fnode *fnodes; /* the nodes with decoded boxes (above), node_count of them */
 } rtp_wide;
 
-/* Collapses a validated BVH2 (node_count > 0) into a BVH8 and copies the
- * triangles (indices: the BVH2's leaf-ordered triangles over positions)
- * into blocks. On failure *out is zeroed. */
+/* Collapses a validated BVH2 (node_count > 0; rtp_bvh_check_nodes) into a
+ * BVH8 and copies the triangles (indices: the BVH2's leaf-ordered
+ * triangles over positions) into blocks. Whatever the nodes hold, a leaf
+ * of more than RTP_MAX_LEAF_SIZE triangles (which a byte cannot count) or
+ * a child index that breaks the depth-first layout gives RTP_ERR_INVALID,
+ * never a wrong tree or a hang (leaf triangle ranges are trusted: indices
+ * must hold them). On failure *out is zeroed. */
 rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const float *positions,
                           const uint32_t *indices, rtp_wide *out, rtp_error *err);
 void rtp_wide_free(rtp_wide *w);

@@ -1127,6 +1127,75 @@ static void test_wide_blocks(void **state)
     mesh_free(&m);
 }
 
+/* BVH2 leaf counts the BVH8 cannot hold (a byte per leaf child): the
+ * collapse used to truncate them, so a leaf of 256 became an inner child
+ * pointing at node 0 (traversal looped forever; at the end of the array it
+ * read past it) and a leaf of 12,160 became 128 triangles (the rest of the
+ * object vanished). Reader and validator refuse such leaves; trees made at
+ * run time reach rtp_wide_build directly, which must refuse them too. */
+static void test_wide_leaf_counts(void **state)
+{
+    (void)state;
+    mesh m = closed_sphere(96, 64, 1.0, (double[3]){0, 0, 0}); /* 12,160 triangles */
+    assert_int_equal(m.nt, 12160);
+    float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+    for (uint32_t v = 0; v < m.nv; v++)
+        for (int k = 0; k < 3; k++) {
+            lo[k] = fminf(lo[k], m.pos[3 * v + k]);
+            hi[k] = fmaxf(hi[k], m.pos[3 * v + k]);
+        }
+    /* Trees by hand: one leaf, or an inner root over two leaves (counts
+     * a, b); every box the whole mesh's. */
+    static const struct {
+        uint32_t a, b; /* b == 0: the root is the leaf */
+        rtp_status want;
+    } cases[] = {
+        {256, 0, RTP_ERR_INVALID},   {12160, 0, RTP_ERR_INVALID}, {1, 256, RTP_ERR_INVALID},
+        {256, 1, RTP_ERR_INVALID},   {9000, 3160, RTP_ERR_INVALID}, {255, 200, RTP_OK}, {255, 0, RTP_OK},
+    };
+    for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
+        rtp_bvh_node n[3];
+        memset(n, 0, sizeof n);
+        for (int i = 0; i < 3; i++) memcpy(n[i].bmin, lo, 12), memcpy(n[i].bmax, hi, 12);
+        uint32_t nn = 1, nt = cases[c].a;
+        if (cases[c].b) {
+            n[0].offset = 2;
+            n[1].offset = 0, n[1].count = (uint16_t)cases[c].a;
+            n[2].offset = cases[c].a, n[2].count = (uint16_t)cases[c].b;
+            nn = 3, nt += cases[c].b;
+        } else {
+            n[0].count = (uint16_t)cases[c].a;
+        }
+        rtp_error err = {0};
+        /* the shared layout validator agrees */
+        assert_int_equal(rtp_bvh_check_nodes(n, nn, nt, &err), cases[c].want);
+        err.code = RTP_OK;
+        rtp_wide w;
+        rtp_status st = rtp_wide_build(n, nn, m.pos, m.idx, &w, &err);
+        if (st != cases[c].want) fprintf(stderr, "leaves %u + %u: %s\n", cases[c].a, cases[c].b, err.message);
+        assert_int_equal(st, cases[c].want);
+        if (st) {
+            assert_null(w.nodes);
+            continue;
+        }
+        assert_int_equal(rtp_wide_check(&w, m.pos, m.nv, m.idx, nt, &err), RTP_OK);
+        for (int r = 0; r < 64; r++) { /* rays at the sphere: the BVH2's answers */
+            const double th = M_PI * rnd(), ph = 2 * M_PI * rnd();
+            rtp_ray y = {{(float)(3 * sin(th) * cos(ph)), (float)(3 * sin(th) * sin(ph)), (float)(3 * cos(th))},
+                         0,
+                         {0, 0, 0},
+                         INFINITY};
+            for (int k = 0; k < 3; k++) y.dir[k] = -y.org[k] + (float)(0.2 * (rnd() - 0.5));
+            rtp_hit h, g;
+            const int hb = rtp_bvh_intersect1(n, m.pos, m.idx, &y, &h), hw = rtp_wide_intersect1(&w, &y, &g);
+            assert_int_equal(hb, hw);
+            assert_int_equal(h.prim, g.prim);
+        }
+        rtp_wide_free(&w);
+    }
+    mesh_free(&m);
+}
+
 /* With denormals-are-zero (callers of Embree are told to set it) the
  * reciprocal of a huge direction reads as 0, every slab product is NaN and
  * the slab test keeps its interval: an unused BVH8 slot (an empty box) then
@@ -1244,6 +1313,7 @@ int main(void)
         cmocka_unit_test(test_packet_sizes), cmocka_unit_test(test_packet_avx512),
         cmocka_unit_test(test_wide_blocks), cmocka_unit_test(test_wide_packets),
         cmocka_unit_test(test_wide_daz), cmocka_unit_test(test_wide_threads),
+        cmocka_unit_test(test_wide_leaf_counts),
     };
     /* RTP_TEST_FILTER=test_packet_sizes (a cmocka pattern) runs a subset */
     if (getenv("RTP_TEST_FILTER")) cmocka_set_test_filter(getenv("RTP_TEST_FILTER"));
