@@ -381,7 +381,7 @@ static rtp_status fold_frames(rtp_scene *s, rtp_object *o, rtp_error *err)
     float *pos = malloc((size_t)s->frame_count * nv * 3 * sizeof(float) + 1);
     if (!pos) return rtp_fail(err, RTP_ERR_NOMEM, "object '%s': out of memory", o->name);
     for (uint32_t f = 0; f < s->frame_count; f++) {
-        memcpy(pos + (size_t)f * nv * 3, o->frames[f].positions, (size_t)nv * 3 * sizeof(float));
+        if (nv) memcpy(pos + (size_t)f * nv * 3, o->frames[f].positions, (size_t)nv * 3 * sizeof(float)); /* empty frames hold NULL */
         free(o->frames[f].positions);
         if (f) free(o->frames[f].indices);
     }

@@ -173,7 +173,7 @@ static rtp_status build_topology(const rtp_pack *p, uint32_t f, uint32_t n, topo
         const float *pp;
         const uint32_t *ti;
         rtp_pack_topology_frame(p, i, f, &v, &pp, &tr, &ti);
-        memcpy(t->pos + (size_t)vb * 3, pp, (size_t)v * 12);
+        if (v) memcpy(t->pos + (size_t)vb * 3, pp, (size_t)v * 12); /* pos is NULL while every record is empty */
         for (uint64_t k = 0; k < (uint64_t)tr * 3; k++) t->tris[(size_t)tb * 3 + k] = ti[k] + vb;
         vb += v;
         tb += tr;
