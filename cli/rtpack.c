@@ -539,6 +539,13 @@ static rtp_status verify_deep(rtp_pack *p, const char *path, rtp_error *err)
             st = rtp_fail(err, st, "%s: %s", path, e.message);
             break;
         }
+        /* Decoded geometry inside the frame's stored box: a hostile
+         * record (a changed wrap_base moves a whole axis by multiples of
+         * 256 grid steps) decodes without error, but not inside it. */
+        if ((st = rtp_pack_check_frame_bounds(p, f, pos, &e))) {
+            st = rtp_fail(err, st, "%s: %s", path, e.message);
+            break;
+        }
         for (uint32_t i = 0; i < rtp_pack_hierarchy_count(p) && !st; i++) {
             rtp_hierarchy_view h = rtp_pack_hierarchy(p, i);
             if (h.rec->start_frame != f) continue;

@@ -441,6 +441,8 @@ static rtp_status apply_block(rtp_frame_decoder *d, uint32_t f, int delta, rtp_e
     return RTP_OK;
 }
 
+static rtp_status frame_decode(rtp_frame_decoder *d, uint32_t frame, float *out, rtp_error *err);
+
 /* Writes frame `frame` of the global vertex array to out. deform: the
  * deforming values (RAW: the block itself). With vals (a narrow block not
  * yet applied to deform, which is then the decoder state), each deforming
@@ -509,7 +511,37 @@ static rtp_status apply_last(rtp_frame_decoder *d, uint32_t f, int delta, uint32
     return RTP_OK;
 }
 
+/* RAW floats and LOSSLESS bit patterns can hold NaN or infinity (a
+ * QUANTIZED grid decodes to finite values only, checked at open): the
+ * deforming coordinates of a decoded frame must be finite (FORMAT.md
+ * "Values"). One branch-free pass per object; a failure is scanned again
+ * for the message. */
+static rtp_status check_finite(const rtp_pack *p, uint32_t frame, const float *out, rtp_error *err)
+{
+    for (uint32_t i = 0; i < p->meta->object_count; i++) {
+        const rtp_object_rec *o = &p->objects[i];
+        if (o->cls != RTP_CLASS_DEFORMING) continue;
+        const uint32_t *u = (const uint32_t *)(const void *)(out + (size_t)o->first_vertex * 3);
+        const size_t n = (size_t)o->vertex_count * 3;
+        uint32_t bad = 0;
+        for (size_t k = 0; k < n; k++) bad |= (u[k] & 0x7F800000u) == 0x7F800000u;
+        if (!bad) continue;
+        size_t k = 0;
+        while ((u[k] & 0x7F800000u) != 0x7F800000u) k++;
+        return rtp_fail(err, RTP_ERR_INVALID, "FRAME_DATA: frame %u: object %u: vertex %zu: coordinate not finite", frame,
+                        i, k / 3);
+    }
+    return RTP_OK;
+}
+
 rtp_status rtp_frame_decoder_decode(rtp_frame_decoder *d, uint32_t frame, float *out, rtp_error *err)
+{
+    rtp_status st = frame_decode(d, frame, out, err);
+    if (!st && d->p->meta->frame_encoding != RTP_FRAME_QUANTIZED) st = check_finite(d->p, frame, out, err);
+    return st;
+}
+
+static rtp_status frame_decode(rtp_frame_decoder *d, uint32_t frame, float *out, rtp_error *err)
 {
     const rtp_pack *p = d->p;
     const rtp_meta *m = p->meta;

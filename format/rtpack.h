@@ -334,6 +334,14 @@ uint32_t rtp_pack_camera_count(const rtp_pack *p);
  * make that a hostile file, not damage). */
 rtp_status rtp_pack_decode_frame(const rtp_pack *p, uint32_t frame, float *out, rtp_error *err);
 
+/* Checks decoded frame f (positions as rtp_pack_decode_frame writes them)
+ * against FRAME_BOUNDS: every fixed-topology vertex and every vertex of the
+ * frame's TOPOLOGY_FRAMES records must be finite and inside the frame's box
+ * widened by META.max_error (FORMAT.md "FRAME_BOUNDS"). RTP_ERR_INVALID
+ * names the frame, object and vertex. Linear in the frame's vertices;
+ * `rtpack verify` runs it on every frame. */
+rtp_status rtp_pack_check_frame_bounds(const rtp_pack *p, uint32_t frame, const float *positions, rtp_error *err);
+
 /* Stored normals (a NORMALS section, `rtpack compile --normals store`):
  * unit normals of every fixed-topology vertex at `frame` into out
  * (vertex_count * 3), in the layout of rtp_pack_decode_frame. Without the

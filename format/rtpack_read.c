@@ -12,6 +12,7 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <float.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdlib.h>
@@ -54,6 +55,14 @@ static int cmp_sec_offset(const void *a, const void *b)
 {
     const rtp_section *x = *(const rtp_section *const *)a, *y = *(const rtp_section *const *)b;
     return x->offset < y->offset ? -1 : x->offset > y->offset;
+}
+
+/* Index of the first non-zero byte of a[0 .. n), or n. */
+static uint64_t first_nonzero(const uint8_t *a, uint64_t n)
+{
+    for (uint64_t i = 0; i < n; i++)
+        if (a[i]) return i;
+    return n;
 }
 
 static rtp_status check_string(const rtp_pack *p, uint32_t off, const char *name, const char *what, rtp_error *err)
@@ -167,6 +176,110 @@ static rtp_status validate_skd(const char *name, uint32_t h, const rtp_skd_node 
     return RTP_OK;
 }
 
+/* A box min xyz, max xyz: finite, min <= max per axis. */
+static int box_ok(const float b[6])
+{
+    for (int k = 0; k < 3; k++)
+        if (!isfinite(b[k]) || !isfinite(b[k + 3]) || !(b[k] <= b[k + 3])) return 0;
+    return 1;
+}
+
+/* The rule of FORMAT.md "CAMERAS" (the same as rtplay's --camera): NULL when
+ * valid, else what is wrong. */
+static const char *camera_invalid(const float v[10])
+{
+    for (int k = 0; k < 10; k++)
+        if (!isfinite(v[k])) return "value not finite";
+    if (!(v[9] > 0 && v[9] < 180)) return "fov not in (0, 180) degrees";
+    const double d[3] = {(double)v[3] - v[0], (double)v[4] - v[1], (double)v[5] - v[2]};
+    if (d[0] == 0 && d[1] == 0 && d[2] == 0) return "eye equals target";
+    const double c[3] = {d[1] * v[8] - d[2] * v[7], d[2] * v[6] - d[0] * v[8], d[0] * v[7] - d[1] * v[6]};
+    if (c[0] == 0 && c[1] == 0 && c[2] == 0) return "up is zero or parallel to the view";
+    return NULL;
+}
+
+/* Largest |value| a position may take: with every f32 product and partial
+ * sum of a transform below 2^127 < FLT_MAX, evaluating it cannot overflow
+ * in any order, fused or not. */
+#define RTP_POS_LIMIT 0x1p126
+
+/* Values that are cheap to check at open (FORMAT.md "Reader rules", step
+ * 5): FRAME_BOUNDS boxes inside META.bounds; BASE_POSITIONS finite and
+ * inside frame 0's box; every transform finite, the identity at frame 0,
+ * unable to overflow on its object's base vertices, and mapping the
+ * object's base box onto its frame's box. Boxes are compared widened by
+ * max_error: files written before boxes were the decoded ones hold the
+ * source's boxes, which the decoded positions miss by at most that. One
+ * pass over BASE_POSITIONS and TRANSFORMS; per-frame data (FRAME_DATA,
+ * TOPOLOGY_FRAMES) is checked when decoded. */
+static rtp_status validate_values(rtp_pack *p, const char *name, rtp_error *err)
+{
+    const rtp_meta *m = p->meta;
+    const uint32_t nf = m->frame_count, nr = m->rigid_count;
+    const double w = m->max_error;
+    for (uint32_t f = 0; f < nf; f++) {
+        const float *b = p->frame_bounds + (size_t)f * 6;
+        int zero = 1;
+        for (int k = 0; k < 6; k++) zero &= b[k] == 0;
+        if (!box_ok(b)) return BAD("%s: FRAME_BOUNDS: frame %u: box not finite or min > max", name, f);
+        for (int k = 0; k < 3 && !zero; k++)
+            if (b[k] < m->bounds[k] || b[k + 3] > m->bounds[k + 3])
+                return BAD("%s: FRAME_BOUNDS: frame %u: box outside META.bounds", name, f);
+    }
+    const float *b0 = p->frame_bounds;
+    for (uint32_t i = 0; i < m->object_count; i++) {
+        const rtp_object_rec *o = &p->objects[i];
+        if (o->cls == RTP_CLASS_TOPOLOGY) continue;
+        double lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
+        const float *v = p->base + (size_t)o->first_vertex * 3;
+        int finite = 1;
+        for (uint32_t j = 0; j < o->vertex_count; j++)
+            for (int k = 0; k < 3; k++) {
+                const double x = v[(size_t)j * 3 + k];
+                finite &= isfinite(x) != 0;
+                lo[k] = x < lo[k] ? x : lo[k];
+                hi[k] = x > hi[k] ? x : hi[k];
+            }
+        if (!o->vertex_count) continue;
+        for (int k = 0; k < 3; k++) {
+            const double slack = w + 0x1p-40 * (fabs(b0[k]) + fabs(b0[k + 3]));
+            if (!finite || !(lo[k] >= -RTP_POS_LIMIT && hi[k] <= RTP_POS_LIMIT))
+                return BAD("%s: BASE_POSITIONS: object %u: a coordinate is not finite or beyond 2^126", name, i);
+            if (lo[k] < b0[k] - slack || hi[k] > b0[k + 3] + slack)
+                return BAD("%s: BASE_POSITIONS: object %u: outside FRAME_BOUNDS of frame 0", name, i);
+        }
+        if (o->cls != RTP_CLASS_RIGID) continue;
+        for (uint32_t f = 0; f < nf; f++) {
+            const float *x = p->transforms + ((size_t)f * nr + o->slot) * 12;
+            const float *b = p->frame_bounds + (size_t)f * 6;
+            for (int k = 0; k < 12; k++)
+                if (!isfinite(x[k])) return BAD("%s: TRANSFORMS: frame %u: object %u: value not finite", name, f, i);
+            if (f == 0)
+                for (int k = 0; k < 12; k++)
+                    if (x[k] != (k % 5 == 0 ? 1.0f : 0.0f))
+                        return BAD("%s: TRANSFORMS: frame 0: object %u: not the identity", name, i);
+            for (int r = 0; r < 3; r++) {
+                const float *row = x + 4 * r;
+                double bound = fabs(row[3]), c = row[3], e = 0;
+                for (int k = 0; k < 3; k++) {
+                    bound += fabs(row[k]) * fmax(fabs(lo[k]), fabs(hi[k]));
+                    c += row[k] * 0.5 * (lo[k] + hi[k]);
+                    e += fabs(row[k]) * 0.5 * (hi[k] - lo[k]);
+                }
+                if (!(bound <= RTP_POS_LIMIT))
+                    return BAD("%s: TRANSFORMS: frame %u: object %u: positions could exceed 2^126", name, f, i);
+                /* The exact images of the base vertices lie in [c - e, c +
+                 * e]; the f32 ones within 2^-21 bound of them, and inside the
+                 * frame's box widened by max_error. */
+                const double slack = w + 0x1p-21 * bound;
+                if (c - e > b[r + 3] + slack || c + e < b[r] - slack)
+                    return BAD("%s: TRANSFORMS: frame %u: object %u: moves it outside FRAME_BOUNDS", name, f, i);
+            }
+        }
+    }
+    return RTP_OK;
+}
+
 /* META frame fields and FRAME_TABLE: every record's type, chain, range and
  * sizes (FORMAT.md "FRAME_TABLE"). Afterwards the decoder follows `ref`
  * without checks and sizes its scratch from max_usize. */
@@ -181,6 +294,11 @@ static rtp_status validate_frames(rtp_pack *p, const char *name, rtp_error *err)
             return BAD("%s: META: grid_step not a positive number", name);
         for (int k = 0; k < 3; k++)
             if (!isfinite(m->grid_origin[k])) return BAD("%s: META: grid_origin not finite", name);
+        /* Every u32 value decodes to a finite f32 (its i32 reading times
+         * the step, plus the origin, stays below FLT_MAX). */
+        for (int k = 0; k < 3; k++)
+            if (fabs((double)m->grid_origin[k]) + (double)m->grid_step * 0x1p31 > (double)FLT_MAX)
+                return BAD("%s: META: grid_origin + grid_step x 2^31 exceeds the f32 range", name);
     } else if (m->grid_step != 0 || m->grid_origin[0] != 0 || m->grid_origin[1] != 0 || m->grid_origin[2] != 0) {
         return BAD("%s: META: grid fields set for frame_encoding %s", name, rtp_frame_encoding_name(enc));
     }
@@ -320,7 +438,6 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
     for (uint32_t i = 0; i < h->section_count && !st; i++) {
         const rtp_section *s = &p->dir[i];
         uint64_t at = h->directory_offset + (uint64_t)i * sizeof *s;
-        sorted[i] = s;
         if (s->offset % RTP_ALIGN || s->offset < sizeof(rtp_header) || !rtp_range_ok(s->offset, s->size, size))
             st = BAD("%s: byte %llu: section %u (%s): range [%llu, +%llu) invalid", name, (unsigned long long)at, i,
                      rtp_section_name(s->type), (unsigned long long)s->offset, (unsigned long long)s->size);
@@ -330,27 +447,50 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
         else if (s->usize != s->size || s->reserved)
             st = BAD("%s: byte %llu: section %u (%s): size fields inconsistent", name, (unsigned long long)at, i,
                      rtp_section_name(s->type));
+        else if (s->type >= RTP_SEC_META && s->type <= RTP_SEC_NORMALS &&
+                 (s->flags & RTP_SECTION_REQUIRED) != (s->type == RTP_SEC_CAMERAS || s->type == RTP_SEC_NORMALS ? 0u : RTP_SECTION_REQUIRED))
+            /* Known types carry the flag FORMAT.md's table gives them, so a
+             * reader that predates a type sees what every writer wrote. */
+            st = BAD("%s: byte %llu: section %u (%s): REQUIRED flag %s", name, (unsigned long long)at, i,
+                     rtp_section_name(s->type), s->flags & RTP_SECTION_REQUIRED ? "set on an optional type" : "missing");
         else if (s->type == RTP_SEC_HIERARCHY)
             hier++;
-        else if (s->type >= 1 && s->type < 16 && s->type != RTP_SEC_HIERARCHY && s->type <= RTP_SEC_NORMALS) {
+        else if (s->type >= RTP_SEC_META && s->type <= RTP_SEC_NORMALS) {
             if (one[s->type]) st = BAD("%s: section %u: second %s section", name, i, rtp_section_name(s->type));
             one[s->type] = s;
         } else if (s->flags & RTP_SECTION_REQUIRED)
             st = rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: section %u: unknown required section type %u", name, i, s->type);
         /* else: unknown optional section, skipped */
     }
-    if (!st && h->section_count) {
-        qsort(sorted, h->section_count, sizeof *sorted, cmp_sec_offset);
-        for (uint32_t i = 0; i + 1 < h->section_count && !st; i++)
+    /* Overlaps and padding over the sections that hold bytes: an empty
+     * section occupies nothing (the writer puts it at the next section's
+     * offset), so it can overlap nothing, whatever its place in the
+     * directory. The directory joins the sorted list as one more range. */
+    uint32_t nr = 0;
+    rtp_section dir_range;
+    memset(&dir_range, 0, sizeof dir_range);
+    dir_range.offset = h->directory_offset;
+    dir_range.size = dir_bytes;
+    for (uint32_t i = 0; i < h->section_count && !st; i++)
+        if (p->dir[i].size) sorted[nr++] = &p->dir[i];
+    if (!st && dir_bytes) sorted[nr++] = &dir_range;
+    if (!st && nr) {
+        qsort(sorted, nr, sizeof *sorted, cmp_sec_offset);
+        for (uint32_t i = 0; i + 1 < nr && !st; i++)
             if (sorted[i]->size > sorted[i + 1]->offset - sorted[i]->offset)
-                st = BAD("%s: byte %llu: sections overlap", name, (unsigned long long)sorted[i + 1]->offset);
-        /* Sections must not overlap the directory either (it may lie
-         * anywhere after the header). All ranges are inside the file, so
-         * these sums do not overflow. */
-        const uint64_t dir_end = h->directory_offset + dir_bytes;
-        for (uint32_t i = 0; i < h->section_count && !st; i++)
-            if (sorted[i]->size && sorted[i]->offset < dir_end && h->directory_offset < sorted[i]->offset + sorted[i]->size)
-                st = BAD("%s: byte %llu: a section overlaps the directory", name, (unsigned long long)sorted[i]->offset);
+                st = BAD("%s: byte %llu: %s overlap", name, (unsigned long long)sorted[i + 1]->offset,
+                         sorted[i] == &dir_range || sorted[i + 1] == &dir_range ? "a section and the directory"
+                                                                                : "sections");
+    }
+    /* Padding: every byte outside the header, the sections and the
+     * directory is zero (FORMAT.md "Conventions"). The ranges are sorted,
+     * disjoint and inside the file, so this reads each gap byte once. */
+    uint64_t at = sizeof(rtp_header);
+    for (uint32_t i = 0; i <= nr && !st; i++) {
+        const uint64_t end = i < nr ? sorted[i]->offset : size;
+        const uint64_t nz = first_nonzero(p->data + at, end - at);
+        if (nz < end - at) st = BAD("%s: byte %llu: padding between sections not zero", name, (unsigned long long)(at + nz));
+        if (i < nr) at = sorted[i]->offset + sorted[i]->size;
     }
     free(sorted);
     if (st) return st;
@@ -405,6 +545,12 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
     if (m->frame_count == 0) return BAD("%s: META: frame_count is 0", name);
     if (!(m->seconds_per_frame > 0) || !isfinite(m->seconds_per_frame))
         return BAD("%s: META: seconds_per_frame not positive", name);
+    /* Tolerance and achieved error: distances in scene units. */
+    if (!(m->tolerance >= 0) || !isfinite(m->tolerance))
+        return BAD("%s: META: tolerance not a finite number >= 0", name);
+    if (!(m->max_error >= 0) || !(m->max_error <= m->tolerance))
+        return BAD("%s: META: max_error %g not in [0, tolerance %g]", name, m->max_error, m->tolerance);
+    if (!box_ok(m->bounds)) return BAD("%s: META: bounds not finite or min > max", name);
     if (m->hierarchy_count != hier) return BAD("%s: META: hierarchy_count %u but %u HIERARCHY sections", name,
                                                m->hierarchy_count, hier);
 
@@ -464,6 +610,7 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
         return BAD("%s: TRANSFORMS: size does not match %llu frames x %llu rigid objects", name,
                    (unsigned long long)nf, (unsigned long long)rigid);
     p->transforms = (const float *)SEC(RTP_SEC_TRANSFORMS);
+    if ((st = validate_values(p, name, err))) return st;
     if (SECSIZE(RTP_SEC_FRAME_TABLE) != nf * sizeof(rtp_frame_rec))
         return BAD("%s: FRAME_TABLE: size does not match %llu frames", name, (unsigned long long)nf);
     p->frames = (const rtp_frame_rec *)SEC(RTP_SEC_FRAME_TABLE);
@@ -471,7 +618,11 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
     p->frame_data_size = SECSIZE(RTP_SEC_FRAME_DATA);
     if ((st = validate_frames(p, name, err))) return st;
 
-    /* Cameras (optional section). */
+    /* Cameras (optional section): camera_count is 0 exactly when it is
+     * absent. */
+    if (!one[RTP_SEC_CAMERAS] != !m->camera_count)
+        return BAD("%s: META: camera_count %u with%s a CAMERAS section", name, m->camera_count,
+                   one[RTP_SEC_CAMERAS] ? "" : "out");
     if (one[RTP_SEC_CAMERAS]) {
         uint64_t csz = SECSIZE(RTP_SEC_CAMERAS);
         if (!rtp_mul_ok(m->camera_count, sizeof(rtp_camera_rec), &need) || need > csz)
@@ -484,6 +635,13 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
             if ((st = check_string(p, r.name_string, name, "CAMERAS.name_string", err))) return st;
             if (r.data_offset % 4 || !rtp_range_ok(r.data_offset, nf * 40, csz))
                 return BAD("%s: CAMERAS: camera %u: data outside the section", name, c);
+            if (r.reserved) return BAD("%s: CAMERAS: camera %u: reserved field not zero", name, c);
+            for (uint32_t f = 0; f < nf; f++) {
+                float v[10];
+                memcpy(v, p->cameras + r.data_offset + (size_t)f * 40, 40);
+                const char *why = camera_invalid(v);
+                if (why) return BAD("%s: CAMERAS: camera %u: frame %u: %s", name, c, f, why);
+            }
         }
     }
 
@@ -690,3 +848,40 @@ void rtp_pack_topology_frame(const rtp_pack *p, uint32_t object, uint32_t frame,
 
 const rtp_frame_rec *rtp_pack_frame(const rtp_pack *p, uint32_t f) { return &p->frames[f]; }
 uint64_t rtp_pack_frame_data_size(const rtp_pack *p) { return p->frame_data_size; }
+
+/* Index of the first vertex of v[0 .. n) outside box b widened by w on
+ * every side (or not finite), or n. */
+static uint64_t first_outside(const float *v, uint64_t n, const float b[6], double w)
+{
+    double lo[3], hi[3];
+    for (int k = 0; k < 3; k++) {
+        const double slack = w + 0x1p-40 * (fabs(b[k]) + fabs(b[k + 3]));
+        lo[k] = b[k] - slack;
+        hi[k] = b[k + 3] + slack;
+    }
+    for (uint64_t i = 0; i < n; i++)
+        for (int k = 0; k < 3; k++)
+            if (!(v[i * 3 + k] >= lo[k] && v[i * 3 + k] <= hi[k])) return i;
+    return n;
+}
+
+rtp_status rtp_pack_check_frame_bounds(const rtp_pack *p, uint32_t frame, const float *positions, rtp_error *err)
+{
+    const rtp_meta *m = p->meta;
+    const float *b = p->frame_bounds + (size_t)frame * 6;
+    for (uint32_t i = 0; i < m->object_count; i++) {
+        const rtp_object_rec *o = &p->objects[i];
+        uint32_t n = o->vertex_count, tr;
+        const float *v = positions + (size_t)o->first_vertex * 3;
+        const uint32_t *t;
+        if (o->cls == RTP_CLASS_TOPOLOGY) rtp_pack_topology_frame(p, o->slot, frame, &n, &v, &tr, &t);
+        const uint64_t q = first_outside(v, n, b, m->max_error);
+        if (q < n)
+            return rtp_fail(err, RTP_ERR_INVALID,
+                            "FRAME_BOUNDS: frame %u: object %u: vertex %llu (%g, %g, %g) outside the frame's box "
+                            "[%g %g %g, %g %g %g] widened by max_error %g",
+                            frame, i, (unsigned long long)q, v[q * 3], v[q * 3 + 1], v[q * 3 + 2], b[0], b[1], b[2], b[3],
+                            b[4], b[5], m->max_error);
+    }
+    return RTP_OK;
+}

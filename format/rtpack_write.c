@@ -130,6 +130,16 @@ static double grid_ulp(const float b[6], double tol)
  * per coordinate (FORMAT.md, "QUANTIZED"). Falls back to LOSSLESS when the
  * tolerance is at or below float resolution or the grid would need more
  * than RTP_GRID_MAX steps. */
+/* Grows box b (min xyz, max xyz) by n points. */
+static void box_grow(float b[6], const float *v, uint32_t n)
+{
+    for (size_t i = 0; i < n; i++)
+        for (int k = 0; k < 3; k++) {
+            b[k] = fminf(b[k], v[i * 3 + k]);
+            b[k + 3] = fmaxf(b[k + 3], v[i * 3 + k]);
+        }
+}
+
 static void choose_encoding(const rtp_pack_input *in, const float bounds[6], rtp_meta *meta, rtp_frame_params *prm)
 {
     memset(prm, 0, sizeof *prm);
@@ -425,9 +435,26 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
     if (!dec || !ref) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     if (!st) st = rtp_frame_decoder_create(&pp->view, &d, err);
     double max_error = 0;
+    /* FRAME_BOUNDS and META.bounds become the boxes of what a reader
+     * decodes (the source's, computed above, only place the grid):
+     * quantized positions may lie outside the source's box. */
+    float *fb = (float *)secs[S_BOUNDS].b.data, all_dec[6] = {INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
     for (uint32_t f = 0; f < nf && !st; f++) {
         st = rtp_frame_decoder_decode(d, f, dec, err);
         if (st) break;
+        float b[6] = {INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
+        box_grow(b, dec, nv);
+        for (uint32_t i = 0; i < s->object_count; i++)
+            if (s->objects[i].cls == RTP_CLASS_TOPOLOGY)
+                box_grow(b, s->objects[i].frames[f].positions, s->objects[i].frames[f].vertex_count);
+        if (!(b[0] <= b[3]))
+            for (int k = 0; k < 6; k++) b[k] = 0;
+        else
+            for (int k = 0; k < 3; k++) {
+                all_dec[k] = fminf(all_dec[k], b[k]);
+                all_dec[k + 3] = fmaxf(all_dec[k + 3], b[k + 3]);
+            }
+        if (fb) memcpy(fb + (size_t)f * 6, b, sizeof b);
         rtp_scene_flatten(s, f, ref, NULL);
         for (size_t k = 0; k < (size_t)nv * 3; k++) {
             double e = fabs((double)dec[k] - ref[k]);
@@ -448,7 +475,10 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
         rtp_pack_prepared_free(pp);
         return st;
     }
+    if (!(all_dec[0] <= all_dec[3]))
+        for (int k = 0; k < 6; k++) all_dec[k] = 0;
     ((rtp_meta *)secs[S_META].b.data)->max_error = max_error;
+    memcpy(((rtp_meta *)secs[S_META].b.data)->bounds, all_dec, sizeof all_dec);
     *out = pp;
     return RTP_OK;
 }

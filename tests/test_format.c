@@ -208,6 +208,25 @@ static void expect_refused(blob *b, rtp_status code, const char *needle)
     if (needle) assert_non_null(strstr(err.message, needle));
 }
 
+/* Opens b and decodes every frame, checking each against FRAME_BOUNDS as
+ * `rtpack verify` does: the first failure, or RTP_OK. */
+static rtp_status decode_checked(const blob *b, rtp_error *err)
+{
+    rtp_pack *p = NULL;
+    memset(err, 0, sizeof *err);
+    rtp_status st = rtp_pack_open_memory(b->data, b->size, "t.rtpack", &p, err);
+    if (st) return st;
+    const rtp_meta *m = rtp_pack_meta(p);
+    float *pos = xmalloc((size_t)m->vertex_count * 12 + 12);
+    for (uint32_t f = 0; f < m->frame_count && !st; f++) {
+        st = rtp_pack_decode_frame(p, f, pos, err);
+        if (!st) st = rtp_pack_check_frame_bounds(p, f, pos, err);
+    }
+    free(pos);
+    rtp_pack_close(p);
+    return st;
+}
+
 static char small_path[4300];
 
 static blob small_file(void)
@@ -400,6 +419,21 @@ static void test_delta_widths(void **state)
         fr->wrap_base |= c ? 1u : 1u << 24;
         reseal(&h);
         expect_refused(&h, RTP_ERR_INVALID, "FRAME_TABLE");
+        free(h.data);
+    }
+    /* F25: one changed byte of a WRAPPED record's wrap_base still decodes
+     * (every i8 is a valid chain start), but moves the axis by 256 grid
+     * steps: outside the frame's box, which verify checks. */
+    {
+        rtp_error e;
+        assert_int_equal(decode_checked(&b, &e), RTP_OK);
+        blob h = blob_copy(&b);
+        rtp_frame_rec *fr = (rtp_frame_rec *)sec_data(&h, RTP_SEC_FRAME_TABLE, 0) + 2;
+        assert_true(fr->flags & RTP_FRAME_WRAPPED);
+        fr->wrap_base ^= 1u;
+        reseal(&h);
+        assert_int_equal(decode_checked(&h, &e), RTP_ERR_INVALID);
+        assert_non_null(strstr(e.message, "FRAME_BOUNDS: frame 2"));
         free(h.data);
     }
     free(b.data);
@@ -1280,6 +1314,7 @@ static void test_hostile_counts_and_sections(void **state)
         expect_refused(&b, RTP_ERR_UNSUPPORTED, "unknown required section type 99");
         s = find_sec(&b, 99, 0);
         s->flags = 0;
+        ((rtp_meta *)sec_data(&b, RTP_SEC_META, 0))->camera_count = 0; /* no CAMERAS section: no cameras */
         reseal(&b);
         rtp_error err;
         assert_int_equal(open_blob(&b, &err), RTP_OK);
@@ -1311,6 +1346,210 @@ static void test_hostile_counts_and_sections(void **state)
         free(b.data);
     }
     free(good.data);
+}
+
+/* Values behind valid checksums (issue 17, F07/F08/F25): non-finite or
+ * impossible transforms, cameras, boxes and tolerances are refused at open
+ * naming the section; raw frames at decode naming the frame; an empty
+ * section may share an offset in any directory order; padding is zero;
+ * known section types carry their REQUIRED flag. */
+static void test_hostile_values(void **state)
+{
+    (void)state;
+    blob good = small_file();
+    rtp_error err;
+    assert_int_equal(decode_checked(&good, &err), RTP_OK);
+    const rtp_meta *gm = sec_data(&good, RTP_SEC_META, 0);
+    assert_int_equal(gm->rigid_count, 1);
+    assert_int_equal(gm->camera_count, 1);
+    const float nan = NAN, inf = INFINITY;
+    /* Transforms after frame 0: NaN, inf, 1e30; frame 0 not the identity. */
+    struct {
+        uint32_t frame, k;
+        float v;
+        const char *needle;
+    } xf[] = {{3, 0, nan, "TRANSFORMS: frame 3"},   {3, 5, inf, "TRANSFORMS: frame 3"},
+              {3, 3, 1e30f, "TRANSFORMS: frame 3"}, {5, 1, 1e30f, "TRANSFORMS: frame 5"},
+              {3, 1, 0x1p127f, "could exceed 2^126"}, {0, 3, 0.5f, "not the identity"}};
+    for (size_t i = 0; i < sizeof xf / sizeof xf[0]; i++) {
+        blob b = blob_copy(&good);
+        float *x = sec_data(&b, RTP_SEC_TRANSFORMS, 0);
+        x[xf[i].frame * 12 + xf[i].k] = xf[i].v;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, xf[i].needle);
+        free(b.data);
+    }
+    /* A scale of 1e30 along x on a box whose base spans x = 0 .. 0.5 maps
+     * its base box onto one reaching back into the frame's: open cannot
+     * tell (it compares boxes, not vertices), the decoded vertices are
+     * outside the frame's box, which verify checks. */
+    {
+        blob b = blob_copy(&good);
+        float *x = sec_data(&b, RTP_SEC_TRANSFORMS, 0);
+        x[5 * 12] = 1e30f;
+        reseal(&b);
+        assert_int_equal(open_blob(&b, &err), RTP_OK);
+        assert_int_equal(decode_checked(&b, &err), RTP_ERR_INVALID);
+        assert_non_null(strstr(err.message, "FRAME_BOUNDS: frame 5: object 1"));
+        free(b.data);
+    }
+    /* A zero (singular) transform collapses the object to a point: valid
+     * (the writer stores it for an object scaled to nothing) as long as
+     * the point is inside the frame's box (the origin is, on the floor). */
+    {
+        blob b = blob_copy(&good);
+        float *x = (float *)sec_data(&b, RTP_SEC_TRANSFORMS, 0) + 3 * 12;
+        memset(x, 0, 48);
+        reseal(&b);
+        assert_int_equal(decode_checked(&b, &err), RTP_OK);
+        x[7] = 100; /* the point at y = 100, above the scene */
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, "TRANSFORMS: frame 3: object 1: moves it outside FRAME_BOUNDS");
+        free(b.data);
+    }
+    /* Cameras: NaN, fov 0 and 180, eye = target, up along the view. */
+    {
+        for (int c = 0; c < 5; c++) {
+            blob b = blob_copy(&good);
+            uint8_t *cs = sec_data(&b, RTP_SEC_CAMERAS, 0);
+            rtp_camera_rec r;
+            memcpy(&r, cs, sizeof r);
+            float *v = (float *)(cs + r.data_offset) + 2 * 10;
+            if (c == 0) v[1] = nan;
+            if (c == 1) v[9] = 0;
+            if (c == 2) v[9] = 180;
+            if (c == 3) memcpy(v + 3, v, 12);
+            if (c == 4)
+                for (int k = 0; k < 3; k++) v[6 + k] = v[3 + k] - v[k];
+            reseal(&b);
+            expect_refused(&b, RTP_ERR_INVALID, "CAMERAS: camera 0: frame 2");
+            free(b.data);
+        }
+    }
+    /* META: bounds, tolerance, max_error, camera_count without cameras. */
+    for (int c = 0; c < 7; c++) {
+        blob b = blob_copy(&good);
+        rtp_meta *m = sec_data(&b, RTP_SEC_META, 0);
+        const char *needle = "META: bounds";
+        if (c == 0) m->bounds[4] = nan;
+        if (c == 1) m->bounds[0] = m->bounds[3] + 1;
+        if (c == 2) m->tolerance = NAN, needle = "META: tolerance";
+        if (c == 3) m->tolerance = -1, needle = "META: tolerance";
+        if (c == 4) m->tolerance = INFINITY, needle = "META: tolerance";
+        if (c == 5) m->max_error = m->tolerance * 2, needle = "META: max_error";
+        if (c == 6) m->camera_count = 0, needle = "camera_count 0 with a CAMERAS";
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, needle);
+        free(b.data);
+    }
+    /* Boxes and base positions. */
+    for (int c = 0; c < 4; c++) {
+        blob b = blob_copy(&good);
+        float *fb = sec_data(&b, RTP_SEC_FRAME_BOUNDS, 0), *base = sec_data(&b, RTP_SEC_BASE_POSITIONS, 0);
+        const char *needle = "FRAME_BOUNDS: frame 2";
+        if (c == 0) fb[2 * 6 + 1] = nan;
+        if (c == 1) fb[2 * 6 + 4] = gm->bounds[4] + 1;
+        if (c == 2) base[4] = nan, needle = "BASE_POSITIONS";
+        if (c == 3) base[4] = gm->bounds[4] + 1, needle = "BASE_POSITIONS";
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, needle);
+        free(b.data);
+    }
+    /* The written boxes are the decoded geometry's (F25's check below
+     * relies on it): every frame's box is tight on some vertex. */
+    {
+        rtp_pack *p;
+        assert_int_equal(rtp_pack_open_memory(good.data, good.size, "t", &p, &err), RTP_OK);
+        const rtp_meta *m = rtp_pack_meta(p);
+        float *pos = xmalloc((size_t)m->vertex_count * 12);
+        for (uint32_t f = 0; f < m->frame_count; f++) {
+            assert_int_equal(rtp_pack_decode_frame(p, f, pos, &err), RTP_OK);
+            const float *fb = rtp_pack_frame_bounds(p, f);
+            for (int k = 0; k < 6; k++) {
+                int hit = 0;
+                for (uint32_t v = 0; v < m->vertex_count; v++) hit |= pos[v * 3 + k % 3] == fb[k];
+                assert_true(hit);
+            }
+        }
+        free(pos);
+        rtp_pack_close(p);
+    }
+    /* Known types carry their table's REQUIRED flag. */
+    for (int c = 0; c < 2; c++) {
+        blob b = blob_copy(&good);
+        rtp_section *s = find_sec(&b, c ? RTP_SEC_CAMERAS : RTP_SEC_FRAME_BOUNDS, 0);
+        s->flags ^= RTP_SECTION_REQUIRED;
+        reseal(&b);
+        expect_refused(&b, RTP_ERR_INVALID, c ? "REQUIRED flag set on an optional type" : "REQUIRED flag missing");
+        free(b.data);
+    }
+    /* F08: an empty section listed after a non-empty one at the same
+     * offset (here CAMERAS turned into an empty unknown optional section
+     * at META's offset; its bytes zeroed, now padding) is valid. */
+    {
+        blob b = blob_copy(&good);
+        rtp_section *s = find_sec(&b, RTP_SEC_CAMERAS, 0);
+        const rtp_section *meta = find_sec(&b, RTP_SEC_META, 0);
+        assert_true(s > meta); /* listed after it */
+        memset(b.data + s->offset, 0, s->size);
+        s->type = 99;
+        s->flags = 0;
+        s->size = s->usize = 0;
+        s->offset = meta->offset;
+        ((rtp_meta *)sec_data(&b, RTP_SEC_META, 0))->camera_count = 0;
+        reseal(&b);
+        assert_int_equal(open_blob(&b, &err), RTP_OK);
+        /* Padding: any non-zero byte outside sections, header and
+         * directory is refused: after META (160 bytes), before the
+         * directory, and at the very end of the file. */
+        const uint64_t at[3] = {meta->offset + sizeof(rtp_meta), hdr(&b)->directory_offset - 1, 0};
+        for (int i = 0; i < 2; i++) {
+            blob c = blob_copy(&b);
+            assert_int_equal(c.data[at[i]], 0);
+            c.data[at[i]] = 0x10;
+            reseal(&c);
+            expect_refused(&c, RTP_ERR_INVALID, "padding between sections not zero");
+            free(c.data);
+        }
+        free(b.data);
+    }
+    /* Files under 64 bytes: invalid, "shorter than the header". */
+    for (size_t n = 1; n < 64; n += 31) {
+        blob b = blob_copy(&good);
+        b.size = n;
+        expect_refused(&b, RTP_ERR_INVALID, "shorter than the header");
+        free(b.data);
+    }
+    free(good.data);
+
+    /* Raw frames: a NaN after frame 0 opens and is refused when decoded,
+     * naming the frame and the section. */
+    {
+        const char *d = rtp_test_tmpdir("format_values");
+        char path[4300];
+        snprintf(path, sizeof path, "%s/raw.rtpack", d);
+        rtp_scene s;
+        small_scene(&s, 8);
+        rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1, .frame_mode = RTP_FRAMES_RAW};
+        compile_ok(&s, &co, path, NULL);
+        rtp_scene_free(&s);
+        blob r = read_blob(path);
+        assert_int_equal(decode_checked(&r, &err), RTP_OK);
+        const rtp_frame_rec *fr = (const rtp_frame_rec *)sec_data(&r, RTP_SEC_FRAME_TABLE, 0) + 6;
+        float *v = (float *)((uint8_t *)sec_data(&r, RTP_SEC_FRAME_DATA, 0) + fr->offset);
+        v[7] = nan;
+        reseal(&r);
+        rtp_pack *p;
+        assert_int_equal(rtp_pack_open_memory(r.data, r.size, "t", &p, &err), RTP_OK);
+        float *pos = xmalloc((size_t)rtp_pack_meta(p)->vertex_count * 12);
+        assert_int_equal(rtp_pack_decode_frame(p, 5, pos, &err), RTP_OK);
+        assert_int_equal(rtp_pack_decode_frame(p, 6, pos, &err), RTP_ERR_INVALID);
+        assert_non_null(strstr(err.message, "FRAME_DATA: frame 6"));
+        assert_non_null(strstr(err.message, "vertex 2"));
+        free(pos);
+        rtp_pack_close(p);
+        free(r.data);
+    }
 }
 
 static void test_hostile_frames(void **state)
@@ -1706,6 +1945,7 @@ int main(void)
         cmocka_unit_test(test_hostile_hierarchies),
         cmocka_unit_test(test_hostile_counts_and_sections),
         cmocka_unit_test(test_hostile_frames),
+        cmocka_unit_test(test_hostile_values),
         cmocka_unit_test(test_fuzz_corpus),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
