@@ -13,7 +13,11 @@
 #include "rtp_skd.h"
 #include "rtp_wide.h"
 
+#include <float.h>
+#include <math.h>
+
 #include <immintrin.h> /* _mm_getcsr / _mm_setcsr: x86-64 has SSE in every build */
+#include <float.h>
 #include <math.h>
 #include <omp.h>
 #include <stdio.h>
@@ -1235,6 +1239,29 @@ static void test_wide_threads(void **state)
     mesh_free(&m);
 }
 
+/* F06 (issue 17): normals of huge or degenerate triangles (+-3e38
+ * geometry: the cross product overflows, NaN after normalising) reach the
+ * origin offset; no undefined conversion (UBSan), and the point stays put
+ * or moves a finite step. A unit normal moves it as before. */
+static void test_offset_hostile_normals(void **state)
+{
+    (void)state;
+    const float nan = NAN, inf = INFINITY;
+    const float pts[4][3] = {{3e38f, -3e38f, 1}, {FLT_MAX, -FLT_MAX, 0.01f}, {1, 2, 3}, {0, 0, 0}};
+    const float nrm[5][3] = {{nan, nan, nan}, {inf, -inf, 0}, {1e30f, -1e30f, 3e38f}, {0, 0, 0}, {0, 1, 0}};
+    for (int i = 0; i < 4; i++)
+        for (int j = 0; j < 5; j++) {
+            float o[3];
+            rtp_offset_ray_origin(pts[i], nrm[j], o);
+            for (int k = 0; k < 3; k++) assert_true(isfinite(o[k]));
+            if (j == 0)
+                for (int k = 0; k < 3; k++) assert_true(o[k] == pts[i][k]);
+        }
+    float o[3];
+    rtp_offset_ray_origin(pts[2], nrm[4], o);
+    assert_true(o[1] > pts[2][1] && o[0] == pts[2][0]);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -1244,6 +1271,7 @@ int main(void)
         cmocka_unit_test(test_packet_sizes), cmocka_unit_test(test_packet_avx512),
         cmocka_unit_test(test_wide_blocks), cmocka_unit_test(test_wide_packets),
         cmocka_unit_test(test_wide_daz), cmocka_unit_test(test_wide_threads),
+        cmocka_unit_test(test_offset_hostile_normals),
     };
     /* RTP_TEST_FILTER=test_packet_sizes (a cmocka pattern) runs a subset */
     if (getenv("RTP_TEST_FILTER")) cmocka_set_test_filter(getenv("RTP_TEST_FILTER"));
