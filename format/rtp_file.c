@@ -1,39 +1,84 @@
 #include "rtp_file.h"
 
+#include <dirent.h>
 #include <errno.h>
+#include <signal.h>
+#include <fcntl.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
+/* Only regular files are read: a directory would report a bogus size, a
+ * FIFO or a device could block forever or never end. O_NONBLOCK keeps open()
+ * itself from waiting for a FIFO's writer; the type is checked on the opened
+ * descriptor (fstat), so a path swapped after a stat() cannot slip through. */
+rtp_status rtp_open_regular(const char *path, int *fd_out, uint64_t *size, rtp_error *err)
+{
+    *fd_out = -1;
+    *size = 0;
+    int fd = open(path, O_RDONLY | O_CLOEXEC | O_NONBLOCK | O_NOCTTY);
+    if (fd < 0) return rtp_fail(err, RTP_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
+    struct stat sb;
+    if (fstat(fd, &sb) != 0) {
+        int e = errno;
+        close(fd);
+        return rtp_fail(err, RTP_ERR_IO, "%s: cannot stat: %s", path, strerror(e));
+    }
+    if (!S_ISREG(sb.st_mode)) {
+        close(fd);
+        return rtp_fail(err, RTP_ERR_IO, "%s: not a regular file", path);
+    }
+    int fl = fcntl(fd, F_GETFL);
+    if (fl != -1) (void)fcntl(fd, F_SETFL, fl & ~O_NONBLOCK);
+    *fd_out = fd;
+    *size = (uint64_t)sb.st_size;
+    return RTP_OK;
+}
+
+rtp_status rtp_check_regular(const char *path, rtp_error *err)
+{
+    int fd;
+    uint64_t size;
+    rtp_status st = rtp_open_regular(path, &fd, &size, err);
+    if (st == RTP_OK) close(fd);
+    return st;
+}
+
 rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_error *err)
 {
     *data = NULL;
     *size = 0;
-    FILE *fp = fopen(path, "rb");
-    if (!fp) return rtp_fail(err, RTP_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
-    if (fseek(fp, 0, SEEK_END) != 0) {
-        fclose(fp);
-        return rtp_fail(err, RTP_ERR_IO, "%s: cannot seek: %s", path, strerror(errno));
+    int fd;
+    uint64_t len;
+    rtp_status st = rtp_open_regular(path, &fd, &len, err);
+    if (st) return st;
+    if (len > (uint64_t)PTRDIFF_MAX - 1) {
+        close(fd);
+        return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory reading %llu bytes", path, (unsigned long long)len);
     }
-    long len = ftell(fp);
-    if (len < 0) {
-        fclose(fp);
-        return rtp_fail(err, RTP_ERR_IO, "%s: not a regular file", path);
-    }
-    rewind(fp);
     uint8_t *buf = malloc((size_t)len + 1);
     if (!buf) {
-        fclose(fp);
-        return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory reading %ld bytes", path, len);
+        close(fd);
+        return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory reading %llu bytes", path, (unsigned long long)len);
     }
-    size_t got = fread(buf, 1, (size_t)len, fp);
-    int bad = ferror(fp);
-    fclose(fp);
-    if (bad || got != (size_t)len) {
-        free(buf);
-        return rtp_fail(err, RTP_ERR_IO, "%s: read error", path);
+    /* Read what fstat announced; a file that shrinks meanwhile is a read
+     * error, one that grows is read up to the announced size. */
+    size_t got = 0;
+    while (got < (size_t)len) {
+        ssize_t r = read(fd, buf + got, (size_t)len - got);
+        if (r < 0 && errno == EINTR) continue;
+        if (r <= 0) {
+            int e = r < 0 ? errno : 0;
+            close(fd);
+            free(buf);
+            return rtp_fail(err, RTP_ERR_IO, "%s: read error at byte %zu: %s", path, got,
+                            e ? strerror(e) : "file shrank while being read");
+        }
+        got += (size_t)r;
     }
+    close(fd);
     buf[len] = 0;
     *data = buf;
     *size = (size_t)len;
@@ -55,6 +100,48 @@ rtp_status rtp_rename_into_place(const char *tmp, const char *path, rtp_error *e
     return RTP_OK;
 }
 
+/* A writer killed between creating its temporary and renaming it (SIGKILL,
+ * a power cut) leaves "<path>.tmp.<pid>" behind. The next write of the same
+ * path removes those whose process no longer exists (kill(pid, 0) fails with
+ * ESRCH); a live process's temporary, and any other name, is left alone.
+ * The PID test is only meaningful on one machine: a folder shared between
+ * hosts (NFS) could see another host's live temporary as stale. */
+static void remove_stale_temps(const char *path)
+{
+    const char *slash = strrchr(path, '/');
+    char dir[4096];
+    const char *base = slash ? slash + 1 : path;
+    if (slash) {
+        size_t n = (size_t)(slash - path);
+        if (n >= sizeof dir) return;
+        memcpy(dir, path, n);
+        dir[n ? n : 1] = 0;
+        if (!n) dir[0] = '/';
+    } else {
+        snprintf(dir, sizeof dir, ".");
+    }
+    size_t blen = strlen(base);
+    if (!blen) return;
+    DIR *d = opendir(dir);
+    if (!d) return;
+    for (struct dirent *e; (e = readdir(d)) != NULL;) {
+        const char *nm = e->d_name;
+        if (strncmp(nm, base, blen) != 0 || strncmp(nm + blen, ".tmp.", 5) != 0) continue;
+        const char *digits = nm + blen + 5;
+        if (!*digits || strlen(digits) > 9) continue;
+        long pid = 0;
+        const char *c = digits;
+        for (; *c >= '0' && *c <= '9'; c++) pid = pid * 10 + (*c - '0');
+        if (*c || pid <= 0 || pid == (long)getpid()) continue;
+        if (kill((pid_t)pid, 0) == 0 || errno != ESRCH) continue;
+        char full[8192];
+        snprintf(full, sizeof full, "%s/%s", dir, nm);
+        struct stat sb;
+        if (lstat(full, &sb) == 0 && S_ISREG(sb.st_mode)) unlink(full);
+    }
+    closedir(d);
+}
+
 rtp_status rtp_atomic_open(rtp_atomic_file *f, const char *path, rtp_error *err)
 {
     memset(f, 0, sizeof *f);
@@ -62,6 +149,7 @@ rtp_status rtp_atomic_open(rtp_atomic_file *f, const char *path, rtp_error *err)
         return rtp_fail(err, RTP_ERR_USAGE, "%s: path too long", path);
     snprintf(f->final_path, sizeof f->final_path, "%s", path);
     rtp_temp_path_for(path, f->tmp_path, sizeof f->tmp_path);
+    remove_stale_temps(path);
     f->fp = fopen(f->tmp_path, "wb");
     if (!f->fp) return rtp_fail(err, RTP_ERR_IO, "%s: cannot create: %s", path, strerror(errno));
     return RTP_OK;

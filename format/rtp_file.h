@@ -9,12 +9,23 @@
 extern "C" {
 #endif
 
-/* Reads a whole file into a malloc'd buffer (+1 NUL byte, not counted). */
+/* Every source reader opens its files through these: only regular files are
+ * read (a directory, FIFO or device fails with RTP_ERR_IO "PATH: not a
+ * regular file", without blocking on a FIFO). rtp_open_regular returns an
+ * open read-only descriptor (close it) and the size fstat reported;
+ * rtp_check_regular only checks. */
+rtp_status rtp_open_regular(const char *path, int *fd, uint64_t *size, rtp_error *err);
+rtp_status rtp_check_regular(const char *path, rtp_error *err);
+
+/* Reads a whole regular file into a malloc'd buffer (+1 NUL byte, not
+ * counted). */
 rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_error *err);
 
 /* Atomic output: rtp_atomic_open creates "<path>.tmp.<pid>" next to path;
  * rtp_atomic_commit flushes, fsyncs, closes and renames it into place;
- * rtp_atomic_abort closes and removes it. Never leaves a partial `path`. */
+ * rtp_atomic_abort closes and removes it. Never leaves a partial `path`.
+ * rtp_atomic_open also removes "<path>.tmp.<pid>" files left by writers of
+ * the same path that were killed (their pid no longer exists). */
 typedef struct rtp_atomic_file {
     FILE *fp;
     char tmp_path[4096];
