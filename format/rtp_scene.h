@@ -85,6 +85,7 @@ typedef struct rtp_import_options {
     uint32_t frames;          /* 0 = derive from fps and the animation's range */
     const char *animation;    /* name or decimal index; NULL = the first */
     int scene_index;          /* glTF scene; -1 = the default scene */
+    int allow_outside_uris;   /* glTF: follow buffer URIs outside the file's folder (0 = refuse) */
 } rtp_import_options;
 
 void rtp_scene_init(rtp_scene *s);

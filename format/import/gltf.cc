@@ -55,6 +55,8 @@
 #include "rtp_import.h"
 
 #include <algorithm>
+#include <cerrno>
+#include <climits>
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
@@ -209,6 +211,7 @@ struct Ctx {
     tg::Model model;
     rtp_scene *scene;
     const rtp_import_options *opt;
+    uint64_t input_bytes = 0; /* the .gltf/.glb and its buffers: bounds virtual accessors */
 };
 
 int type_comps(int type, int *cols)
@@ -330,21 +333,41 @@ const uint8_t *view_range(const Ctx &c, int vi, size_t offset, uint64_t need, in
 /* Visits every element of accessor ai (dense part, then sparse
  * substitutions): store(element, component, raw pointer). Elements with
  * neither bufferView nor sparse entry are left to the caller's zeros. */
+/* The dense part of an accessor with a bufferView: checks stride, count and
+ * range against the view (before anything is sized by count) and returns
+ * its first element. */
+const uint8_t *dense_range(const Ctx &c, const tg::Accessor &a, int ai, const std::string &where, const Layout &l,
+                           size_t *stride_out)
+{
+    size_t stride = 0;
+    view_range(c, a.bufferView, 0, 0, ai, where, &stride);
+    if (stride == 0) stride = l.elem_bytes;
+    if (stride < l.elem_bytes)
+        fail(RTP_ERR_INVALID, "%s: %s: accessor %d: byteStride %zu is smaller than the element (%zu bytes)", c.path,
+             where.c_str(), ai, stride, l.elem_bytes);
+    uint64_t need;
+    if (!rtp_mul_ok(stride, a.count - 1, &need) || !rtp_add_ok(need, l.elem_bytes, &need))
+        fail(RTP_ERR_INVALID, "%s: %s: accessor %d: count %zu overflows", c.path, where.c_str(), ai, a.count);
+    *stride_out = stride;
+    return view_range(c, a.bufferView, a.byteOffset, need, ai, where, nullptr);
+}
+
+/* Called before an accessor's output is allocated: a count that its
+ * bufferView cannot hold fails here as invalid input, not later as out of
+ * memory. */
+void check_accessor_size(const Ctx &c, const tg::Accessor &a, int ai, const std::string &where, const Layout &l)
+{
+    size_t stride;
+    if (a.bufferView >= 0 && a.count > 0) (void)dense_range(c, a, ai, where, l, &stride);
+}
+
 template <class F>
 void visit_accessor(const Ctx &c, int ai, const std::string &where, const Layout &l, F &&store)
 {
     const tg::Accessor &a = c.model.accessors[size_t(ai)];
     if (a.bufferView >= 0 && a.count > 0) {
         size_t stride = 0;
-        view_range(c, a.bufferView, 0, 0, ai, where, &stride);
-        if (stride == 0) stride = l.elem_bytes;
-        if (stride < l.elem_bytes)
-            fail(RTP_ERR_INVALID, "%s: %s: accessor %d: byteStride %zu is smaller than the element (%zu bytes)",
-                 c.path, where.c_str(), ai, stride, l.elem_bytes);
-        uint64_t need;
-        if (!rtp_mul_ok(stride, a.count - 1, &need) || !rtp_add_ok(need, l.elem_bytes, &need))
-            fail(RTP_ERR_INVALID, "%s: %s: accessor %d: count %zu overflows", c.path, where.c_str(), ai, a.count);
-        const uint8_t *base = view_range(c, a.bufferView, a.byteOffset, need, ai, where, nullptr);
+        const uint8_t *base = dense_range(c, a, ai, where, l, &stride);
         for (size_t e = 0; e < a.count; e++) {
             const uint8_t *p = base + e * stride;
             for (int col = 0; col < l.cols; col++)
@@ -389,9 +412,14 @@ const tg::Accessor &get_accessor(const Ctx &c, int ai, const std::string &where)
         fail(RTP_ERR_INVALID, "%s: %s: accessor %d does not exist (%zu accessors)", c.path, where.c_str(), ai,
              c.model.accessors.size());
     const tg::Accessor &a = c.model.accessors[size_t(ai)];
-    if (a.bufferView < 0 && a.count > MAX_VIRTUAL_ELEMENTS)
-        fail(RTP_ERR_INVALID, "%s: %s: accessor %d: count %zu without a bufferView", c.path, where.c_str(), ai,
-             a.count);
+    /* Without a bufferView the elements are zeros (plus sparse entries): the
+     * only count the file's bytes do not bound, so it is bounded by them
+     * here (one element per input byte is far beyond any real use), and by
+     * MAX_VIRTUAL_ELEMENTS. */
+    uint64_t virt = std::min<uint64_t>(MAX_VIRTUAL_ELEMENTS, c.input_bytes);
+    if (a.bufferView < 0 && a.count > virt)
+        fail(RTP_ERR_INVALID, "%s: %s: accessor %d: count %zu without a bufferView (at most %llu: one per byte of the input)",
+             c.path, where.c_str(), ai, a.count, (unsigned long long)virt);
     return a;
 }
 
@@ -404,6 +432,7 @@ Attr read_float(const Ctx &c, int ai, const std::string &where, int want_comps)
     if (want_comps && l.comps != want_comps)
         fail(RTP_ERR_INVALID, "%s: %s: accessor %d has %d components per element, expected %d", c.path,
              where.c_str(), ai, l.comps, want_comps);
+    check_accessor_size(c, a, ai, where, l);
     Attr out;
     out.comps = l.comps;
     out.count = a.count;
@@ -433,6 +462,7 @@ std::vector<uint32_t> read_uint(const Ctx &c, int ai, const std::string &where, 
     if (l.comps != want_comps)
         fail(RTP_ERR_INVALID, "%s: %s: accessor %d has %d components per element, expected %d", c.path,
              where.c_str(), ai, l.comps, want_comps);
+    check_accessor_size(c, a, ai, where, l);
     std::vector<uint32_t> out(a.count * size_t(l.comps), 0);
     visit_accessor(c, ai, where, l, [&](size_t e, int k, const uint8_t *p) {
         out[e * size_t(l.comps) + size_t(k)] = uint32_t(read_component(p, ct, false));
@@ -1028,6 +1058,134 @@ std::string node_label(const tg::Model &m, int ni)
     return n.empty() ? "node" + std::to_string(ni) : n;
 }
 
+/* External buffer files, as tinygltf's file-system callbacks. Browsers and
+ * the glTF validator resolve a URI relative to the file and never leave its
+ * folder; tinygltf would also try the working directory, expand '~' and
+ * '$VAR' (wordexp) and open absolute paths and devices. Here a URI names a
+ * file only when it is JoinPath(dir, uri), it is not absolute, its realpath
+ * lies inside the realpath of the glTF's folder (symbolic links are
+ * followed, then checked) unless allow_outside is set, and it is a regular
+ * file. The first refusal
+ * is kept for the error message. */
+struct UriFs {
+    const char *path;
+    std::string dir, real_dir;
+    bool allow_outside;
+    std::string refused;
+    std::string read_error;
+    rtp_status read_code = RTP_OK;
+};
+
+std::string uri_expand(const std::string &p, void *) { return p; }
+
+/* The part of candidate after "dir/", or false when candidate is not under
+ * dir (tinygltf's second guess, "./" + uri). */
+bool uri_relative(const UriFs &u, const std::string &candidate, std::string *rel)
+{
+    std::string prefix = u.dir.empty() ? std::string() : (u.dir.back() == '/' ? u.dir : u.dir + "/");
+    if (candidate.compare(0, prefix.size(), prefix) != 0) return false;
+    *rel = candidate.substr(prefix.size());
+    return true;
+}
+
+bool uri_inside(UriFs &u, const std::string &candidate, std::string *resolved)
+{
+    std::string rel;
+    if (!uri_relative(u, candidate, &rel)) return false;
+    if (!rel.empty() && rel[0] == '/') { /* an absolute URI: never a file */
+        if (u.refused.empty()) u.refused = rel;
+        return false;
+    }
+    char real[PATH_MAX];
+    if (!realpath(candidate.c_str(), real)) return false; /* missing: "File not found" */
+    std::string r = real;
+    bool inside = r.size() > u.real_dir.size() && r.compare(0, u.real_dir.size(), u.real_dir) == 0 &&
+                  (r[u.real_dir.size()] == '/' || u.real_dir == "/");
+    if (!inside && !u.allow_outside) {
+        if (u.refused.empty()) u.refused = rel;
+        return false;
+    }
+    *resolved = r;
+    return true;
+}
+
+bool uri_file_exists(const std::string &candidate, void *user)
+{
+    UriFs &u = *static_cast<UriFs *>(user);
+    std::string resolved;
+    return uri_inside(u, candidate, &resolved);
+}
+
+bool uri_read(std::vector<unsigned char> *out, std::string *err, const std::string &candidate, void *user)
+{
+    UriFs &u = *static_cast<UriFs *>(user);
+    std::string resolved;
+    if (!uri_inside(u, candidate, &resolved)) {
+        if (err) *err = "refused";
+        return false;
+    }
+    uint8_t *data = nullptr;
+    size_t size = 0;
+    rtp_error rerr;
+    rerr.code = RTP_OK;
+    rerr.message[0] = 0;
+    if (rtp_read_file(resolved.c_str(), &data, &size, &rerr) != RTP_OK) {
+        if (u.read_error.empty()) {
+            u.read_error = std::string("buffer: ") + rerr.message;
+            u.read_code = rerr.code;
+        }
+        if (err) *err = rerr.message;
+        return false;
+    }
+    out->assign(data, data + size);
+    free(data);
+    return true;
+}
+
+/* tinygltf reads a negative or fractional byteOffset, byteLength,
+ * byteStride or count as 0 (or wraps it) instead of failing; glTF requires
+ * non-negative integers there, so they are checked on the JSON itself.
+ * Syntax errors are left to tinygltf's message. */
+void check_json_integers(const Ctx &c, const char *jb, size_t json_len)
+{
+    nlohmann::json j = nlohmann::json::parse(jb, jb + json_len, nullptr, false);
+    if (!j.is_object()) return;
+    auto check = [&](const nlohmann::json &o, const char *what, size_t i, const char *key) {
+        if (!o.is_object() || !o.contains(key)) return;
+        const nlohmann::json &v = o[key];
+        if (!v.is_number_unsigned())
+            fail(RTP_ERR_INVALID, "%s: %s %zu: %s %s is not a non-negative integer", c.path, what, i, key,
+                 v.dump().substr(0, 40).c_str());
+    };
+    if (j.contains("accessors") && j["accessors"].is_array()) {
+        size_t i = 0;
+        for (const auto &a : j["accessors"]) {
+            check(a, "accessor", i, "byteOffset");
+            check(a, "accessor", i, "count");
+            if (a.is_object() && a.contains("sparse") && a["sparse"].is_object()) {
+                const auto &sp = a["sparse"];
+                check(sp, "accessor (sparse)", i, "count");
+                if (sp.contains("indices")) check(sp["indices"], "accessor (sparse indices)", i, "byteOffset");
+                if (sp.contains("values")) check(sp["values"], "accessor (sparse values)", i, "byteOffset");
+            }
+            i++;
+        }
+    }
+    if (j.contains("bufferViews") && j["bufferViews"].is_array()) {
+        size_t i = 0;
+        for (const auto &v : j["bufferViews"]) {
+            check(v, "bufferView", i, "byteOffset");
+            check(v, "bufferView", i, "byteLength");
+            check(v, "bufferView", i, "byteStride");
+            i++;
+        }
+    }
+    if (j.contains("buffers") && j["buffers"].is_array()) {
+        size_t i = 0;
+        for (const auto &b : j["buffers"]) check(b, "buffer", i++, "byteLength");
+    }
+}
+
 void load_model(Ctx &c, const std::string &dir)
 {
     uint8_t *data = nullptr;
@@ -1056,6 +1214,7 @@ void load_model(Ctx &c, const std::string &dir)
     }
     static const char draco_name[] = "KHR_draco_mesh_compression";
     const char *jb = reinterpret_cast<const char *>(bytes.data()) + json_off;
+    check_json_integers(c, jb, json_len);
     if (std::search(jb, jb + json_len, draco_name, draco_name + sizeof draco_name - 1) != jb + json_len) {
         nlohmann::json j = nlohmann::json::parse(jb, jb + json_len, nullptr, false);
         bool changed = false;
@@ -1094,6 +1253,21 @@ void load_model(Ctx &c, const std::string &dir)
     }
 
     tg::TinyGLTF loader;
+    UriFs ufs;
+    ufs.path = c.path;
+    ufs.dir = dir;
+    ufs.allow_outside = c.opt->allow_outside_uris != 0;
+    char real_dir[PATH_MAX];
+    if (!realpath(dir.c_str(), real_dir))
+        fail(RTP_ERR_IO, "%s: cannot resolve the file's folder '%s': %s", c.path, dir.c_str(), strerror(errno));
+    ufs.real_dir = real_dir;
+    tg::FsCallbacks fsc;
+    fsc.FileExists = uri_file_exists;
+    fsc.ExpandFilePath = uri_expand;
+    fsc.ReadWholeFile = uri_read;
+    fsc.WriteWholeFile = nullptr;
+    fsc.user_data = &ufs;
+    loader.SetFsCallbacks(fsc);
     loader.SetImageLoader(
         [](tg::Image *, const int, std::string *, std::string *, int, int, const unsigned char *, int, void *) {
             return true;
@@ -1103,6 +1277,12 @@ void load_model(Ctx &c, const std::string &dir)
     bool ok = glb ? loader.LoadBinaryFromMemory(&c.model, &err, &warn, bytes.data(), unsigned(bytes.size()), dir)
                   : loader.LoadASCIIFromString(&c.model, &err, &warn, reinterpret_cast<const char *>(bytes.data()),
                                                unsigned(bytes.size()), dir);
+    if (!ufs.refused.empty())
+        fail(RTP_ERR_INVALID,
+             "%s: buffer URI '%s' lies outside the glTF's folder %s (absolute URIs are never followed; "
+             "--allow-outside-uris follows relative ones)", c.path,
+             ufs.refused.c_str(), dir.c_str());
+    if (!ufs.read_error.empty()) fail(ufs.read_code, "%s: %s", c.path, ufs.read_error.c_str());
     if (!ok) {
         while (!err.empty() && (err.back() == '\n' || err.back() == ' ')) err.pop_back();
         for (char &ch : err)
@@ -1111,6 +1291,8 @@ void load_model(Ctx &c, const std::string &dir)
                   err.find("File is empty") != std::string::npos || err.find("File size mismatch") != std::string::npos;
         fail(io ? RTP_ERR_IO : RTP_ERR_INVALID, "%s: %s", c.path, err.empty() ? "not a valid glTF file" : err.c_str());
     }
+    c.input_bytes = bytes.size();
+    for (const tg::Buffer &b : c.model.buffers) c.input_bytes += b.data.size();
 }
 
 /* Required extensions that do not change geometry are accepted; anything
