@@ -55,6 +55,9 @@ typedef struct ply_elem {
     uint64_t line; /* header line */
     ply_prop *props;
     uint32_t nprops;
+    size_t props_cap;
+    uint32_t *names;     /* header parsing only: open-addressed set of property index + 1 */
+    size_t names_cap;    /* a power of two, at least twice nprops */
     uint64_t fixed_size; /* binary bytes of scalars and list counts */
     int has_list;
 } ply_elem;
@@ -69,6 +72,7 @@ typedef struct ply_file {
     uint64_t line; /* ascii body: current line */
     ply_elem *elems;
     uint32_t nelems;
+    size_t elems_cap;
 } ply_file;
 
 /* Growable output. */
@@ -86,9 +90,54 @@ static void free_file(ply_file *pf)
     for (uint32_t i = 0; i < pf->nelems; i++) {
         for (uint32_t k = 0; k < pf->elems[i].nprops; k++) free(pf->elems[i].props[k].name);
         free(pf->elems[i].props);
+        free(pf->elems[i].names);
         free(pf->elems[i].name);
     }
     free(pf->elems);
+}
+
+/* FNV-1a: the duplicate-property check is a hash-set lookup, so a header
+ * of n properties parses in O(n), not O(n^2). */
+static size_t name_hash(const char *s)
+{
+    uint64_t h = 1469598103934665603ull;
+    for (; *s; s++) h = (h ^ (unsigned char)*s) * 1099511628211ull;
+    return (size_t)h;
+}
+
+/* Returns 1 when el already has a property called name. */
+static int has_prop(const ply_elem *el, const char *name)
+{
+    if (!el->names_cap) return 0;
+    for (size_t i = name_hash(name) & (el->names_cap - 1);; i = (i + 1) & (el->names_cap - 1)) {
+        uint32_t k = el->names[i];
+        if (!k) return 0;
+        if (strcmp(el->props[k - 1].name, name) == 0) return 1;
+    }
+}
+
+/* Adds property index k (already in el->props) to the set; 0 = no memory. */
+static int add_prop_name(ply_elem *el, uint32_t k)
+{
+    if ((size_t)(el->nprops + 1) * 2 > el->names_cap) {
+        size_t cap = el->names_cap ? el->names_cap * 2 : 16;
+        uint32_t *t = calloc(cap, sizeof *t);
+        if (!t) return 0;
+        for (size_t i = 0; i < el->names_cap; i++) {
+            uint32_t v = el->names[i];
+            if (!v) continue;
+            size_t j = name_hash(el->props[v - 1].name) & (cap - 1);
+            while (t[j]) j = (j + 1) & (cap - 1);
+            t[j] = v;
+        }
+        free(el->names);
+        el->names = t;
+        el->names_cap = cap;
+    }
+    size_t j = name_hash(el->props[k].name) & (el->names_cap - 1);
+    while (el->names[j]) j = (j + 1) & (el->names_cap - 1);
+    el->names[j] = k + 1;
+    return 1;
 }
 
 static char *dup_n(const char *s, size_t n)
@@ -188,10 +237,10 @@ static rtp_status parse_header(ply_file *pf)
                 if (count > (UINT64_MAX - 9) / 10) return herr(pf, line, "element count overflows", tok[2]);
                 count = count * 10 + (uint64_t)(*c - '0');
             }
-            ply_elem *g = realloc(pf->elems, (pf->nelems + 1) * sizeof *g);
-            if (!g) return nomem(pf);
-            pf->elems = g;
-            ply_elem *el = &g[pf->nelems];
+            if (pf->nelems == UINT32_MAX) return herr(pf, line, "too many elements", NULL);
+            if (!rtp_grow((void **)&pf->elems, &pf->elems_cap, (size_t)pf->nelems + 1, sizeof *pf->elems, 8))
+                return nomem(pf);
+            ply_elem *el = &pf->elems[pf->nelems];
             memset(el, 0, sizeof *el);
             el->name = dup_n(tok[1], strlen(tok[1]));
             if (!el->name) return nomem(pf);
@@ -223,17 +272,20 @@ static rtp_status parse_header(ply_file *pf)
                 if (pr.type == T_NONE) return herr(pf, line, "unknown property type", tok[1]);
                 name = tok[2];
             }
-            for (uint32_t k = 0; k < el->nprops; k++)
-                if (strcmp(el->props[k].name, name) == 0) return herr(pf, line, "duplicate property", name);
+            if (has_prop(el, name)) return herr(pf, line, "duplicate property", name);
+            if (el->nprops == UINT32_MAX - 1) return herr(pf, line, "too many properties", NULL);
             pr.name = dup_n(name, strlen(name));
             if (!pr.name) return nomem(pf);
-            ply_prop *g = realloc(el->props, (el->nprops + 1) * sizeof *g);
-            if (!g) {
+            if (!rtp_grow((void **)&el->props, &el->props_cap, (size_t)el->nprops + 1, sizeof *el->props, 8)) {
                 free(pr.name);
                 return nomem(pf);
             }
-            el->props = g;
-            g[el->nprops++] = pr;
+            el->props[el->nprops] = pr;
+            if (!add_prop_name(el, el->nprops)) {
+                free(pr.name);
+                return nomem(pf);
+            }
+            el->nprops++;
             el->fixed_size += type_size[pr.is_list ? pr.count_type : pr.type];
             el->has_list |= pr.is_list;
             continue;
