@@ -2,6 +2,7 @@
 #include "rtp_compile.h"
 #include "rtp_skd.h"
 
+#include <float.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -272,11 +273,28 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
 
     float bmin[3] = {0, 0, 0}, bmax[3] = {0, 0, 0};
     rtp_scene_bounds(scene, bmin, bmax);
-    double diag = sqrt((double)(bmax[0] - bmin[0]) * (bmax[0] - bmin[0]) + (double)(bmax[1] - bmin[1]) * (bmax[1] - bmin[1]) +
-                       (double)(bmax[2] - bmin[2]) * (bmax[2] - bmin[2]));
+    /* In double: the extent of finite floats can exceed FLT_MAX (from -3e38
+     * to 3e38), where a float difference is inf, the tolerance became inf
+     * and every motion was dropped. Such a scene cannot be stored (extents,
+     * the quantization grid and the tolerance are floats in the file), so it
+     * is refused. */
+    double ext[3], diag2 = 0;
+    for (int k = 0; k < 3; k++) {
+        ext[k] = (double)bmax[k] - (double)bmin[k];
+        diag2 += ext[k] * ext[k];
+    }
+    double diag = sqrt(diag2);
+    for (int k = 0; k < 3; k++)
+        if (!(ext[k] <= FLT_MAX))
+            return rtp_fail(err, RTP_ERR_INVALID,
+                            "scene: extent %.9g along %c (from %.9g to %.9g) is not finite in float (more than %g)", ext[k],
+                            "xyz"[k], (double)bmin[k], (double)bmax[k], (double)FLT_MAX);
     double tol = opt->tolerance;
     if (tol < 0) tol = RTP_DEFAULT_TOLERANCE_REL * diag;
     else if (opt->tolerance_relative) tol *= diag;
+    if (!(tol <= FLT_MAX))
+        return rtp_fail(err, RTP_ERR_INVALID, "scene: tolerance %.9g (bounding diagonal %.9g) is not finite in float", tol,
+                        diag);
     stats->tolerance = tol;
     double K = opt->rebuild_threshold;
     if (K == 0) K = RTP_DEFAULT_REBUILD_THRESHOLD;
