@@ -4,6 +4,9 @@
 #include <errno.h>
 #include <math.h>
 #include <omp.h>
+#include <pthread.h>
+#include <signal.h>
+#include <unistd.h>
 #include <stdarg.h>
 #include <stdlib.h>
 #include <string.h>
@@ -103,6 +106,59 @@ void cli_set_threads(int threads)
     if (threads > 0) omp_set_num_threads(threads);
 }
 
+/* A probe thread waits until every probe has been created (so they all
+ * exist at once, as OpenMP's team will), then ends. */
+typedef struct thread_probe {
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    int release;
+} thread_probe;
+
+static void *probe_main(void *arg)
+{
+    thread_probe *tp = arg;
+    pthread_mutex_lock(&tp->mu);
+    while (!tp->release) pthread_cond_wait(&tp->cv, &tp->mu);
+    pthread_mutex_unlock(&tp->mu);
+    return NULL;
+}
+
+int cli_check_threads(const char *tool)
+{
+    /* libgomp ends the process with exit status 1 and "Thread creation
+     * failed" when it cannot start its team (an address-space limit, ulimit
+     * -v, leaves no room for the 8 MB stacks), which reads as a usage
+     * error. So the team is created here first, with the same default
+     * attributes libgomp uses when OMP_STACKSIZE is unset, and a failure is
+     * reported as out of memory (exit 4). */
+    int want = omp_get_max_threads() - 1;
+    if (want <= 0) return -1;
+    if (want > 4096) want = 4096;
+    pthread_t *th = malloc((size_t)want * sizeof *th);
+    if (!th) {
+        fprintf(stderr, "%s: error: out of memory starting %d worker threads\n", tool, want + 1);
+        return 4;
+    }
+    thread_probe tp = {PTHREAD_MUTEX_INITIALIZER, PTHREAD_COND_INITIALIZER, 0};
+    int made = 0, e = 0;
+    for (; made < want; made++)
+        if ((e = pthread_create(&th[made], NULL, probe_main, &tp)) != 0) break;
+    pthread_mutex_lock(&tp.mu);
+    tp.release = 1;
+    pthread_cond_broadcast(&tp.cv);
+    pthread_mutex_unlock(&tp.mu);
+    for (int i = 0; i < made; i++) pthread_join(th[i], NULL);
+    free(th);
+    if (made < want) {
+        fprintf(stderr,
+                "%s: error: out of memory: cannot start %d worker threads (%d started: %s); try --threads %d or a "
+                "higher memory limit\n",
+                tool, want + 1, made + 1, strerror(e), made > 0 ? made : 1);
+        return 4;
+    }
+    return -1;
+}
+
 void cli_start_threads(void)
 {
     /* An empty region: libgomp keeps the team's threads for later regions. */
@@ -110,6 +166,50 @@ void cli_start_threads(void)
 #pragma omp parallel reduction(+ : n)
     n += 1;
     (void)n;
+}
+
+/* ---- fatal signals turned into one line and an exit code --------------- */
+
+static char sig_bus_line[1200];
+static char sig_abrt_line[1200];
+
+static void fatal_signal(int sig)
+{
+    const char *line = sig == SIGBUS ? sig_bus_line : sig_abrt_line;
+    ssize_t w = write(2, line, strlen(line));
+    (void)w;
+    _exit(sig == SIGBUS ? 3 : 4);
+}
+
+void cli_on_sigbus(const char *tool, const char *path)
+{
+    snprintf(sig_bus_line, sizeof sig_bus_line,
+             "%s: error: %s: the file was truncated or replaced in place while mapped (SIGBUS); rtpack writes through "
+             "a rename, so only other writers do this\n",
+             tool, path);
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = fatal_signal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGBUS, &sa, NULL);
+}
+
+void cli_on_sigabrt(const char *tool, const char *what)
+{
+    snprintf(sig_abrt_line, sizeof sig_abrt_line, "%s: error: %s aborted (out of memory or threads, e.g. under ulimit -v)\n",
+             tool, what);
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = fatal_signal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGABRT, &sa, NULL);
+}
+
+rtp_status cli_pack_open(const char *path, rtp_pack **p, rtp_error *err)
+{
+    *p = NULL;
+    rtp_status st = rtp_check_regular(path, err);
+    return st ? st : rtp_pack_open(path, p, err);
 }
 
 int cli_make_parent_dirs(const char *path)
@@ -134,6 +234,7 @@ void cli_recorded_import_options(const char *recorded, rtp_import_options *io, c
         char *key = tok[i], *val = NULL, *eq = strchr(key, '=');
         if (eq) *eq = 0, val = eq + 1;
         else if (i + 1 < n) val = tok[i + 1];
+        if (strcmp(key, "--allow-outside-uris") == 0) io->allow_outside_uris = 1;
         if (!val) continue;
         uint32_t u;
         double d;

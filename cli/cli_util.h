@@ -4,6 +4,7 @@
 #define RTP_CLI_UTIL_H
 
 #include "rtp_scene.h"
+#include "rtpack.h"
 
 #include <stdio.h>
 
@@ -24,14 +25,28 @@ int cli_parse_u32(const char *s, uint32_t *out);
 int cli_parse_double(const char *s, double *out);
 /* Sets the OpenMP thread count (0 = all cores). */
 void cli_set_threads(int threads);
+/* Checks that OpenMP's team can be created (libgomp exits with status 1
+ * when it cannot); prints one line and returns 4 when it cannot, else -1. */
+int cli_check_threads(const char *tool);
 /* Starts OpenMP's thread pool now (before a dlopen on another thread holds
  * the loader lock that thread creation needs). */
 void cli_start_threads(void);
+/* The reader maps .rtpack files (MAP_PRIVATE): a file truncated while
+ * mapped raises SIGBUS on the next access to a lost page. After
+ * cli_on_sigbus, that prints one line naming path and exits 3. */
+void cli_on_sigbus(const char *tool, const char *path);
+/* A library that aborts (OpenImageIO's static constructors and thread pool
+ * throw std::system_error under a memory limit, and terminate) prints one
+ * line naming `what` and exits 4 instead. */
+void cli_on_sigabrt(const char *tool, const char *what);
+/* rtp_pack_open after checking that path is a regular file (the reader's
+ * open() would wait forever for a FIFO's writer). */
+rtp_status cli_pack_open(const char *path, rtp_pack **p, rtp_error *err);
 /* mkdir -p of the directory part of path. */
 int cli_make_parent_dirs(const char *path);
 
 /* Fills the import options that io leaves at their defaults (fps, frames,
- * animation, scene) from options recorded at compile time (META's
+ * animation, scene, --allow-outside-uris) from options recorded at compile time (META's
  * options_string, e.g. "--frames 8 --accel bvh,skd"), so a source is
  * re-sampled as it was compiled. anim_buf keeps the animation name. */
 void cli_recorded_import_options(const char *recorded, rtp_import_options *io, char *anim_buf, size_t anim_size);

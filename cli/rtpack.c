@@ -14,6 +14,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 static const char *TOOL = "rtpack";
 
@@ -50,6 +51,8 @@ static void print_help(void)
            "  --frames N              number of frames to sample\n"
            "  --animation NAME|INDEX  glTF animation / MD2 frame group\n"
            "  --scene N               glTF scene (default: the file's default scene)\n"
+           "  --allow-outside-uris    follow glTF buffer URIs that lead outside the glTF's folder\n"
+           "                          (refused by default, as browsers do; absolute URIs never)\n"
            "  --threads T             worker threads (default: all cores)\n"
            "  --json                  machine-readable statistics on stdout\n"
            "  -q, --quiet             no warnings on stderr\n\n"
@@ -58,7 +61,7 @@ static void print_help(void)
 }
 
 enum { OPT_TOL = 256, OPT_BUILDER, OPT_ACCEL, OPT_FPS, OPT_FRAMES, OPT_ANIM, OPT_SCENE, OPT_THREADS, OPT_JSON,
-       OPT_FRAME, OPT_SOURCE, OPT_GOP, OPT_REBUILD, OPT_ENCODING, OPT_NO_ZSTD, OPT_NORMALS };
+       OPT_FRAME, OPT_SOURCE, OPT_GOP, OPT_REBUILD, OPT_ENCODING, OPT_NO_ZSTD, OPT_NORMALS, OPT_ALLOW_OUTSIDE };
 
 static const struct option long_opts[] = {
     {"output", required_argument, 0, 'o'},   {"tolerance", required_argument, 0, OPT_TOL},
@@ -69,7 +72,7 @@ static const struct option long_opts[] = {
     {"frame", required_argument, 0, OPT_FRAME}, {"source", no_argument, 0, OPT_SOURCE},
     {"gop", required_argument, 0, OPT_GOP},  {"rebuild-threshold", required_argument, 0, OPT_REBUILD},
     {"encoding", required_argument, 0, OPT_ENCODING}, {"no-zstd", no_argument, 0, OPT_NO_ZSTD},
-    {"normals", required_argument, 0, OPT_NORMALS},
+    {"normals", required_argument, 0, OPT_NORMALS}, {"allow-outside-uris", no_argument, 0, OPT_ALLOW_OUTSIDE},
     {"quiet", no_argument, 0, 'q'},          {"help", no_argument, 0, 'h'},
     {"version", no_argument, 0, 'V'},        {0, 0, 0, 0}};
 
@@ -128,7 +131,10 @@ static int parse_args(int argc, char **argv, args *a)
     int c;
     while ((c = getopt_long(argc, argv, "o:qhV", long_opts, NULL)) != -1) {
         switch (c) {
-        case 'o': a->output = optarg; break;
+        case 'o':
+            if (!*optarg) return cli_usage_error(TOOL, "-o: empty output path");
+            a->output = optarg;
+            break;
         case OPT_TOL: a->tolerance = optarg; break;
         case OPT_BUILDER:
             if (strcmp(optarg, "sah") == 0) a->builder = RTP_BUILDER_SAH;
@@ -196,12 +202,43 @@ static int parse_args(int argc, char **argv, args *a)
             else if (strcmp(optarg, "recompute") == 0) a->store_normals = 0;
             else return cli_usage_error(TOOL, "--normals: '%s' is not recompute or store", optarg);
             break;
+        case OPT_ALLOW_OUTSIDE: a->imp.allow_outside_uris = 1; break;
         case 'q': a->quiet = 1; break;
         default: return cli_usage_error(TOOL, "unknown option");
         }
     }
     a->inputs = argv + optind;
     a->input_count = argc - optind;
+    return -1;
+}
+
+/* Refuses (usage error, exit 1) an output that is the same file (st_dev and
+ * st_ino, so links and other spellings count) as one of the inputs,
+ * patterns and globs expanded: the rename into place would replace it.
+ * Returns the exit code, or -1 when the output is none of them. */
+static int refuse_output_is_input(const char *tool, const char *output, const char *const *inputs, uint32_t n)
+{
+    struct stat so;
+    if (stat(output, &so) != 0) return -1; /* a new file cannot be an input */
+    for (uint32_t i = 0; i < n; i++) {
+        char **paths = NULL;
+        uint32_t count = 0;
+        rtp_error err = {0};
+        if (rtp_expand_inputs(inputs[i], &paths, &count, &err) != RTP_OK) continue; /* the reader reports it */
+        int same = 0;
+        const char *which = inputs[i];
+        for (uint32_t k = 0; k < count && !same; k++) {
+            struct stat si;
+            if (stat(paths[k], &si) == 0 && si.st_dev == so.st_dev && si.st_ino == so.st_ino) {
+                same = 1;
+                if (count > 1) which = paths[k];
+            }
+        }
+        int code = 0;
+        if (same) code = cli_usage_error(tool, "-o %s: is the input %s (it would be replaced)", output, which);
+        rtp_free_paths(paths, count);
+        if (same) return code;
+    }
     return -1;
 }
 
@@ -216,6 +253,8 @@ static int cmd_compile(args *a)
 {
     if (a->input_count < 1) return cli_usage_error(TOOL, "compile: no input files");
     if (!a->output) return cli_usage_error(TOOL, "compile: -o OUT.rtpack is required");
+    int rc = refuse_output_is_input(TOOL, a->output, (const char *const *)a->inputs, (uint32_t)a->input_count);
+    if (rc >= 0) return rc;
     rtp_error err = {0};
     rtp_compile_options co;
     memset(&co, 0, sizeof co);
@@ -362,7 +401,7 @@ static int cmd_info(args *a)
     if (a->input_count != 1) return cli_usage_error(TOOL, "info: expected one .rtpack file");
     rtp_error err = {0};
     rtp_pack *p;
-    if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+    if (cli_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
     const rtp_meta *m = rtp_pack_meta(p);
     const rtp_object_rec *objs = rtp_pack_objects(p);
     uint64_t fsize = rtp_pack_file_size(p);
@@ -565,7 +604,7 @@ static int cmd_verify(args *a)
     if (a->input_count < 1) return cli_usage_error(TOOL, "verify: expected FILE.rtpack");
     rtp_error err = {0};
     rtp_pack *p;
-    if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+    if (cli_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
     if (verify_deep(p, a->inputs[0], &err)) {
         rtp_pack_close(p);
         return cli_report(TOOL, &err);
@@ -670,6 +709,8 @@ static int cmd_extract(args *a)
     if (a->input_count < 1) return cli_usage_error(TOOL, "extract: expected FILE.rtpack or source inputs");
     if (!a->output) return cli_usage_error(TOOL, "extract: -o MESH.obj is required");
     if (!a->have_frame) return cli_usage_error(TOOL, "extract: --frame N is required");
+    int rc = refuse_output_is_input(TOOL, a->output, (const char *const *)a->inputs, (uint32_t)a->input_count);
+    if (rc >= 0) return rc;
     rtp_error err = {0};
     rtp_scene s;
     rtp_scene_init(&s);
@@ -678,8 +719,9 @@ static int cmd_extract(args *a)
         /* Rebuild a one-frame scene from the decoded file: one object per
          * stored object, world-space positions of frame N. */
         rtp_pack *p;
-        if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+        if (cli_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
         const rtp_meta *m = rtp_pack_meta(p);
+        const uint32_t file_frames = m->frame_count;
         if (a->frame >= m->frame_count) {
             uint32_t nf = m->frame_count;
             rtp_pack_close(p);
@@ -727,7 +769,7 @@ static int cmd_extract(args *a)
         }
         free(pos);
         rtp_pack_close(p);
-        if (!st) st = rtp_write_obj_frame(a->output, &s, 0, &err);
+        if (!st) st = rtp_write_obj_frame_labelled(a->output, &s, 0, a->frame, file_frames, &err);
     } else {
         st = rtp_import_files((const char *const *)a->inputs, (uint32_t)a->input_count, &a->imp, &s, &err);
         print_warnings(&s, 0, a->quiet);
@@ -772,6 +814,11 @@ int main(int argc, char **argv)
             return 0;
         }
     cli_set_threads(a.threads);
+    if (a.input_count > 0 && ends_with(a.inputs[0], ".rtpack")) cli_on_sigbus(TOOL, a.inputs[0]);
+    if (strcmp(cmd, "info") != 0) {
+        rc = cli_check_threads(TOOL);
+        if (rc >= 0) return rc;
+    }
     if (strcmp(cmd, "compile") == 0) return cmd_compile(&a);
     if (strcmp(cmd, "info") == 0) return cmd_info(&a);
     if (strcmp(cmd, "verify") == 0) return cmd_verify(&a);

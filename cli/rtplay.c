@@ -217,6 +217,9 @@ int main(int argc, char **argv)
     /* OpenMP's pool first: the image module (OpenImageIO, for EXR, TIFF,
      * JPEG...) may load on another thread while the first frame is traced,
      * and dlopen holds the loader lock that thread creation also takes. */
+    int trc = cli_check_threads(TOOL);
+    if (trc >= 0) return trc;
+    if (rtp_image_needs_module(output)) cli_on_sigabrt(TOOL, "the image library (OpenImageIO)");
     cli_start_threads();
 
     rtp_error err = {0};
@@ -249,8 +252,9 @@ int main(int argc, char **argv)
         if (!st) st = rtp_pack_open(tmp, &p, &err);
         remove(tmp);
         if (st) return cli_report(TOOL, &err);
-    } else if (rtp_pack_open(path, &p, &err))
+    } else if (cli_pack_open(path, &p, &err))
         return cli_report(TOOL, &err);
+    cli_on_sigbus(TOOL, path);
     const rtp_meta *m = rtp_pack_meta(p);
 
     uint32_t first = 0, last = m->frame_count - 1;
@@ -328,7 +332,11 @@ int main(int argc, char **argv)
         io.scene_index = -1;
         char anim[256];
         cli_recorded_import_options(rtp_pack_string(p, m->options_string), &io, anim, sizeof anim);
-        if (!io.frames) io.frames = m->frame_count;
+        /* Sampled exactly as compile did: the recorded --fps/--frames (or
+         * their defaults), never frames forced to the file's count, which
+         * would stretch the step to duration / (frames - 1). A source that
+         * does not come out with the file's frame count and step is not
+         * this file's source: refused rather than measured. */
         rtp_status st = rtp_import_files((const char *const *)argv + optind + 1, (uint32_t)(argc - optind - 1), &io,
                                          &src, &err);
         if (!st) {
@@ -336,6 +344,11 @@ int main(int argc, char **argv)
             if (src.frame_count != m->frame_count || src_nv != m->vertex_count)
                 st = rtp_fail(&err, RTP_ERR_USAGE, "--reference: source has %u frames x %u vertices, %s has %u x %u",
                               src.frame_count, src_nv, path, m->frame_count, m->vertex_count);
+            else if (m->frame_count > 1 &&
+                     !(fabs(src.seconds_per_frame - m->seconds_per_frame) <= 1e-9 * fabs(m->seconds_per_frame)))
+                st = rtp_fail(&err, RTP_ERR_USAGE,
+                              "--reference: source sampled every %.9g s, %s every %.9g s (META seconds_per_frame)",
+                              src.seconds_per_frame, path, m->seconds_per_frame);
         }
         if (st) {
             rtp_scene_free(&src);

@@ -53,6 +53,10 @@ rtp_status rtp_import_md2(const char *path, const rtp_import_options *opt,
  * PC2 of all frames of a fixed-topology scene (objects concatenated). Both
  * write to a temporary file and rename it into place. */
 rtp_status rtp_write_obj_frame(const char *path, const rtp_scene *scene, uint32_t frame, rtp_error *err);
+/* The same, with "frame label_frame of label_count" in the header comment
+ * (a one-frame scene holding frame N of a longer sequence). */
+rtp_status rtp_write_obj_frame_labelled(const char *path, const rtp_scene *scene, uint32_t frame, uint32_t label_frame,
+                                        uint32_t label_count, rtp_error *err);
 rtp_status rtp_write_pc2(const char *path, const rtp_scene *scene, rtp_error *err);
 
 #ifdef __cplusplus

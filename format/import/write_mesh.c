@@ -35,6 +35,12 @@ static void write_name(FILE *fp, const char *name, uint32_t index)
 
 rtp_status rtp_write_obj_frame(const char *path, const rtp_scene *scene, uint32_t frame, rtp_error *err)
 {
+    return rtp_write_obj_frame_labelled(path, scene, frame, frame, scene->frame_count, err);
+}
+
+rtp_status rtp_write_obj_frame_labelled(const char *path, const rtp_scene *scene, uint32_t frame, uint32_t label_frame,
+                                        uint32_t label_count, rtp_error *err)
+{
     if (frame >= scene->frame_count)
         return rtp_fail(err, RTP_ERR_USAGE, "%s: frame %u does not exist (the scene has %u frames)", path, frame,
                         scene->frame_count);
@@ -42,7 +48,7 @@ rtp_status rtp_write_obj_frame(const char *path, const rtp_scene *scene, uint32_
     rtp_status st = rtp_atomic_open(&af, path, err);
     if (st) return st;
     FILE *fp = af.fp;
-    fprintf(fp, "# rtpack OBJ export: frame %u of %u\n", frame, scene->frame_count);
+    fprintf(fp, "# rtpack OBJ export: frame %u of %u\n", label_frame, label_count);
     uint64_t base = 1; /* OBJ indices are 1-based and global */
     for (uint32_t i = 0; i < scene->object_count; i++) {
         const rtp_object *o = &scene->objects[i];
