@@ -168,6 +168,21 @@ else
   bad "$SHARED/sequences is missing"
 fi
 
+# rtplay --reference re-samples a glTF source exactly as compile did: at
+# --fps 13.3 CesiumMan's 2 s give 28 frames 1/13.3 s apart, not 2/27 s (the
+# step of frames forced to the file's count), so a lossless file matches its
+# source at every frame (it drifted from 166 dB to 37 dB on Fox before).
+cur=reference
+cm="$SHARED/skinned/CesiumMan/glTF_Binary/CesiumMan.glb"
+if [ -f "$cm" ]; then
+  if "$RTPACK" compile "$cm" -o "$T/cm.rtpack" --tolerance 0 --fps 13.3 -q 2>"$T/err"; then ok; else bad "compile CesiumMan --fps 13.3: $(head -1 "$T/err")"; fi
+  "$RTPLAY" "$T/cm.rtpack" -o "$T/img/cm-%04d.ppm" --size 64x48 --frames 20-27 --reference "$cm" 2>"$T/err" >/dev/null
+  psnr=$(sed -n 's/.*reference: PSNR min \([0-9.]*\) dB.*/\1/p' "$T/err")
+  if [ -n "$psnr" ] && python3 -c "import sys; sys.exit(0 if float('$psnr') > 100 else 1)"; then ok; else bad "reference PSNR of a lossless file: '${psnr}' dB ($(tail -1 "$T/err"))"; fi
+else
+  bad "$cm is missing"
+fi
+
 [ -n "$failed_cases" ] && echo "failing cases:$(echo "$failed_cases" | tr ' ' '\n' | sort -u | tr '\n' ' ')"
 echo "$pass passed, $fail failed"
 [ "$fail" = 0 ]

@@ -231,5 +231,115 @@ check 'python3 -c "import json; h=[f[\"hits\"] for f in json.load(open(\"$T/out\
 expect 0 "compile topology-only scene" "$RTPACK" compile "$T/only_%04d.obj" -o "$T/only.rtpack" -q
 expect 0 "rtplay topology-only scene" "$RTPLAY" "$T/only.rtpack" -o "$T/img/o-%04d.png" --size 32x24
 
+# ---- Source files and the file system (issue 17) ----------------------------
+mkdir -p "$T/fs"
+printf 'v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n' > "$T/fs/a.obj"
+printf 'v 0 0 0\nv 1 0 0\nv 0 2 0\nf 1 2 3\n' > "$T/fs/b.obj"
+# F11: an output that is one of the inputs (same inode, whatever the name) is refused.
+cp "$T/fs/b.obj" "$T/fs/keep.obj"
+expect 1 "compile -o one of its inputs" "$RTPACK" compile "$T/fs/a.obj" "$T/fs/b.obj" -o "$T/fs/b.obj"
+grep_err "b.obj.*is the input" "same-file refusal names the input"
+check 'cmp -s "$T/fs/b.obj" "$T/fs/keep.obj"' "the input is left as it was"
+expect 0 "compile two frames" "$RTPACK" compile "$T/fs/a.obj" "$T/fs/b.obj" -o "$T/fs/ab.rtpack" -q
+ln "$T/fs/ab.rtpack" "$T/fs/hard.obj"
+cp "$T/fs/ab.rtpack" "$T/fs/ab.keep"
+expect 1 "extract -o a hard link to the input" "$RTPACK" extract "$T/fs/ab.rtpack" --frame 1 -o "$T/fs/hard.obj"
+check 'cmp -s "$T/fs/ab.rtpack" "$T/fs/ab.keep"' "the .rtpack is left as it was"
+expect 1 "extract -o the input under another spelling" "$RTPACK" extract "$T/fs/ab.rtpack" --frame 1 -o "$T/fs/../fs/ab.rtpack"
+cp "$T/fs/a.obj" "$T/fs/seq_0.obj"; cp "$T/fs/b.obj" "$T/fs/seq_1.obj"
+expect 1 "compile -o a file its pattern expands to" "$RTPACK" compile "$T/fs/seq_%d.obj" -o "$T/fs/seq_1.obj"
+expect 0 "extract frame 1 of 2" "$RTPACK" extract "$T/fs/ab.rtpack" --frame 1 -o "$T/fs/f1.obj"
+check 'head -1 "$T/fs/f1.obj" | grep -q "frame 1 of 2"' "extract from a .rtpack writes the real frame number and count"
+# F18/F19: only regular files are read; a FIFO never blocks.
+mkdir "$T/fs/dir.obj"
+expect 2 "a directory as input" "$RTPACK" compile "$T/fs/dir.obj" -o "$T/fs/x.rtpack"
+grep_err "dir.obj: not a regular file" "directory: 'not a regular file' naming it"
+mkfifo "$T/fs/fifo.obj" "$T/fs/fifo.rtpack" "$T/fs/fifo.aff"
+expect 2 "a FIFO as input (no hang)" timeout 20 "$RTPACK" compile "$T/fs/fifo.obj" -o "$T/fs/x.rtpack"
+grep_err "fifo.obj: not a regular file" "FIFO: 'not a regular file' naming it"
+expect 2 "info on a FIFO (no hang)" timeout 20 "$RTPACK" info "$T/fs/fifo.rtpack"
+expect 2 "rtplay on a FIFO (no hang)" timeout 20 "$RTPLAY" "$T/fs/fifo.rtpack" -o "$T/fs/x.png"
+printf 'i 0 fifo.aff\n' > "$T/fs/incl.aff"
+expect 2 "an AFF include that is a FIFO (no hang)" timeout 20 "$RTPACK" compile "$T/fs/incl.aff" -o "$T/fs/x.rtpack"
+grep_err "fifo.aff: not a regular file" "AFF include FIFO named"
+# F24: option values.
+expect 1 "compile -o ''" "$RTPACK" compile "$T/fs/a.obj" -o ''
+expect 1 "compile --frames 1e3" "$RTPACK" compile "$T/fs/a.obj" -o "$T/fs/x.rtpack" --frames 1e3
+# F13: a scene wider than FLT_MAX is refused, not stored with an infinite tolerance.
+printf 'v -3e38 0 0\nv 3e38 0 0\nv 0 1 0\nf 1 2 3\n' > "$T/fs/wide0.obj"
+printf 'v -3e38 0 0\nv 3e38 0 0\nv 0 2 0\nf 1 2 3\n' > "$T/fs/wide1.obj"
+expect 3 "extent beyond FLT_MAX" "$RTPACK" compile "$T/fs/wide0.obj" "$T/fs/wide1.obj" -o "$T/fs/wide.rtpack"
+grep_err "not finite in float" "extent message"
+check '[ ! -e "$T/fs/wide.rtpack" ]' "no output for a scene wider than FLT_MAX"
+# A killed writer's temporary (its pid is gone) is removed by the next write of the same path; a live one is kept.
+sh -c 'exit 0' & dead=$!; wait $dead
+touch "$T/fs/ab.rtpack.tmp.$dead" "$T/fs/ab.rtpack.tmp.$$" "$T/fs/ab.rtpack.tmp.x1"
+expect 0 "compile over stale temporaries" "$RTPACK" compile "$T/fs/a.obj" "$T/fs/b.obj" -o "$T/fs/ab.rtpack" -q
+check '[ ! -e "$T/fs/ab.rtpack.tmp.$dead" ] && [ -e "$T/fs/ab.rtpack.tmp.$$" ] && [ -e "$T/fs/ab.rtpack.tmp.x1" ]' "stale temporary removed, live and foreign ones kept"
+# F17/F16/F24: glTF buffer URIs stay in the glTF's folder; accessor numbers are checked before allocating.
+mkdir -p "$T/fs/g/sub"
+python3 - "$T/fs/g" <<'PY'
+import json, struct, sys
+d = sys.argv[1]
+tri = struct.pack('<9f', 0, 0, 0, 1, 0, 0, 0, 1, 0)
+open(d + '/secret.bin', 'wb').write(tri)
+open(d + '/sub/in.bin', 'wb').write(tri)
+def gltf(name, uri, acc={}, view={}):
+    a = {"bufferView": 0, "componentType": 5126, "count": 3, "type": "VEC3"}; a.update(acc)
+    v = {"buffer": 0, "byteLength": 36}; v.update(view)
+    open(d + '/sub/' + name, 'w').write(json.dumps({"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+        "nodes": [{"mesh": 0}], "meshes": [{"primitives": [{"attributes": {"POSITION": 0}}]}], "accessors": [a],
+        "bufferViews": [v], "buffers": [{"byteLength": 36, "uri": uri}]}))
+gltf('ok.gltf', 'in.bin')
+gltf('up.gltf', '../secret.bin')
+gltf('abs.gltf', d + '/secret.bin')
+gltf('dev.gltf', '../../../../../../../../dev/zero')
+gltf('link.gltf', 'link.bin')
+gltf('neg_acc.gltf', 'in.bin', {"byteOffset": -12})
+gltf('neg_view.gltf', 'in.bin', {}, {"byteOffset": -12})
+gltf('huge.gltf', 'in.bin', {"count": 2**31})
+PY
+ln -s ../secret.bin "$T/fs/g/sub/link.bin"
+expect 0 "glTF buffer inside its folder" "$RTPACK" compile "$T/fs/g/sub/ok.gltf" -o "$T/fs/g.rtpack" -q
+expect 3 "glTF buffer URI ../" "$RTPACK" compile "$T/fs/g/sub/up.gltf" -o "$T/fs/g.rtpack"
+grep_err "up.gltf: buffer URI '../secret.bin' lies outside" "outside URI named"
+expect 3 "glTF absolute buffer URI" "$RTPACK" compile "$T/fs/g/sub/abs.gltf" -o "$T/fs/g.rtpack"
+expect 3 "glTF buffer URI to a device" "$RTPACK" compile "$T/fs/g/sub/dev.gltf" -o "$T/fs/g.rtpack"
+expect 3 "glTF buffer through a symbolic link out of the folder" "$RTPACK" compile "$T/fs/g/sub/link.gltf" -o "$T/fs/g.rtpack"
+expect 0 "--allow-outside-uris follows ../" "$RTPACK" compile "$T/fs/g/sub/up.gltf" -o "$T/fs/g.rtpack" -q --allow-outside-uris
+expect 2 "--allow-outside-uris still reads regular files only" "$RTPACK" compile "$T/fs/g/sub/dev.gltf" -o "$T/fs/g.rtpack" --allow-outside-uris
+grep_err "not a regular file" "device refused as not a regular file"
+expect 3 "glTF accessor byteOffset -12" "$RTPACK" compile "$T/fs/g/sub/neg_acc.gltf" -o "$T/fs/g.rtpack"
+grep_err "accessor 0: byteOffset -12" "negative accessor byteOffset named"
+expect 3 "glTF bufferView byteOffset -12" "$RTPACK" compile "$T/fs/g/sub/neg_view.gltf" -o "$T/fs/g.rtpack"
+expect 3 "glTF accessor count 2^31 (invalid, not out of memory)" "$RTPACK" compile "$T/fs/g/sub/huge.gltf" -o "$T/fs/g.rtpack"
+# F20/F21: under an address-space limit, exit 4 with one clear line (skipped where ulimit -v
+# cannot be used, e.g. sanitizer builds that reserve terabytes of shadow memory).
+if (ulimit -v 400000 && "$RTPACK" --version) >/dev/null 2>&1; then
+  expect 4 "compile under ulimit -v: worker threads" bash -c 'ulimit -v 150000; exec "$0" compile "$1" -o "$2" -q --threads 200' "$RTPACK" "$T/fs/a.obj" "$T/fs/lim.rtpack"
+  grep_err "out of memory: cannot start 200 worker threads" "thread start failure message"
+  expect 4 "rtplay under ulimit -v: worker threads" bash -c 'ulimit -v 150000; exec "$0" "$1" -o "$2" --threads 200' "$RTPLAY" "$T/fs/ab.rtpack" "$T/fs/lim-%d.png"
+  if "$RTPLAY" "$T/fs/ab.rtpack" -o "$T/fs/probe-%d.exr" --frames 0 >/dev/null 2>&1; then
+    for lim in 150000 300000 450000 500000 550000; do
+      bash -c 'ulimit -v $3; exec "$0" "$1" -o "$2" --frames 0 --threads 1' "$RTPLAY" "$T/fs/ab.rtpack" "$T/fs/lim-%d.exr" $lim >/dev/null 2>"$T/err"
+      rc=$?
+      check '[ $rc = 0 ] || { [ $rc = 4 ] && [ $(wc -l < "$T/err") -le 3 ] && grep -q "rtplay: error" "$T/err"; }' "rtplay EXR under ulimit -v $lim: exit 0 or 4 with an error line (got $rc)"
+    done
+  fi
+else
+  echo "skipped: ulimit -v cannot be used here"
+fi
+# F23: a .rtpack truncated while rtplay has it mapped: exit 3 naming the file, no SIGBUS.
+cp "$T/rigid.rtpack" "$T/fs/trunc.rtpack"
+"$RTPLAY" "$T/fs/trunc.rtpack" -o "$T/fs/tr-%04d.ppm" --size 512x512 --threads 1 >/dev/null 2>"$T/err" &
+pid=$!
+for i in $(seq 1 500); do grep -q trunc.rtpack /proc/$pid/maps 2>/dev/null && break; sleep 0.01; done
+truncate -s 4096 "$T/fs/trunc.rtpack"
+wait $pid
+rc=$?
+if [ $rc = 0 ]; then echo "skipped: rtplay ended before the file was truncated"; else
+  check '[ $rc = 3 ] && grep -q "trunc.rtpack: the file was truncated" "$T/err"' "truncated while mapped: exit 3 naming the file (got $rc)"
+fi
+
 echo "$pass passed, $fail failed"
 [ "$fail" = 0 ]

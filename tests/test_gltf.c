@@ -649,6 +649,24 @@ static void test_malformed(void **state)
              "{\"buffer\":0,\"byteOffset\":48,\"byteLength\":48}],"
              "\"buffers\":[{\"byteLength\":96,\"uri\":\"data:application/octet-stream;base64," SKIN_B64 "\"}]}",
          RTP_ERR_INVALID, {"bad_joint.gltf", "primitive 0: accessor 1 (JOINTS_0): joint 5 at vertex 2", "skin 0", NULL}},
+        /* Issue 17 F16: a count its bufferView cannot hold is invalid input
+         * before anything is allocated (it was out of memory, exit 4). */
+        {"count_2p31.gltf",
+         HDR "\"nodes\":[{\"mesh\":0}],\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0}}]}],"
+             "\"accessors\":[{\"bufferView\":0,\"componentType\":5126,\"count\":2147483648,\"type\":\"VEC3\"}],"
+             "\"bufferViews\":[{\"buffer\":0,\"byteLength\":36}]," BUF "}",
+         RTP_ERR_INVALID, {"count_2p31.gltf", "accessor 0", "outside bufferView 0", NULL}},
+        /* F15: elements without a bufferView are bounded by the input's bytes. */
+        {"virtual_huge.gltf",
+         HDR "\"nodes\":[{\"mesh\":0}],\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0}}]}],"
+             "\"accessors\":[{\"componentType\":5126,\"count\":60000000,\"type\":\"VEC3\"}]}",
+         RTP_ERR_INVALID, {"virtual_huge.gltf", "accessor 0", "without a bufferView", NULL}},
+        /* F24: negative offsets are refused, not read as 0. */
+        {"neg_offset.gltf",
+         HDR "\"nodes\":[{\"mesh\":0}],\"meshes\":[{\"primitives\":[{\"attributes\":{\"POSITION\":0}}]}],"
+             "\"accessors\":[{\"bufferView\":0,\"byteOffset\":-12,\"componentType\":5126,\"count\":3,\"type\":\"VEC3\"}],"
+             "\"bufferViews\":[{\"buffer\":0,\"byteLength\":36}]," BUF "}",
+         RTP_ERR_INVALID, {"neg_offset.gltf", "accessor 0: byteOffset -12", NULL, NULL}},
         {"bad_json.gltf", "{\"asset\":{\"version\":\"2.0\"},\"nodes\":[", RTP_ERR_INVALID, {"bad_json.gltf", NULL, NULL, NULL}},
     };
     for (size_t i = 0; i < sizeof cases / sizeof *cases; i++) {

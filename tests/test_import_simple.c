@@ -15,7 +15,9 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 #include <time.h>
+#include <unistd.h>
 
 
 static char g_dir[4096];
@@ -1331,6 +1333,82 @@ static void test_obj_hostile_sweep(void **state)
     }
 }
 
+/* Issue 17 F14: a PLY header of many properties parses in linear time (the
+ * duplicate check was a scan of every earlier property: 100k took 11 s). */
+static void test_ply_many_properties(void **state)
+{
+    (void)state;
+    const int n = 200000;
+    const char *p = tpath("many_props.ply");
+    FILE *fp = fopen(p, "wb");
+    assert_non_null(fp);
+    fprintf(fp, "ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\n");
+    for (int i = 0; i < n; i++) fprintf(fp, "property uchar extra_property_%d\n", i);
+    fprintf(fp, "element face 1\nproperty list uchar int vertex_indices\nend_header\n");
+    const float v[3][3] = {{0, 0, 0}, {1, 0, 0}, {0, 1, 0}};
+    for (int k = 0; k < 3; k++) {
+        fwrite(v[k], 4, 3, fp);
+        for (int i = 0; i < n; i++) fputc(0, fp);
+    }
+    const uint8_t cnt = 3;
+    const int32_t f[3] = {0, 1, 2};
+    fwrite(&cnt, 1, 1, fp);
+    fwrite(f, 4, 3, fp);
+    assert_int_equal(fclose(fp), 0);
+    rtp_scene s;
+    rtp_scene_init(&s);
+    rtp_error e = {0};
+    clock_t c0 = clock();
+    rtp_status st = rtp_import_ply(p, NULL, &s, &e);
+    double secs = (double)(clock() - c0) / CLOCKS_PER_SEC;
+    printf("  PLY with %d properties: %.3f s CPU\n", n, secs);
+    if (st) fail_msg("%s", e.message);
+    assert_int_equal(s.objects[0].triangle_count, 1);
+    rtp_scene_free(&s);
+    assert_true(secs < 4.0); /* quadratic: about 40 s here */
+    /* The duplicate check still works through the hash set. */
+    const char *dup = write_text("dup_prop.ply", "ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\n"
+                                                 "property float y\nproperty float z\nproperty float y\nend_header\n0 0 0 0\n");
+    rtp_scene_init(&s);
+    memset(&e, 0, sizeof e);
+    expect_fail(rtp_import_ply(dup, NULL, &s, &e), &e, RTP_ERR_INVALID, "dup_prop.ply:7", "duplicate property 'y'");
+    rtp_scene_free(&s);
+}
+
+/* Issue 17 F18/F19: only regular files are read; a directory or a FIFO
+ * fails at once with "not a regular file" (a FIFO used to block forever, a
+ * directory to report 9223372036854775807 bytes). */
+static void test_read_not_regular(void **state)
+{
+    (void)state;
+    const char *dir = tpath("a_dir.obj");
+    char d[4096], f[4096];
+    snprintf(d, sizeof d, "%s", dir);
+    mkdir(d, 0777);
+    snprintf(f, sizeof f, "%s", tpath("a_fifo.ply"));
+    unlink(f);
+    assert_int_equal(mkfifo(f, 0666), 0);
+    uint8_t *data;
+    size_t size;
+    rtp_error e = {0};
+    expect_fail(rtp_read_file(d, &data, &size, &e), &e, RTP_ERR_IO, "a_dir.obj: not a regular file", NULL);
+    memset(&e, 0, sizeof e);
+    expect_fail(rtp_read_file(f, &data, &size, &e), &e, RTP_ERR_IO, "a_fifo.ply: not a regular file", NULL);
+    rtp_scene s;
+    rtp_scene_init(&s);
+    memset(&e, 0, sizeof e);
+    const char *in = d;
+    expect_fail(rtp_import_files(&in, 1, NULL, &s, &e), &e, RTP_ERR_IO, "a_dir.obj: not a regular file", NULL);
+    rtp_scene_free(&s);
+    rtp_scene_init(&s);
+    memset(&e, 0, sizeof e);
+    in = f;
+    expect_fail(rtp_import_files(&in, 1, NULL, &s, &e), &e, RTP_ERR_IO, "a_fifo.ply: not a regular file", NULL);
+    rtp_scene_free(&s);
+    unlink(f);
+    rmdir(d);
+}
+
 int main(void)
 {
     const char *d = rtp_test_tmpdir("test_import_simple");
@@ -1363,6 +1441,8 @@ int main(void)
         cmocka_unit_test(test_pointcache_truncation_sweep),
         cmocka_unit_test(test_patch_sweep),
         cmocka_unit_test(test_obj_hostile_sweep),
+        cmocka_unit_test(test_ply_many_properties),
+        cmocka_unit_test(test_read_not_regular),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
