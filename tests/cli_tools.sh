@@ -315,7 +315,7 @@ expect 3 "glTF bufferView byteOffset -12" "$RTPACK" compile "$T/fs/g/sub/neg_vie
 expect 3 "glTF accessor count 2^31 (invalid, not out of memory)" "$RTPACK" compile "$T/fs/g/sub/huge.gltf" -o "$T/fs/g.rtpack"
 # F20/F21: under an address-space limit, exit 4 with one clear line (skipped where ulimit -v
 # cannot be used, e.g. sanitizer builds that reserve terabytes of shadow memory).
-if (ulimit -v 400000 && "$RTPACK" --version) >/dev/null 2>&1; then
+if bash -c 'ulimit -v 400000; "$0" --version >/dev/null 2>&1 && exit 0; exit 1' "$RTPACK" 2>/dev/null; then
   expect 4 "compile under ulimit -v: worker threads" bash -c 'ulimit -v 150000; exec "$0" compile "$1" -o "$2" -q --threads 200' "$RTPACK" "$T/fs/a.obj" "$T/fs/lim.rtpack"
   grep_err "out of memory: cannot start 200 worker threads" "thread start failure message"
   expect 4 "rtplay under ulimit -v: worker threads" bash -c 'ulimit -v 150000; exec "$0" "$1" -o "$2" --threads 200' "$RTPLAY" "$T/fs/ab.rtpack" "$T/fs/lim-%d.png"
