@@ -1209,7 +1209,9 @@ static void test_hostile_hierarchies(void **state)
         {"unknown kind", "unknown kind", 5, 9},
         {"end_frame wrong", "end_frame", 6, 5},
         {"start_frame >= frame_count", "start_frame", 7, 100},
-        {"leaf of 256 triangles (packet kernels hold 255)", "at most 255", 8, 256},
+        {"leaf of 256 triangles (packet kernels hold 255)", "255", 8, 256},
+        {"NaN in a node box (the BVH8 collapse quantizes boxes)", "finite box", 9, 0},
+        {"min > max in a node box", "finite box", 10, 0},
     };
     for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
         blob b = blob_copy(&good);
@@ -1235,6 +1237,8 @@ static void test_hostile_hierarchies(void **state)
             n[k].count = (uint16_t)cases[c].value;
             break;
         }
+        case 9: n[inner].bmin[1] = NAN; break;
+        case 10: n[inner].bmin[2] = n[inner].bmax[2] + 1; break;
         }
         reseal(&b);
         rtp_error err;
@@ -2013,7 +2017,8 @@ static void test_fuzz_corpus(void **state)
     char dir_[4300];
     snprintf(dir_, sizeof dir_, "%s/tests/fuzz/corpus", RTPACK_SOURCE_DIR);
     if (!getenv("RTPACK_UPDATE_CORPUS")) {
-        /* Committed seeds must open cleanly. */
+        /* Committed seeds must open cleanly; fixed fuzz findings
+         * (refused_*.rtpack) must be refused as invalid. */
         DIR *dd = opendir(dir_);
         if (!dd) skip();
         struct dirent *e;
@@ -2025,10 +2030,11 @@ static void test_fuzz_corpus(void **state)
             blob b = read_blob(path);
             rtp_error err;
             rtp_status st = open_blob(&b, &err);
-            if (st) fprintf(stderr, "%s: %s\n", path, err.message);
-            assert_int_equal(st, RTP_OK);
+            const int refused = strncmp(e->d_name, "refused_", 8) == 0;
+            if (st && !refused) fprintf(stderr, "%s: %s\n", path, err.message);
+            assert_int_equal(st, refused ? RTP_ERR_INVALID : RTP_OK);
             free(b.data);
-            n++;
+            n += !refused;
         }
         closedir(dd);
         assert_true(n > 0);
