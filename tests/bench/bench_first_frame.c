@@ -216,7 +216,9 @@ static int embree_run(const char *raw, const char *out, uint32_t w, uint32_t h, 
     fclose(fp);
     rtcCommitGeometry(geom);
     rtcAttachGeometry(scene, geom);
-    rtcCommitScene(scene);
+    const double tb = cli_now_ms();
+    rtcCommitScene(scene); /* the build, first-touch costs included (as rtpack compile's build_ms) */
+    const double build_ms = cli_now_ms() - tb;
     double ready = cli_since_start_ms();
     float b[6] = {INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
     for (uint32_t i = 0; i < head[0]; i++)
@@ -230,7 +232,7 @@ static int embree_run(const char *raw, const char *out, uint32_t w, uint32_t h, 
     make_cam(&view, w, h, &c);
     uint8_t *rgb = malloc((size_t)w * h * 3);
     if (!rgb) return 4;
-    printf("{\"ready_ms\":%.3f,", ready);
+    printf("{\"ready_ms\":%.3f,\"build_ms\":%.3f,", ready, build_ms);
     printf("\"camera\":\"%.9g,%.9g,%.9g,%.9g,%.9g,%.9g,0,1,0,%.9g\",", view.eye[0], view.eye[1], view.eye[2],
            view.target[0], view.target[1], view.target[2], view.fov_y_deg);
     printf("\"per_frame\":[");
