@@ -55,6 +55,27 @@ check 'python3 -c "import json,sys; d=json.load(open(\"$T/out\")); assert d[\"cl
 expect 0 "compile rigid on 1 thread" "$RTPACK" compile "$input" -o "$T/rigid-t1.rtpack" --threads 1 --json
 expect 0 "compile rigid on 2 threads" "$RTPACK" compile "$input" -o "$T/rigid-t2.rtpack" --threads 2 -q
 check 'cmp -s "$T/rigid-t1.rtpack" "$T/rigid-t2.rtpack" && cmp -s "$T/rigid.rtpack" "$T/rigid-t2.rtpack"' "byte-identical files whatever the thread count (--threads, --json, -q not recorded)"
+# A checksum-valid file whose last rigid transform is NaN (re-sealed by the
+# fuzz tools' fuzz_reseal, built beside rtpack): refused by info, verify and
+# rtplay with exit 3 naming the section (it used to verify "ok" and render blank).
+RESEAL="$(dirname "$RTPACK")/fuzz_reseal"
+if [ -x "$RESEAL" ]; then
+  python3 - "$T/rigid.rtpack" "$T/nan_xf_raw.rtpack" "$RTPACK" <<'PY'
+import json, struct, subprocess, sys
+src, out, rtpack = sys.argv[1:4]
+info = json.loads(subprocess.run([rtpack, "info", src, "--json"], capture_output=True, text=True, check=True).stdout)
+sec = [s for s in info["sections"] if s["type"] == "TRANSFORMS"][0]
+b = bytearray(open(src, "rb").read())
+b[sec["offset"] + sec["bytes"] - 48 + 12:sec["offset"] + sec["bytes"] - 48 + 16] = struct.pack("<f", float("nan"))
+open(out, "wb").write(b)
+PY
+  "$RESEAL" "$T/nan_xf_raw.rtpack" "$T/nan_xf.rtpack" >/dev/null 2>&1
+  expect 3 "verify refuses a NaN rigid transform" "$RTPACK" verify "$T/nan_xf.rtpack"
+  grep_err "TRANSFORMS" "the NaN transform's error names TRANSFORMS"
+  check '[ $(wc -l < "$T/err") -eq 1 ]' "one error line"
+  expect 3 "rtplay refuses a NaN rigid transform" "$RTPLAY" "$T/nan_xf.rtpack" -o "$T/img/nan_%04d.png" --size 8x8
+  check '[ -z "$(ls "$T/img" 2>/dev/null | grep nan_)" ]' "no image from a refused file"
+fi
 expect 0 "info" "$RTPACK" info "$T/rigid.rtpack"
 check 'grep -q "rigid" "$T/out" && grep -q "static" "$T/out"' "info lists classes"
 check '! grep -q NORMALS "$T/out"' "no NORMALS section by default"
