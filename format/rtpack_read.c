@@ -594,6 +594,13 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
             uint64_t bytes = (uint64_t)v * 12 + (uint64_t)tr * 12;
             if (off % 4 || !rtp_range_ok(off, bytes, tsz))
                 return BAD("%s: TOPOLOGY_FRAMES: record %llu: data outside the section", name, (unsigned long long)k);
+            /* Positions finite, as every other stored coordinate (they are
+             * traced as they are, after a per-frame build). */
+            const float *tp = (const float *)(t + off);
+            for (uint64_t c = 0; c < (uint64_t)v * 3; c++)
+                if (!isfinite(tp[c]))
+                    return BAD("%s: TOPOLOGY_FRAMES: record %llu: vertex %llu: coordinate not finite", name,
+                               (unsigned long long)k, (unsigned long long)(c / 3));
             const uint32_t *idx = (const uint32_t *)(t + off + (uint64_t)v * 12);
             const uint64_t q = first_at_least(idx, (uint64_t)tr * 3, v);
             if (q < (uint64_t)tr * 3)

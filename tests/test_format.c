@@ -1183,6 +1183,50 @@ static rtp_bvh_node *bvh_nodes(const blob *b)
     return (rtp_bvh_node *)((uint8_t *)r + r->node_offset);
 }
 
+/* A topology-changing object's stored positions must be finite: a NaN in a
+ * checksum-valid TOPOLOGY_FRAMES record is refused at open. */
+static void test_hostile_topology_positions(void **state)
+{
+    (void)state;
+    const char *dir_ = rtp_test_tmpdir("format_topology_nan");
+    assert_non_null(dir_);
+    char paths[2][4300], out[4300];
+    for (int f = 0; f < 2; f++) {
+        snprintf(paths[f], sizeof paths[f], "%s/grow_%d.obj", dir_, f);
+        FILE *fp = fopen(paths[f], "w");
+        assert_non_null(fp);
+        fprintf(fp, "o grow\nv 0 0 0\nv 1 0 0\nv 0 1 0\nv 1 1 0\nf 1 2 3\n%s", f ? "f 2 4 3\n" : "");
+        fclose(fp);
+    }
+    const char *inputs[2] = {paths[0], paths[1]};
+    rtp_import_options io;
+    memset(&io, 0, sizeof io);
+    io.scene_index = -1;
+    rtp_scene s;
+    rtp_scene_init(&s);
+    rtp_error err = {0};
+    assert_int_equal(rtp_import_files(inputs, 2, &io, &s, &err), RTP_OK);
+    snprintf(out, sizeof out, "%s/grow.rtpack", dir_);
+    rtp_compile_options co = {.tolerance = -1};
+    compile_ok(&s, &co, out, NULL);
+    rtp_scene_free(&s);
+    blob good = read_blob(out);
+    expect_refused(&good, RTP_OK, NULL);
+    const uint8_t *t = sec_data(&good, RTP_SEC_TOPOLOGY_FRAMES, 0);
+    uint32_t head[2];
+    memcpy(head, t, 8);
+    assert_int_equal(head[0], 1); /* one topology-changing object */
+    uint64_t off;
+    memcpy(&off, t + 8 + 16, 8); /* frame 1's record */
+    blob b = blob_copy(&good);
+    float nan_ = NAN;
+    memcpy((uint8_t *)sec_data(&b, RTP_SEC_TOPOLOGY_FRAMES, 0) + off + 4, &nan_, 4);
+    reseal(&b);
+    expect_refused(&b, RTP_ERR_INVALID, "coordinate not finite");
+    free(b.data);
+    free(good.data);
+}
+
 static void test_hostile_hierarchies(void **state)
 {
     (void)state;
@@ -2114,6 +2158,7 @@ int main(void)
         cmocka_unit_test(test_large_file_checksum_wins),
         cmocka_unit_test(test_truncation_at_every_length),
         cmocka_unit_test(test_hostile_hierarchies),
+        cmocka_unit_test(test_hostile_topology_positions),
         cmocka_unit_test(test_hostile_node_layouts),
         cmocka_unit_test(test_hostile_counts_and_sections),
         cmocka_unit_test(test_hostile_frames),
