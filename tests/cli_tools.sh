@@ -75,6 +75,27 @@ PY
   check '[ $(wc -l < "$T/err") -eq 1 ]' "one error line"
   expect 3 "rtplay refuses a NaN rigid transform" "$RTPLAY" "$T/nan_xf.rtpack" -o "$T/img/nan_%04d.png" --size 8x8
   check '[ -z "$(ls "$T/img" 2>/dev/null | grep nan_)" ]' "no image from a refused file"
+  # Frame 3's stored box shrunk by 1% on x: the file opens (the box is
+  # finite, inside META.bounds and meets every object), but frame 3's
+  # decoded vertices leave it: rtplay stops there with exit 3, frames 0-2
+  # written, as verify does.
+  python3 - "$T/rigid.rtpack" "$T/box_raw.rtpack" "$RTPACK" <<'PY'
+import json, struct, subprocess, sys
+src, out, rtpack = sys.argv[1:4]
+info = json.loads(subprocess.run([rtpack, "info", src, "--json"], capture_output=True, text=True, check=True).stdout)
+sec = [s for s in info["sections"] if s["type"] == "FRAME_BOUNDS"][0]
+b = bytearray(open(src, "rb").read())
+o = sec["offset"] + 3 * 24
+lo, hi = struct.unpack("<f", b[o:o + 4])[0], struct.unpack("<f", b[o + 12:o + 16])[0]
+b[o + 12:o + 16] = struct.pack("<f", hi - 0.01 * (hi - lo))
+open(out, "wb").write(b)
+PY
+  "$RESEAL" "$T/box_raw.rtpack" "$T/box.rtpack" >/dev/null 2>&1
+  expect 0 "a shrunk frame box still opens" "$RTPACK" info "$T/box.rtpack"
+  expect 3 "verify refuses frame 3 outside its box" "$RTPACK" verify "$T/box.rtpack"
+  expect 3 "rtplay refuses frame 3 outside its box" "$RTPLAY" "$T/box.rtpack" -o "$T/img/box_%04d.ppm" --size 8x8
+  grep_err "frame 3" "the error names frame 3"
+  check '[ -e "$T/img/box_0002.ppm" ] && [ ! -e "$T/img/box_0003.ppm" ]' "frames before it written, none from it"
 fi
 expect 0 "info" "$RTPACK" info "$T/rigid.rtpack"
 check 'grep -q "rigid" "$T/out" && grep -q "static" "$T/out"' "info lists classes"
