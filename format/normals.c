@@ -24,23 +24,31 @@
 #define NORMALS_HEAD 32u
 #define NORMALS_OCT16 1u
 
-void rtp_normals_compute(const float *pos, uint32_t nv, const uint32_t *tris, uint32_t nt, float *out)
+void rtp_normals_compute_range(const float *pos, uint32_t lo, uint32_t hi, const uint32_t *tris, uint32_t nt, float *out)
 {
-    memset(out, 0, (size_t)nv * 12);
+    memset(out + (size_t)lo * 3, 0, (size_t)(hi - lo) * 12);
     for (uint32_t t = 0; t < nt; t++) {
         const uint32_t *v = tris + (size_t)t * 3;
+        const int own[3] = {v[0] - lo < hi - lo, v[1] - lo < hi - lo, v[2] - lo < hi - lo};
+        if (!(own[0] | own[1] | own[2])) continue;
         const float *a = pos + (size_t)v[0] * 3, *b = pos + (size_t)v[1] * 3, *c = pos + (size_t)v[2] * 3;
         const float e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, e2[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
         /* The cross product's length is twice the area: area weighting. */
         const float n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
         for (int k = 0; k < 3; k++)
-            for (int j = 0; j < 3; j++) out[(size_t)v[k] * 3 + j] += n[j];
+            if (own[k])
+                for (int j = 0; j < 3; j++) out[(size_t)v[k] * 3 + j] += n[j];
     }
-    for (uint32_t i = 0; i < nv; i++) {
+    for (uint32_t i = lo; i < hi; i++) {
         float *n = out + (size_t)i * 3;
         const float l = sqrtf(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
         if (l > 0) n[0] /= l, n[1] /= l, n[2] /= l; /* isolated or degenerate vertices stay zero */
     }
+}
+
+void rtp_normals_compute(const float *pos, uint32_t nv, const uint32_t *tris, uint32_t nt, float *out)
+{
+    rtp_normals_compute_range(pos, 0, nv, tris, nt, out);
 }
 
 static inline float sgn(float x) { return x < 0 ? -1.0f : 1.0f; }

@@ -133,6 +133,11 @@ double rtp_fit_affine(const float *src, const float *dst, uint32_t n, float out[
  * vertices of no or only degenerate triangles). */
 void rtp_normals_compute(const float *positions, uint32_t vertex_count, const uint32_t *triangles,
                          uint32_t triangle_count, float *out);
+/* The same for vertices [lo, hi) only (out is written there alone): every
+ * triangle is walked in order and adds to the vertices it owns, so any split
+ * into ranges gives the bits of the whole (threads may own disjoint ranges). */
+void rtp_normals_compute_range(const float *positions, uint32_t lo, uint32_t hi, const uint32_t *triangles,
+                               uint32_t triangle_count, float *out);
 
 static inline void rtp_xform_point(const float m[12], const float p[3], float out[3])
 {
