@@ -29,8 +29,6 @@ typedef struct writer {
     int started, busy, quit;
     char path[4096];
     const rtp_image *img;
-    void (*job)(void *); /* instead of a write: a function to run (see normals_job) */
-    void *job_arg;
     rtp_status st;
     rtp_error err;
     double ms, done_at; /* the write's time; since_start at its end */
@@ -62,10 +60,7 @@ static void *writer_main(void *arg)
         rtp_error e;
         memset(&e, 0, sizeof e);
         const double t0 = now_ms();
-        rtp_status st = RTP_OK;
-        if (w->job) w->job(w->job_arg);
-        else st = write_one(w->path, w->img, &e);
-        w->job = NULL;
+        rtp_status st = write_one(w->path, w->img, &e);
         const double ms = now_ms() - t0, at = w->since_start_ms ? w->since_start_ms() : 0;
         pthread_mutex_lock(&w->mu);
         w->st = st;
@@ -98,17 +93,6 @@ static void writer_submit(writer *w, const char *path, const rtp_image *img)
     pthread_mutex_lock(&w->mu);
     snprintf(w->path, sizeof w->path, "%s", path);
     w->img = img;
-    w->busy = 1;
-    pthread_cond_broadcast(&w->cv);
-    pthread_mutex_unlock(&w->mu);
-}
-
-/* Runs fn(arg) on the writer thread, which must be idle (writer_wait). */
-static void writer_run(writer *w, void (*fn)(void *), void *arg)
-{
-    pthread_mutex_lock(&w->mu);
-    w->job = fn;
-    w->job_arg = arg;
     w->busy = 1;
     pthread_cond_broadcast(&w->cv);
     pthread_mutex_unlock(&w->mu);
@@ -220,9 +204,6 @@ typedef struct player {
     rtp_bvh tbvh;
     rtp_geometry g, tg;
     rtp_view view;
-    writer *w;            /* the writer thread, idle before the first frame's write */
-    const float *npos;    /* normals_job's inputs */
-    const uint32_t *ntris;
     /* --reference */
     float *ref_pos, *ref_nrm;
     uint32_t *ref_tris;
@@ -271,17 +252,6 @@ static rtp_status stage_decode(player *pl, uint32_t f, rtp_frame_report *r, rtp_
     return RTP_OK;
 }
 
-/* The first frame's vertex normals on the writer thread, beside the BVH8
- * collapse on the others (the 1M grid: ~6 ms serial beside ~35 ms of
- * collapse work). */
-static void normals_job(void *arg)
-{
-    player *pl = arg;
-    /* The serial loop (the parallel one would start a second team from
-     * this thread); both give the same bits. */
-    rtp_normals_compute(pl->npos, (uint32_t)pl->nv, pl->ntris, (uint32_t)pl->nt, pl->normals);
-}
-
 /* Stage 2: refit, rebuild by policy, the BVH8, normals and the
  * topology-changing objects; fills pl->g. */
 static rtp_status stage_maintain(player *pl, uint32_t f, rtp_frame_report *r, rtp_player_summary *sum,
@@ -291,20 +261,6 @@ static rtp_status stage_maintain(player *pl, uint32_t f, rtp_frame_report *r, rt
     const double t0 = now_ms();
     const float *fpos = pl->animated ? pl->pos : rtp_pack_base_positions(pl->p);
     rtp_status st = RTP_OK;
-    /* Normals follow the geometry: every frame when it moves, once
-     * otherwise; stored ones (--normals store) are decoded instead. They
-     * need only positions and the triangles (not the boxes), so where the
-     * writer is idle (the first frame) and a BVH8 is to be collapsed, they
-     * are computed beside it. */
-    const int want_normals = pl->animated || f == o->first;
-    const int computed = want_normals && !rtp_pack_has_normals(pl->p);
-    int beside = 0;
-    if (computed && f == o->first && o->wide && pl->w) {
-        pl->npos = fpos;
-        pl->ntris = pl->live.view_triangles;
-        writer_run(pl->w, normals_job, pl);
-        beside = 1;
-    }
     if (pl->animated) {
         if (!pl->borrowed) rtp_live_refit(&pl->live, pl->pos);
         if (!o->use_keyframes) {
@@ -318,14 +274,8 @@ static rtp_status stage_maintain(player *pl, uint32_t f, rtp_frame_report *r, rt
             }
         }
         if (o->wide && (st = rtp_live_update_wide(&pl->live, pl->pos, err))) return st;
-    } else if (o->wide && !pl->live.wide.nodes)
-        st = rtp_live_update_wide(&pl->live, fpos, err);
-    if (beside) {
-        double ms, at;
-        rtp_error none;
-        writer_wait(pl->w, &ms, &at, &none); /* a job cannot fail */
-    }
-    if (st) return st;
+    } else if (o->wide && !pl->live.wide.nodes && (st = rtp_live_update_wide(&pl->live, fpos, err)))
+        return st;
     pl->g = rtp_live_geometry(&pl->live, fpos, pl->normals);
     r->refit_ms = now_ms() - t0;
     if (sum->ready_ms < 0) sum->ready_ms = o->since_start_ms ? o->since_start_ms() : 0;
@@ -344,8 +294,10 @@ static rtp_status stage_maintain(player *pl, uint32_t f, rtp_frame_report *r, rt
         if (r->cost_ratio > sum->max_cost_ratio) sum->max_cost_ratio = r->cost_ratio;
     }
     const double t2 = now_ms();
-    if (want_normals && !beside) {
-        if (computed)
+    /* Normals follow the geometry: every frame when it moves, once
+     * otherwise; stored ones (--normals store) are decoded instead. */
+    if (pl->animated || f == o->first) {
+        if (!rtp_pack_has_normals(pl->p))
             rtp_vertex_normals(pl->g.positions, (uint32_t)pl->nv, pl->g.triangles, (uint32_t)pl->nt, pl->normals);
         else if ((st = rtp_pack_decode_normals(pl->p, f, pl->normals, err)))
             return st;
@@ -478,10 +430,8 @@ rtp_status rtp_player_run(rtp_pack *p, const rtp_player_options *o, rtp_player_r
             pthread_mutex_destroy(&w.mu);
             pthread_cond_destroy(&w.cv);
             st = rtp_fail(err, RTP_ERR_NOMEM, "cannot start the image writer thread");
-        } else {
+        } else
             w.started = 1;
-            pl.w = &w;
-        }
     }
     /* The image module (OpenImageIO, ~200 ms of dynamic loading) only for
      * the formats that need it, loaded beside the first frame once it is
