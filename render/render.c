@@ -141,13 +141,10 @@ int rtp_shade_parse(const char *s)
     return -1;
 }
 
-/* Area-weighted vertex normals on every thread, bit for bit those of
- * rtp_normals_compute (format/normals.c): thread k owns a contiguous range
- * of vertices and walks all triangles in order, adding each face normal only
- * to the vertices it owns, so every vertex sums the same terms in the same
- * order as the serial loop, whatever the thread count. The index array is
- * read once per thread; the cross products of triangles that straddle two
- * ranges are computed twice. Below ~64k triangles the serial loop wins. */
+/* Area-weighted vertex normals on every thread, bit for bit the serial
+ * ones: thread k owns a contiguous range of vertices
+ * (rtp_normals_compute_range walks all triangles in order and adds only to
+ * the vertices it owns). Below ~64k triangles the serial loop wins. */
 void rtp_vertex_normals(const float *pos, uint32_t nv, const uint32_t *tris, uint32_t nt, float *out)
 {
     if (nt < (1u << 16)) {
@@ -156,26 +153,8 @@ void rtp_vertex_normals(const float *pos, uint32_t nv, const uint32_t *tris, uin
     }
 #pragma omp parallel
     {
-        const uint32_t parts = (uint32_t)omp_get_num_threads(), k = (uint32_t)omp_get_thread_num();
-        const uint32_t lo = (uint32_t)((uint64_t)nv * k / parts), hi = (uint32_t)((uint64_t)nv * (k + 1) / parts);
-        memset(out + (size_t)lo * 3, 0, (size_t)(hi - lo) * 12);
-        for (uint32_t t = 0; t < nt; t++) {
-            const uint32_t *v = tris + (size_t)t * 3;
-            const int own0 = v[0] - lo < hi - lo, own1 = v[1] - lo < hi - lo, own2 = v[2] - lo < hi - lo;
-            if (!(own0 | own1 | own2)) continue;
-            const float *a = pos + (size_t)v[0] * 3, *b = pos + (size_t)v[1] * 3, *c = pos + (size_t)v[2] * 3;
-            const float e1[3] = {b[0] - a[0], b[1] - a[1], b[2] - a[2]}, e2[3] = {c[0] - a[0], c[1] - a[1], c[2] - a[2]};
-            const float n[3] = {e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]};
-            const int own[3] = {own0, own1, own2};
-            for (int q = 0; q < 3; q++)
-                if (own[q])
-                    for (int j = 0; j < 3; j++) out[(size_t)v[q] * 3 + j] += n[j];
-        }
-        for (uint32_t i = lo; i < hi; i++) {
-            float *n = out + (size_t)i * 3;
-            const float l = sqrtf(n[0] * n[0] + n[1] * n[1] + n[2] * n[2]);
-            if (l > 0) n[0] /= l, n[1] /= l, n[2] /= l;
-        }
+        const uint64_t parts = (uint64_t)omp_get_num_threads(), k = (uint64_t)omp_get_thread_num();
+        rtp_normals_compute_range(pos, (uint32_t)(nv * k / parts), (uint32_t)(nv * (k + 1) / parts), tris, nt, out);
     }
 }
 
@@ -315,18 +294,6 @@ static int occluded(const frame_ctx *c, const rtp_ray *r)
     for (const rtp_geometry *x = c->g; x; x = x->next, i++)
         if (c->tr[i].occluded1(x, r)) return 1;
     return 0;
-}
-
-static void primary_ray(const frame_ctx *c, uint32_t x, uint32_t y, rtp_ray *r)
-{
-    const uint32_t w = c->img->width, h = c->img->height;
-    float sx = (2 * (x + 0.5f) / w - 1) * c->tw, sy = (1 - 2 * (y + 0.5f) / h) * c->th;
-    for (int k = 0; k < 3; k++) {
-        r->org[k] = c->eye[k];
-        r->dir[k] = c->fwd[k] + sx * c->right[k] + sy * c->up[k];
-    }
-    r->tmin = 0;
-    r->tmax = INFINITY;
 }
 
 static inline void background(uint32_t y, uint32_t h, float col[3])
@@ -499,31 +466,21 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
     {
         rtp_packet_stats local;
         memset(&local, 0, sizeof local);
-        rtp_ray_packet *pk = aligned_alloc(64, (sizeof(rtp_ray_packet) + 63) / 64 * 64);
-        rtp_packet_hits *ph = aligned_alloc(64, (sizeof(rtp_packet_hits) + 63) / 64 * 64);
-        tile_hits *th = malloc(sizeof *th);
+        /* Per thread, on its stack (20 KB): the tile's rays, hits and what
+         * the shading passes gather. */
+        rtp_ray_packet pkb;
+        rtp_packet_hits phb;
+        tile_hits thb;
+        rtp_ray_packet *pk = &pkb;
+        rtp_packet_hits *ph = &phb;
+        tile_hits *th = &thb;
 #pragma omp for schedule(dynamic, 1)
         for (uint32_t ty = 0; ty < tiles_y; ty++) {
             for (uint32_t tx = 0; tx < tiles_x; tx++) {
-                if (!pk || !ph || !th) { /* out of memory for a few KB: pixel by pixel */
-                    for (uint32_t y = ty * tile; y < ty * tile + tile && y < h; y++)
-                        for (uint32_t x = tx * tile; x < tx * tile + tile && x < w; x++) {
-                            rtp_ray r;
-                            rtp_hit hit;
-                            primary_ray(&c, x, y, &r);
-                            hit.prim = RTP_NO_HIT;
-                            const rtp_geometry *hg;
-                            uint32_t base;
-                            int got = trace(&c, &r, &hit, &hg, &base);
-                            hits += got;
-                            secondary += shade(&c, x, y, &r, &hit, got, hg, base);
-                        }
-                    continue;
-                }
                 /* The tile's rays: ray i is pixel (i % tile, i / tile);
                  * pixels outside the image are inactive fillers. The
                  * screen coordinates are computed once per column and row
-                 * of the tile, with primary_ray's very operations. */
+                 * of the tile. */
                 float sxs[RTP_MAX_TILE], sys[RTP_MAX_TILE];
                 for (uint32_t k = 0; k < tile; k++) {
                     const uint32_t x = tx * tile + k < w ? tx * tile + k : tx * tile;
@@ -604,9 +561,6 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                 }
             }
         }
-        free(pk);
-        free(ph);
-        free(th);
 #pragma omp critical
         add_packet_stats(&total, &local);
     }
