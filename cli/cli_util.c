@@ -185,28 +185,29 @@ static void fatal_signal(int sig)
     _exit(sig == SIGBUS ? 3 : 4);
 }
 
+static void on_fatal(int sig)
+{
+    struct sigaction sa;
+    memset(&sa, 0, sizeof sa);
+    sa.sa_handler = fatal_signal;
+    sigemptyset(&sa.sa_mask);
+    sigaction(sig, &sa, NULL);
+}
+
 void cli_on_sigbus(const char *tool, const char *path)
 {
     snprintf(sig_bus_line, sizeof sig_bus_line,
              "%s: error: %s: the file was truncated or replaced in place while mapped (SIGBUS); rtpack writes through "
              "a rename, so only other writers do this\n",
              tool, path);
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = fatal_signal;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGBUS, &sa, NULL);
+    on_fatal(SIGBUS);
 }
 
 void cli_on_sigabrt(const char *tool, const char *what)
 {
     snprintf(sig_abrt_line, sizeof sig_abrt_line, "%s: error: %s aborted (out of memory or threads, e.g. under ulimit -v)\n",
              tool, what);
-    struct sigaction sa;
-    memset(&sa, 0, sizeof sa);
-    sa.sa_handler = fatal_signal;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGABRT, &sa, NULL);
+    on_fatal(SIGABRT);
 }
 
 rtp_status cli_pack_open(const char *path, rtp_pack **p, rtp_error *err)
