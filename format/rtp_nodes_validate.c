@@ -20,10 +20,16 @@ typedef struct pending {
 
 #define FAIL(...) rtp_fail(err, RTP_ERR_INVALID, __VA_ARGS__)
 
-static rtp_status check_counts(uint32_t node_count, uint32_t tri_count, rtp_error *err)
+/* What both walks check first; *walk is 0 when there is nothing to walk
+ * (no nodes for no triangles). */
+static rtp_status check_start(const void *nodes, uint32_t node_count, uint32_t tri_count, int *walk, rtp_error *err)
 {
+    *walk = 0;
     if (node_count == 0 && tri_count) return FAIL("no nodes for %u triangles", tri_count);
     if (node_count && tri_count == 0) return FAIL("%u nodes for 0 triangles", node_count);
+    if (node_count == 0) return RTP_OK;
+    if (!nodes) return rtp_fail(err, RTP_ERR_USAGE, "no node array");
+    *walk = 1;
     return RTP_OK;
 }
 
@@ -45,9 +51,9 @@ static rtp_status check_leaf(uint32_t i, uint32_t end, uint32_t first, uint32_t 
 
 rtp_status rtp_bvh_check_nodes(const rtp_bvh_node *nodes, uint32_t node_count, uint32_t tri_count, rtp_error *err)
 {
-    rtp_status st = check_counts(node_count, tri_count, err);
-    if (st || node_count == 0) return st;
-    if (!nodes) return rtp_fail(err, RTP_ERR_USAGE, "no node array");
+    int walk;
+    rtp_status st = check_start(nodes, node_count, tri_count, &walk, err);
+    if (st || !walk) return st;
     pending stack[STACK];
     int sp = 0;
     uint32_t next = 0;
@@ -80,9 +86,9 @@ rtp_status rtp_bvh_check_nodes(const rtp_bvh_node *nodes, uint32_t node_count, u
 
 rtp_status rtp_skd_check_nodes(const rtp_skd_node *nodes, uint32_t node_count, uint32_t tri_count, rtp_error *err)
 {
-    rtp_status st = check_counts(node_count, tri_count, err);
-    if (st || node_count == 0) return st;
-    if (!nodes) return rtp_fail(err, RTP_ERR_USAGE, "no node array");
+    int walk;
+    rtp_status st = check_start(nodes, node_count, tri_count, &walk, err);
+    if (st || !walk) return st;
     pending stack[STACK];
     int sp = 0;
     uint32_t next = 0;
