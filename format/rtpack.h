@@ -335,11 +335,12 @@ uint32_t rtp_pack_camera_count(const rtp_pack *p);
 rtp_status rtp_pack_decode_frame(const rtp_pack *p, uint32_t frame, float *out, rtp_error *err);
 
 /* Checks decoded frame f (positions as rtp_pack_decode_frame writes them)
- * against FRAME_BOUNDS: every fixed-topology vertex and every vertex of the
- * frame's TOPOLOGY_FRAMES records must be finite and inside the frame's box
- * widened by META.max_error (FORMAT.md "FRAME_BOUNDS"). RTP_ERR_INVALID
- * names the frame, object and vertex. Linear in the frame's vertices;
- * `rtpack verify` runs it on every frame. */
+ * against FRAME_BOUNDS: every vertex of a rigid or deforming object and
+ * every vertex of the frame's TOPOLOGY_FRAMES records must be finite and
+ * inside the frame's box widened by META.max_error (FORMAT.md
+ * "FRAME_BOUNDS"; static objects were checked against every frame's box at
+ * open). RTP_ERR_INVALID names the frame, object and vertex. Linear in the
+ * frame's moving vertices; `rtpack verify` and rtplay run it on every frame. */
 rtp_status rtp_pack_check_frame_bounds(const rtp_pack *p, uint32_t frame, const float *positions, rtp_error *err);
 
 /* Stored normals (a NORMALS section, `rtpack compile --normals store`):

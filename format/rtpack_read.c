@@ -43,14 +43,6 @@ const char *rtp_section_name(uint32_t type)
 
 #define BAD(...) rtp_fail(err, RTP_ERR_INVALID, __VA_ARGS__)
 
-/* Fuzzing builds (the libFuzzer convention, tests/fuzz/run.sh) accept wrong
- * checksums so mutations reach the structural checks behind them. */
-#ifdef FUZZING_BUILD_MODE_UNSAFE_FOR_PRODUCTION
-#define CHECKSUM_BAD(got, want) ((void)(got), (void)(want), 0)
-#else
-#define CHECKSUM_BAD(got, want) ((got) != (want))
-#endif
-
 static int cmp_sec_offset(const void *a, const void *b)
 {
     const rtp_section *x = *(const rtp_section *const *)a, *y = *(const rtp_section *const *)b;
@@ -133,8 +125,10 @@ static const char *camera_invalid(const float v[10])
  * object's base box onto its frame's box. Boxes are compared widened by
  * max_error: files written before boxes were the decoded ones hold the
  * source's boxes, which the decoded positions miss by at most that. One
- * pass over BASE_POSITIONS and TRANSFORMS; per-frame data (FRAME_DATA,
- * TOPOLOGY_FRAMES) is checked when decoded. */
+ * pass over BASE_POSITIONS and TRANSFORMS, and one box test per frame and
+ * static object; TOPOLOGY_FRAMES positions are checked finite with their
+ * records, and decoded frames against their boxes by
+ * rtp_pack_check_frame_bounds. */
 static rtp_status validate_values(rtp_pack *p, const char *name, rtp_error *err)
 {
     const rtp_meta *m = p->meta;
@@ -163,14 +157,25 @@ static rtp_status validate_values(rtp_pack *p, const char *name, rtp_error *err)
                 lo[k] = x < lo[k] ? x : lo[k];
                 hi[k] = x > hi[k] ? x : hi[k];
             }
-        if (!o->vertex_count) continue;
-        for (int k = 0; k < 3; k++) {
+        for (int k = 0; k < 3 && o->vertex_count; k++) {
             const double slack = w + 0x1p-40 * (fabs(b0[k]) + fabs(b0[k + 3]));
             if (!finite || !(lo[k] >= -RTP_POS_LIMIT && hi[k] <= RTP_POS_LIMIT))
                 return BAD("%s: BASE_POSITIONS: object %u: a coordinate is not finite or beyond 2^126", name, i);
             if (lo[k] < b0[k] - slack || hi[k] > b0[k + 3] + slack)
                 return BAD("%s: BASE_POSITIONS: object %u: outside FRAME_BOUNDS of frame 0", name, i);
         }
+        /* A static object is where it is in every frame: inside every
+         * frame's box, checked here once per frame rather than vertex by
+         * vertex when frames are decoded (rtp_pack_check_frame_bounds). */
+        if (o->cls == RTP_CLASS_STATIC && o->vertex_count)
+            for (uint32_t f = 1; f < nf; f++) {
+                const float *b = p->frame_bounds + (size_t)f * 6;
+                for (int k = 0; k < 3; k++) {
+                    const double slack = w + 0x1p-40 * (fabs(b[k]) + fabs(b[k + 3]));
+                    if (lo[k] < b[k] - slack || hi[k] > b[k + 3] + slack)
+                        return BAD("%s: BASE_POSITIONS: static object %u: outside FRAME_BOUNDS of frame %u", name, i, f);
+                }
+            }
         if (o->cls != RTP_CLASS_RIGID) continue;
         for (uint32_t f = 0; f < nf; f++) {
             const float *x = p->transforms + ((size_t)f * nr + o->slot) * 12;
@@ -181,7 +186,7 @@ static rtp_status validate_values(rtp_pack *p, const char *name, rtp_error *err)
                 for (int k = 0; k < 12; k++)
                     if (x[k] != (k % 5 == 0 ? 1.0f : 0.0f))
                         return BAD("%s: TRANSFORMS: frame 0: object %u: not the identity", name, i);
-            for (int r = 0; r < 3; r++) {
+            for (int r = 0; r < 3 && o->vertex_count; r++) { /* an empty object has no box to move */
                 const float *row = x + 4 * r;
                 double bound = fabs(row[3]), c = row[3], e = 0;
                 for (int k = 0; k < 3; k++) {
@@ -304,7 +309,7 @@ static void *sum_sections(void *arg)
     const rtp_pack *p = j->p;
     for (uint32_t i = 0; i < p->hdr->section_count; i++) {
         const rtp_section *s = &p->dir[i];
-        if (CHECKSUM_BAD(XXH3_64bits(p->data + s->offset, s->size), s->checksum)) {
+        if (XXH3_64bits(p->data + s->offset, s->size) != s->checksum) {
             j->bad = i;
             break;
         }
@@ -329,7 +334,7 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
     if (memcmp(h, zeros, sizeof zeros) == 0)
         return BAD("%s: byte 0: incomplete file (the header is written last and is missing)", name);
     if (memcmp(h->magic, RTP_MAGIC, 8) != 0) return BAD("%s: byte 0: not an .rtpack file (bad magic)", name);
-    if (CHECKSUM_BAD(h->header_checksum, XXH3_64bits(h, offsetof(rtp_header, header_checksum))))
+    if (h->header_checksum != XXH3_64bits(h, offsetof(rtp_header, header_checksum)))
         return BAD("%s: byte 56: header checksum mismatch", name);
     if (h->version_major != RTP_VERSION_MAJOR)
         return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: byte 8: format version %u.%u is not supported (this reader: %d.x)",
@@ -348,7 +353,7 @@ static rtp_status validate(rtp_pack *p, const char *name, rtp_error *err)
         !rtp_range_ok(h->directory_offset, dir_bytes, size) || h->directory_offset % 8)
         return BAD("%s: byte 32: directory (%u entries at %llu) outside the file", name, h->section_count,
                    (unsigned long long)h->directory_offset);
-    if (CHECKSUM_BAD(XXH3_64bits(p->data + h->directory_offset, dir_bytes), h->directory_checksum))
+    if (XXH3_64bits(p->data + h->directory_offset, dir_bytes) != h->directory_checksum)
         return BAD("%s: byte %llu: directory checksum mismatch", name, (unsigned long long)h->directory_offset);
     p->dir = (const rtp_section *)(p->data + h->directory_offset);
 
@@ -798,10 +803,12 @@ rtp_status rtp_pack_check_frame_bounds(const rtp_pack *p, uint32_t frame, const 
     const float *b = p->frame_bounds + (size_t)frame * 6;
     for (uint32_t i = 0; i < m->object_count; i++) {
         const rtp_object_rec *o = &p->objects[i];
+        if (o->cls == RTP_CLASS_STATIC) continue; /* checked against every frame's box at open */
         uint32_t n = o->vertex_count, tr;
-        const float *v = positions + (size_t)o->first_vertex * 3;
+        const float *v;
         const uint32_t *t;
         if (o->cls == RTP_CLASS_TOPOLOGY) rtp_pack_topology_frame(p, o->slot, frame, &n, &v, &tr, &t);
+        else v = positions + (size_t)o->first_vertex * 3;
         const uint64_t q = first_outside(v, n, b, m->max_error);
         if (q < n)
             return rtp_fail(err, RTP_ERR_INVALID,

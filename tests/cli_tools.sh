@@ -75,27 +75,35 @@ PY
   check '[ $(wc -l < "$T/err") -eq 1 ]' "one error line"
   expect 3 "rtplay refuses a NaN rigid transform" "$RTPLAY" "$T/nan_xf.rtpack" -o "$T/img/nan_%04d.png" --size 8x8
   check '[ -z "$(ls "$T/img" 2>/dev/null | grep nan_)" ]' "no image from a refused file"
-  # Frame 3's stored box shrunk by 1% on x: the file opens (the box is
-  # finite, inside META.bounds and meets every object), but frame 3's
+  # Frame 3's stored box shrunk by 1% at its top (+y, where only the moving
+  # boxes reach; the static floor lies at its bottom): the file opens (the
+  # box is finite, inside META.bounds and meets every object), but frame 3's
   # decoded vertices leave it: rtplay stops there with exit 3, frames 0-2
-  # written, as verify does.
-  python3 - "$T/rigid.rtpack" "$T/box_raw.rtpack" "$RTPACK" <<'PY'
+  # written, as verify does. Shrunk on x instead, the static floor leaves it,
+  # which open refuses (static objects are checked against every frame's box
+  # there, not per decoded frame).
+  for axis in 1 0; do
+    python3 - "$T/rigid.rtpack" "$T/box_raw$axis.rtpack" "$RTPACK" $axis <<'PY'
 import json, struct, subprocess, sys
-src, out, rtpack = sys.argv[1:4]
+src, out, rtpack, axis = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
 info = json.loads(subprocess.run([rtpack, "info", src, "--json"], capture_output=True, text=True, check=True).stdout)
 sec = [s for s in info["sections"] if s["type"] == "FRAME_BOUNDS"][0]
 b = bytearray(open(src, "rb").read())
 o = sec["offset"] + 3 * 24
-lo, hi = struct.unpack("<f", b[o:o + 4])[0], struct.unpack("<f", b[o + 12:o + 16])[0]
-b[o + 12:o + 16] = struct.pack("<f", hi - 0.01 * (hi - lo))
+lo = struct.unpack("<f", b[o + 4 * axis:o + 4 * axis + 4])[0]
+hi = struct.unpack("<f", b[o + 12 + 4 * axis:o + 16 + 4 * axis])[0]
+b[o + 12 + 4 * axis:o + 16 + 4 * axis] = struct.pack("<f", hi - 0.01 * (hi - lo))
 open(out, "wb").write(b)
 PY
-  "$RESEAL" "$T/box_raw.rtpack" "$T/box.rtpack" >/dev/null 2>&1
-  expect 0 "a shrunk frame box still opens" "$RTPACK" info "$T/box.rtpack"
-  expect 3 "verify refuses frame 3 outside its box" "$RTPACK" verify "$T/box.rtpack"
-  expect 3 "rtplay refuses frame 3 outside its box" "$RTPLAY" "$T/box.rtpack" -o "$T/img/box_%04d.ppm" --size 8x8
+    "$RESEAL" "$T/box_raw$axis.rtpack" "$T/box$axis.rtpack" >/dev/null 2>&1
+  done
+  expect 0 "a frame box shrunk where only moving objects reach still opens" "$RTPACK" info "$T/box1.rtpack"
+  expect 3 "verify refuses frame 3 outside its box" "$RTPACK" verify "$T/box1.rtpack"
+  expect 3 "rtplay refuses frame 3 outside its box" "$RTPLAY" "$T/box1.rtpack" -o "$T/img/box_%04d.ppm" --size 8x8
   grep_err "frame 3" "the error names frame 3"
   check '[ -e "$T/img/box_0002.ppm" ] && [ ! -e "$T/img/box_0003.ppm" ]' "frames before it written, none from it"
+  expect 3 "a frame box that a static object leaves is refused at open" "$RTPACK" info "$T/box0.rtpack"
+  grep_err "static object .* frame 3" "the error names the static object and the frame"
 fi
 expect 0 "info" "$RTPACK" info "$T/rigid.rtpack"
 check 'grep -q "rigid" "$T/out" && grep -q "static" "$T/out"' "info lists classes"
