@@ -17,6 +17,7 @@
 #include <sys/stat.h>
 
 static const char *TOOL = "rtpack";
+#define RTP_MAX_LAYERS 256
 
 static void print_help(void)
 {
@@ -24,8 +25,8 @@ static void print_help(void)
            "Usage:\n"
            "  rtpack compile INPUT... -o OUT.rtpack [options]\n"
            "  rtpack info FILE.rtpack [--json]\n"
-           "  rtpack verify FILE.rtpack [--source INPUT...]\n"
-           "  rtpack extract FILE.rtpack|SOURCE... --frame N -o MESH.obj\n"
+           "  rtpack verify FILE.rtpack [--source INPUT... [--layer INPUTS]...]\n"
+           "  rtpack extract FILE.rtpack|SOURCE... [--layer INPUTS]... --frame N -o MESH.obj\n"
            "  rtpack sample NAME -o DIR [--frames N]      (NAME: cloth, twist, rigid, hard, skinned, terrain, grid1m)\n\n"
            "Inputs: an OBJ frame sequence (a printf pattern such as frames/f_%%04d.obj, a glob,\n"
            "or a list of files), PLY, BASE.obj|ply + CACHE.pc2|mdd, glTF (.gltf/.glb), Draco .drc,\n"
@@ -53,6 +54,10 @@ static void print_help(void)
            "  --scene N               glTF scene (default: the file's default scene)\n"
            "  --allow-outside-uris    follow glTF buffer URIs that lead outside the glTF's folder\n"
            "                          (refused by default, as browsers do; absolute URIs never)\n"
+           "  --layer INPUTS          one more layer of the scene (repeatable): its own input, or\n"
+           "                          several joined with ':' (BASE.obj:CACHE.pc2); the INPUTs are\n"
+           "                          the first layer. A single-frame layer holds for every frame;\n"
+           "                          animated layers need the same frame count and rate\n"
            "  --threads T             worker threads (default: all cores)\n"
            "  --json                  machine-readable statistics on stdout\n"
            "  -q, --quiet             no warnings on stderr\n\n"
@@ -61,7 +66,7 @@ static void print_help(void)
 }
 
 enum { OPT_TOL = 256, OPT_BUILDER, OPT_ACCEL, OPT_FPS, OPT_FRAMES, OPT_ANIM, OPT_SCENE, OPT_THREADS, OPT_JSON,
-       OPT_FRAME, OPT_SOURCE, OPT_GOP, OPT_REBUILD, OPT_ENCODING, OPT_NO_ZSTD, OPT_NORMALS, OPT_ALLOW_OUTSIDE };
+       OPT_FRAME, OPT_SOURCE, OPT_GOP, OPT_REBUILD, OPT_ENCODING, OPT_NO_ZSTD, OPT_NORMALS, OPT_ALLOW_OUTSIDE, OPT_LAYER };
 
 static const struct option long_opts[] = {
     {"output", required_argument, 0, 'o'},   {"tolerance", required_argument, 0, OPT_TOL},
@@ -73,6 +78,7 @@ static const struct option long_opts[] = {
     {"gop", required_argument, 0, OPT_GOP},  {"rebuild-threshold", required_argument, 0, OPT_REBUILD},
     {"encoding", required_argument, 0, OPT_ENCODING}, {"no-zstd", no_argument, 0, OPT_NO_ZSTD},
     {"normals", required_argument, 0, OPT_NORMALS}, {"allow-outside-uris", no_argument, 0, OPT_ALLOW_OUTSIDE},
+    {"layer", required_argument, 0, OPT_LAYER},
     {"quiet", no_argument, 0, 'q'},          {"help", no_argument, 0, 'h'},
     {"version", no_argument, 0, 'V'},        {0, 0, 0, 0}};
 
@@ -93,6 +99,7 @@ typedef struct args {
     int store_normals;
     char **inputs;
     int input_count;
+    const char *layers[RTP_MAX_LAYERS];
     char options[2048];
 } args;
 
@@ -203,6 +210,12 @@ static int parse_args(int argc, char **argv, args *a)
             else return cli_usage_error(TOOL, "--normals: '%s' is not recompute or store", optarg);
             break;
         case OPT_ALLOW_OUTSIDE: a->imp.allow_outside_uris = 1; break;
+        case OPT_LAYER:
+            if (!*optarg) return cli_usage_error(TOOL, "--layer: empty input");
+            if (a->imp.layer_count == RTP_MAX_LAYERS) return cli_usage_error(TOOL, "--layer: more than %d layers", RTP_MAX_LAYERS);
+            a->layers[a->imp.layer_count++] = optarg;
+            a->imp.layers = a->layers;
+            break;
         case 'q': a->quiet = 1; break;
         default: return cli_usage_error(TOOL, "unknown option");
         }
@@ -242,6 +255,25 @@ static int refuse_output_is_input(const char *tool, const char *output, const ch
     return -1;
 }
 
+/* refuse_output_is_input over the inputs from the first-th on and every
+ * --layer's inputs. */
+static int refuse_output_is_source(const args *a, int first)
+{
+    int rc = refuse_output_is_input(TOOL, a->output, (const char *const *)a->inputs + first,
+                                    (uint32_t)(a->input_count - first));
+    for (uint32_t i = 0; i < a->imp.layer_count && rc < 0; i++) {
+        char buf[4096];
+        snprintf(buf, sizeof buf, "%s", a->layers[i]);
+        for (char *p = buf, *q; rc < 0; p = q + 1) {
+            if ((q = strchr(p, ':'))) *q = 0;
+            const char *in = p;
+            rc = refuse_output_is_input(TOOL, a->output, &in, 1);
+            if (!q) break;
+        }
+    }
+    return rc;
+}
+
 /* Prints the scene's warnings from the first-th on. */
 static void print_warnings(const rtp_scene *s, uint32_t first, int quiet)
 {
@@ -251,9 +283,9 @@ static void print_warnings(const rtp_scene *s, uint32_t first, int quiet)
 
 static int cmd_compile(args *a)
 {
-    if (a->input_count < 1) return cli_usage_error(TOOL, "compile: no input files");
+    if (a->input_count < 1 && !a->imp.layer_count) return cli_usage_error(TOOL, "compile: no input files");
     if (!a->output) return cli_usage_error(TOOL, "compile: -o OUT.rtpack is required");
-    int rc = refuse_output_is_input(TOOL, a->output, (const char *const *)a->inputs, (uint32_t)a->input_count);
+    int rc = refuse_output_is_source(a, 0);
     if (rc >= 0) return rc;
     rtp_error err = {0};
     rtp_compile_options co;
@@ -618,8 +650,8 @@ static int cmd_verify(args *a)
     }
     const rtp_meta *m = rtp_pack_meta(p);
     int rc = 0;
-    if (a->source || a->input_count > 1) {
-        if (a->input_count < 2) {
+    if (a->source || a->input_count > 1 || a->imp.layer_count) {
+        if (a->input_count < 2 && !a->imp.layer_count) {
             rtp_pack_close(p);
             return cli_usage_error(TOOL, "verify: --source needs the source inputs after the file");
         }
@@ -713,16 +745,17 @@ static int ends_with(const char *s, const char *suf)
 
 static int cmd_extract(args *a)
 {
-    if (a->input_count < 1) return cli_usage_error(TOOL, "extract: expected FILE.rtpack or source inputs");
+    if (a->input_count < 1 && !a->imp.layer_count)
+        return cli_usage_error(TOOL, "extract: expected FILE.rtpack or source inputs");
     if (!a->output) return cli_usage_error(TOOL, "extract: -o MESH.obj is required");
     if (!a->have_frame) return cli_usage_error(TOOL, "extract: --frame N is required");
-    int rc = refuse_output_is_input(TOOL, a->output, (const char *const *)a->inputs, (uint32_t)a->input_count);
+    int rc = refuse_output_is_source(a, 0);
     if (rc >= 0) return rc;
     rtp_error err = {0};
     rtp_scene s;
     rtp_scene_init(&s);
     rtp_status st;
-    if (a->input_count == 1 && ends_with(a->inputs[0], ".rtpack")) {
+    if (a->input_count == 1 && !a->imp.layer_count && ends_with(a->inputs[0], ".rtpack")) {
         /* Rebuild a one-frame scene from the decoded file: one object per
          * stored object, world-space positions of frame N. */
         rtp_pack *p;

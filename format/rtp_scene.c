@@ -157,6 +157,101 @@ rtp_status rtp_scene_validate(const rtp_scene *s, rtp_error *err)
     return RTP_OK;
 }
 
+/* Turns a one-frame scene into an n-frame one that holds its pose: objects
+ * are stored once (single_frame; a topology record's only frame becomes
+ * the fixed mesh) and cameras repeat. */
+static rtp_status hold_pose(rtp_scene *s, uint32_t n, double seconds_per_frame, rtp_error *err)
+{
+    for (uint32_t i = 0; i < s->camera_count; i++) {
+        rtp_camera *c = &s->cameras[i];
+        float **rows[3] = {&c->eye, &c->target, &c->up};
+        for (int r = 0; r < 3; r++) {
+            float *g = realloc(*rows[r], (size_t)n * 3 * sizeof *g);
+            if (!g) return rtp_fail(err, RTP_ERR_NOMEM, "out of memory holding camera '%s' for %u frames", c->name, n);
+            for (uint32_t f = 1; f < n; f++) memcpy(g + (size_t)f * 3, g, 3 * sizeof *g);
+            *rows[r] = g;
+        }
+        float *g = realloc(c->fov_y_deg, (size_t)n * sizeof *g);
+        if (!g) return rtp_fail(err, RTP_ERR_NOMEM, "out of memory holding camera '%s' for %u frames", c->name, n);
+        for (uint32_t f = 1; f < n; f++) g[f] = g[0];
+        c->fov_y_deg = g;
+    }
+    for (uint32_t i = 0; i < s->object_count; i++) {
+        rtp_object *o = &s->objects[i];
+        if (o->frames) {
+            o->vertex_count = o->frames[0].vertex_count;
+            o->triangle_count = o->frames[0].triangle_count;
+            o->positions = o->frames[0].positions;
+            o->indices = o->frames[0].indices;
+            free(o->frames);
+            o->frames = NULL;
+        }
+        o->single_frame = 1;
+    }
+    s->frame_count = n;
+    s->seconds_per_frame = seconds_per_frame;
+    return RTP_OK;
+}
+
+/* Appends n elements of size sz from *src to *dst (count *dn), then frees
+ * *src's array (not the elements: they move). */
+static int move_array(void **dst, uint32_t *dn, void **src, uint32_t *sn, size_t sz)
+{
+    if (*sn == 0) return 1;
+    void *g = realloc(*dst, ((size_t)*dn + *sn) * sz);
+    if (!g) return 0;
+    memcpy((char *)g + (size_t)*dn * sz, *src, (size_t)*sn * sz);
+    *dst = g;
+    *dn += *sn;
+    free(*src);
+    *src = NULL;
+    *sn = 0;
+    return 1;
+}
+
+rtp_status rtp_scene_append(rtp_scene *dst, rtp_scene *src, const char *label, rtp_error *err)
+{
+    if (!dst->object_count && !dst->camera_count && !dst->warning_count && !dst->source) {
+        rtp_scene_free(dst);
+        *dst = *src;
+        rtp_scene_init(src);
+        return RTP_OK;
+    }
+    if (dst->frame_count > 1 && src->frame_count > 1) {
+        if (dst->frame_count != src->frame_count)
+            return rtp_fail(err, RTP_ERR_USAGE,
+                            "layer %s: %u frames where the layers before it have %u: animated layers need the same "
+                            "frame count (a single-frame layer holds for every frame)",
+                            label, src->frame_count, dst->frame_count);
+        if (!(fabs(src->seconds_per_frame - dst->seconds_per_frame) <= 1e-9 * dst->seconds_per_frame))
+            return rtp_fail(err, RTP_ERR_USAGE,
+                            "layer %s: a frame every %.9g s where the layers before it have one every %.9g s: "
+                            "animated layers need the same rate",
+                            label, src->seconds_per_frame, dst->seconds_per_frame);
+    }
+    rtp_status st = RTP_OK;
+    if (dst->frame_count == 1 && src->frame_count > 1)
+        st = hold_pose(dst, src->frame_count, src->seconds_per_frame, err);
+    else if (src->frame_count == 1 && dst->frame_count > 1)
+        st = hold_pose(src, dst->frame_count, dst->seconds_per_frame, err);
+    if (st) return st;
+    size_t ls = dst->source ? strlen(dst->source) : 0, lr = src->source ? strlen(src->source) : 0;
+    char *joined = malloc(ls + lr + 2);
+    if (!joined || !move_array((void **)&dst->objects, &dst->object_count, (void **)&src->objects,
+                               &src->object_count, sizeof *dst->objects) ||
+        !move_array((void **)&dst->cameras, &dst->camera_count, (void **)&src->cameras, &src->camera_count,
+                    sizeof *dst->cameras) ||
+        !move_array((void **)&dst->warnings, &dst->warning_count, (void **)&src->warnings, &src->warning_count,
+                    sizeof *dst->warnings)) {
+        free(joined);
+        return rtp_fail(err, RTP_ERR_NOMEM, "out of memory adding layer %s", label);
+    }
+    snprintf(joined, ls + lr + 2, "%s%s%s", ls ? dst->source : "", ls && lr ? " " : "", lr ? src->source : "");
+    free(dst->source);
+    dst->source = joined;
+    return RTP_OK;
+}
+
 static void grow_box(float bmin[3], float bmax[3], const float *p, uint64_t n)
 {
     for (uint64_t i = 0; i < n; i++)

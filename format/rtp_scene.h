@@ -86,6 +86,11 @@ typedef struct rtp_import_options {
     const char *animation;    /* name or decimal index; NULL = the first */
     int scene_index;          /* glTF scene; -1 = the default scene */
     int allow_outside_uris;   /* glTF: follow buffer URIs outside the file's folder (0 = refuse) */
+    /* More layers of the same scene (`rtpack compile --layer`): each string is
+     * one layer's inputs, several joined with ':' (BASE.obj:CACHE.pc2),
+     * imported on its own and added with rtp_scene_append. */
+    const char *const *layers;
+    uint32_t layer_count;
 } rtp_import_options;
 
 void rtp_scene_init(rtp_scene *s);
@@ -101,6 +106,15 @@ void rtp_scene_warn(rtp_scene *s, const char *fmt, ...)
     __attribute__((format(printf, 2, 3)))
 #endif
     ;
+
+/* Adds src's objects, cameras and warnings to dst (composition of layers:
+ * `rtpack compile --layer`); src is left empty (rtp_scene_free it). A side
+ * with one frame holds that pose for every frame of the other (its objects
+ * become single_frame, its cameras repeat); two animated sides must have the
+ * same frame count and step (within 1e-9 relative), else RTP_ERR_USAGE
+ * naming `label` (the layer as given). dst may be empty (a fresh scene): it
+ * then takes src as it is. */
+rtp_status rtp_scene_append(rtp_scene *dst, rtp_scene *src, const char *label, rtp_error *err);
 
 /* Checks the scene's invariants: counts, indices < vertex_count, every
  * coordinate finite. Names the object and the element on failure. */

@@ -55,6 +55,38 @@ check 'python3 -c "import json,sys; d=json.load(open(\"$T/out\")); assert d[\"cl
 expect 0 "compile rigid on 1 thread" "$RTPACK" compile "$input" -o "$T/rigid-t1.rtpack" --threads 1 --json
 expect 0 "compile rigid on 2 threads" "$RTPACK" compile "$input" -o "$T/rigid-t2.rtpack" --threads 2 -q
 check 'cmp -s "$T/rigid-t1.rtpack" "$T/rigid-t2.rtpack" && cmp -s "$T/rigid.rtpack" "$T/rigid-t2.rtpack"' "byte-identical files whatever the thread count (--threads, --json, -q not recorded)"
+# Layers (--layer): a static triangle composed with the 12-frame rigid
+# sample; the single-frame layer holds for every frame.
+printf 'v 5 0 0\nv 6 0 0\nv 5 1 0\nf 1 2 3\n' > "$T/tri.obj"
+expect 0 "compile with a layer" "$RTPACK" compile "$T/tri.obj" --layer "$input" -o "$T/layers.rtpack" --json
+check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"frames\"]==12 and d[\"objects\"]==5 and d[\"classes\"][\"rigid\"]==3 and d[\"classes\"][\"static\"]==2, d"' "layers: objects of both, the animation's frames"
+expect 0 "verify --source with the same layers" "$RTPACK" verify "$T/layers.rtpack" --source "$T/tri.obj" --layer "$input"
+expect 0 "extract from layered sources" "$RTPACK" extract --layer "$T/tri.obj" --layer "$input" --frame 11 -o "$T/layer11.obj"
+check '[ "$(grep -c "^f " "$T/layer11.obj")" -gt 1 ] && grep -q "^v 5 0 0" "$T/layer11.obj"' "extracted frame has every layer's triangles"
+expect 3 "verify with a layer missing" "$RTPACK" verify "$T/layers.rtpack" --source "$input"
+grep_err "source has 465 vertices x 12 frames, file has 468 x 12" "the missing layer shows in the counts"
+expect 0 "sample rigid, 6 frames" "$RTPACK" sample rigid -o "$T/rigid6" --frames 6
+expect 1 "layers of different frame counts refused" "$RTPACK" compile "$input" --layer "$(cat "$T/out")" -o "$T/bad.rtpack"
+grep_err "layer .*6 frames where the layers before it have 12: animated layers need the same frame count" "frame-count mismatch names the layer"
+check '[ $(wc -l < "$T/err") -eq 1 ] && [ ! -e "$T/bad.rtpack" ]' "one error line, no output"
+# A point cache sampled every 2/30 s (PC2 sampleRate 2) beside the rigid
+# sample's 1/30 s: refused.
+python3 - "$T/tri.pc2" <<'PY'
+import struct, sys
+with open(sys.argv[1], "wb") as f:
+    f.write(b"POINTCACHE2\0" + struct.pack("<iiffi", 1, 3, 0.0, 2.0, 12))
+    for s in range(12):
+        f.write(struct.pack("<9f", 5, 0, 0.01 * s, 6, 0, 0, 5, 1, 0))
+PY
+expect 1 "layers of different rates refused" "$RTPACK" compile "$input" --layer "$T/tri.obj:$T/tri.pc2" -o "$T/bad.rtpack"
+grep_err "layer .*tri.pc2: a frame every 0.0666.* s where the layers before it have one every 0.0333.* s" "rate mismatch names the layer"
+expect 0 "a base + cache layer" "$RTPACK" compile "$T/tri.obj" --layer "$T/tri.obj:$T/tri.pc2" --fps 15 -o "$T/cache-layer.rtpack" --json
+check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert d[\"frames\"]==12 and d[\"classes\"][\"deforming\"]==1 and d[\"classes\"][\"static\"]==1, d"' "base + cache layer (':') deforms beside a static one"
+expect 1 "an empty layer input refused" "$RTPACK" compile "$T/tri.obj" --layer "$T/tri.obj:" -o "$T/bad.rtpack"
+grep_err "--layer .*empty input" "empty layer input message"
+expect 1 "-o naming a layer's input refused" "$RTPACK" compile "$input" --layer "$T/tri.obj" -o "$T/tri.obj"
+grep_err "is the input" "output-is-input message for a layer"
+
 # A checksum-valid file whose last rigid transform is NaN (re-sealed by the
 # fuzz tools' fuzz_reseal, built beside rtpack): refused by info, verify and
 # rtplay with exit 3 naming the section (it used to verify "ok" and render blank).

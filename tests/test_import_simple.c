@@ -1409,6 +1409,121 @@ static void test_read_not_regular(void **state)
     rmdir(d);
 }
 
+/* Layers: a one-frame scene (a camera, a topology record) added to a
+ * 3-frame one holds its pose: cameras repeat, the record becomes the
+ * object's fixed mesh stored once; and the other way round. */
+static void one_frame_scene(rtp_scene *s)
+{
+    rtp_scene_init(s);
+    rtp_object *o = rtp_scene_add_object(s, "held");
+    assert_non_null(o);
+    o->frames = calloc(1, sizeof *o->frames);
+    o->frames[0].vertex_count = 3;
+    o->frames[0].triangle_count = 1;
+    o->frames[0].positions = malloc(9 * sizeof(float));
+    o->frames[0].indices = malloc(3 * sizeof(uint32_t));
+    for (int i = 0; i < 9; i++) o->frames[0].positions[i] = (float)(i == 3 || i == 7);
+    for (int i = 0; i < 3; i++) o->frames[0].indices[i] = (uint32_t)i;
+    rtp_camera *c = rtp_scene_add_camera(s, "cam");
+    assert_non_null(c);
+    c->eye = malloc(3 * sizeof(float));
+    c->target = calloc(3, sizeof(float));
+    c->up = malloc(3 * sizeof(float));
+    c->fov_y_deg = malloc(sizeof(float));
+    c->eye[0] = 1, c->eye[1] = 2, c->eye[2] = 3;
+    c->up[0] = 0, c->up[1] = 1, c->up[2] = 0;
+    c->fov_y_deg[0] = 40;
+    s->source = strdup("one.obj");
+}
+
+static void animated_scene(rtp_scene *s, uint32_t frames, double spf)
+{
+    rtp_scene_init(s);
+    s->frame_count = frames;
+    s->seconds_per_frame = spf;
+    rtp_object *o = rtp_scene_add_object(s, "moving");
+    o->vertex_count = 3;
+    o->triangle_count = 1;
+    o->positions = calloc((size_t)frames * 9, sizeof(float));
+    o->indices = malloc(3 * sizeof(uint32_t));
+    for (uint32_t f = 0; f < frames; f++) {
+        o->positions[f * 9 + 3] = 1;
+        o->positions[f * 9 + 7] = 1 + (float)f;
+    }
+    for (int i = 0; i < 3; i++) o->indices[i] = (uint32_t)i;
+    s->source = strdup("anim.obj");
+}
+
+static void check_layered(const rtp_scene *s, uint32_t held)
+{
+    rtp_error e = {0};
+    assert_int_equal(s->frame_count, 3);
+    assert_true(fabs(s->seconds_per_frame - 0.04) < 1e-12);
+    assert_int_equal(s->object_count, 2);
+    const rtp_object *o = &s->objects[held];
+    assert_string_equal(o->name, "held");
+    assert_null(o->frames);
+    assert_true(o->single_frame);
+    assert_int_equal(o->vertex_count, 3);
+    assert_int_equal(o->triangle_count, 1);
+    assert_true(rtp_object_frame(s, o, 2)[3] == 1.0f);
+    assert_int_equal(s->camera_count, 1);
+    for (uint32_t f = 0; f < 3; f++) {
+        assert_true(s->cameras[0].eye[f * 3 + 2] == 3.0f);
+        assert_true(s->cameras[0].up[f * 3 + 1] == 1.0f);
+        assert_true(s->cameras[0].fov_y_deg[f] == 40.0f);
+    }
+    assert_int_equal(rtp_scene_validate(s, &e), RTP_OK);
+}
+
+static void test_scene_append_layers(void **state)
+{
+    (void)state;
+    rtp_error e = {0};
+    rtp_scene a, b;
+    animated_scene(&a, 3, 0.04);
+    one_frame_scene(&b);
+    assert_int_equal(rtp_scene_append(&a, &b, "one.obj", &e), RTP_OK);
+    assert_int_equal(b.object_count, 0);
+    check_layered(&a, 1);
+    assert_string_equal(a.source, "anim.obj one.obj");
+    rtp_scene_free(&a);
+    rtp_scene_free(&b);
+
+    one_frame_scene(&a);
+    animated_scene(&b, 3, 0.04);
+    assert_int_equal(rtp_scene_append(&a, &b, "anim.obj", &e), RTP_OK);
+    check_layered(&a, 0);
+    rtp_scene_free(&a);
+    rtp_scene_free(&b);
+
+    /* Into a fresh scene: taken as it is. */
+    rtp_scene_init(&a);
+    animated_scene(&b, 3, 0.04);
+    assert_int_equal(rtp_scene_append(&a, &b, "anim.obj", &e), RTP_OK);
+    assert_int_equal(a.frame_count, 3);
+    assert_int_equal(a.object_count, 1);
+    rtp_scene_free(&a);
+    rtp_scene_free(&b);
+
+    /* Two animations: same count and step, or refused naming the layer. */
+    animated_scene(&a, 3, 0.04);
+    animated_scene(&b, 4, 0.04);
+    expect_fail(rtp_scene_append(&a, &b, "b.pc2", &e), &e, RTP_ERR_USAGE, "layer b.pc2: 4 frames",
+                "have 3");
+    rtp_scene_free(&b);
+    animated_scene(&b, 3, 0.05);
+    memset(&e, 0, sizeof e); /* the first error is kept */
+    expect_fail(rtp_scene_append(&a, &b, "b.pc2", &e), &e, RTP_ERR_USAGE, "layer b.pc2: a frame every 0.05 s",
+                "every 0.04 s");
+    rtp_scene_free(&b);
+    animated_scene(&b, 3, 0.04 * (1 + 1e-12));
+    assert_int_equal(rtp_scene_append(&a, &b, "b.pc2", &e), RTP_OK);
+    assert_int_equal(a.object_count, 2);
+    rtp_scene_free(&a);
+    rtp_scene_free(&b);
+}
+
 int main(void)
 {
     const char *d = rtp_test_tmpdir("test_import_simple");
@@ -1443,6 +1558,7 @@ int main(void)
         cmocka_unit_test(test_obj_hostile_sweep),
         cmocka_unit_test(test_ply_many_properties),
         cmocka_unit_test(test_read_not_regular),
+        cmocka_unit_test(test_scene_append_layers),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }

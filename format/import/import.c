@@ -45,13 +45,10 @@ static rtp_status import_single(const char *path, const rtp_import_options *opt,
     return rtp_fail(err, RTP_ERR_UNSUPPORTED, "%s: unknown input format '.%s'", path, ext_of(path));
 }
 
-rtp_status rtp_import_files(const char *const *inputs, uint32_t input_count, const rtp_import_options *opt,
-                            rtp_scene *scene, rtp_error *err)
+/* One layer: its inputs' paths expanded and dispatched on their extensions. */
+static rtp_status import_layer(const char *const *inputs, uint32_t input_count, const rtp_import_options *opt,
+                               rtp_scene *scene, rtp_error *err)
 {
-    rtp_import_options defaults;
-    memset(&defaults, 0, sizeof defaults);
-    defaults.scene_index = -1;
-    if (!opt) opt = &defaults;
     if (input_count == 0) return rtp_fail(err, RTP_ERR_USAGE, "no input files");
 
     /* Expand patterns and globs into one flat list. */
@@ -98,6 +95,55 @@ rtp_status rtp_import_files(const char *const *inputs, uint32_t input_count, con
         if (st == RTP_OK) st = rtp_scene_validate(scene, err);
     }
     rtp_free_paths(all, total);
+    return st;
+}
+
+/* Splits one --layer argument at ':' into its inputs (a copy in *buf). */
+static rtp_status split_layer(const char *spec, char **buf, const char ***parts, uint32_t *n, rtp_error *err)
+{
+    size_t len = strlen(spec);
+    uint32_t count = 1;
+    for (size_t i = 0; i < len; i++) count += spec[i] == ':';
+    *buf = malloc(len + 1);
+    *parts = malloc(count * sizeof **parts);
+    if (!*buf || !*parts) return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+    memcpy(*buf, spec, len + 1);
+    *n = 0;
+    for (char *p = *buf, *q;; p = q + 1) {
+        q = strchr(p, ':');
+        if (q) *q = 0;
+        if (!*p) return rtp_fail(err, RTP_ERR_USAGE, "--layer '%s': empty input", spec);
+        (*parts)[(*n)++] = p;
+        if (!q) break;
+    }
+    return RTP_OK;
+}
+
+rtp_status rtp_import_files(const char *const *inputs, uint32_t input_count, const rtp_import_options *opt,
+                            rtp_scene *scene, rtp_error *err)
+{
+    rtp_import_options one;
+    memset(&one, 0, sizeof one);
+    one.scene_index = -1;
+    if (opt) one = *opt;
+    one.layers = NULL;
+    one.layer_count = 0;
+    const uint32_t layers = opt ? opt->layer_count : 0;
+    if (input_count == 0 && layers == 0) return rtp_fail(err, RTP_ERR_USAGE, "no input files");
+    rtp_status st = input_count ? import_layer(inputs, input_count, &one, scene, err) : RTP_OK;
+    for (uint32_t i = 0; i < layers && st == RTP_OK; i++) {
+        char *buf = NULL;
+        const char **parts = NULL;
+        uint32_t n = 0;
+        rtp_scene layer;
+        rtp_scene_init(&layer);
+        st = split_layer(opt->layers[i], &buf, &parts, &n, err);
+        if (!st) st = import_layer(parts, n, &one, &layer, err);
+        if (!st) st = rtp_scene_append(scene, &layer, opt->layers[i], err);
+        rtp_scene_free(&layer);
+        free(parts);
+        free(buf);
+    }
     return st;
 }
 

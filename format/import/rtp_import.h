@@ -20,7 +20,9 @@ extern "C" {
 /* Dispatch on the inputs' extensions: a list of .obj frames (or one printf
  * pattern like frames/cloth_%04d.obj, or a glob), .ply, a base mesh followed
  * by a .pc2 / .mdd cache, .gltf / .glb, .drc, .aff, .md2, and .js/.json mesh
- * modules ({positions, cells} arrays, as npm mesh packages ship them). */
+ * modules ({positions, cells} arrays, as npm mesh packages ship them).
+ * opt->layers adds further layers (rtp_import_options); the inputs, when
+ * there are any, are the first layer. */
 rtp_status rtp_import_files(const char *const *inputs, uint32_t input_count,
                             const rtp_import_options *opt, rtp_scene *scene, rtp_error *err);
 
