@@ -20,25 +20,6 @@ static double now_ms(void)
     return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
-rtp_status rtp_parse_tolerance(const char *s, double *value, int *relative, rtp_error *err)
-{
-    char *end;
-    double v = strtod(s, &end);
-    *relative = 0;
-    if (end == s || !isfinite(v) || v < 0)
-        return rtp_fail(err, RTP_ERR_USAGE, "--tolerance: '%s' is not a non-negative number", s);
-    if (strcmp(end, "%") == 0) {
-        v /= 100;
-        *relative = 1;
-    } else if (strcmp(end, "rel") == 0) {
-        *relative = 1;
-    } else if (*end) {
-        return rtp_fail(err, RTP_ERR_USAGE, "--tolerance: '%s': expected a number, N%% or Nrel", s);
-    }
-    *value = v;
-    return RTP_OK;
-}
-
 /* One built hierarchy of either kind, owning its arrays. */
 typedef struct tree {
     rtp_hier_kind kind;
@@ -298,7 +279,8 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     stats->tolerance = tol;
     double K = opt->rebuild_threshold;
     if (K == 0) K = RTP_DEFAULT_REBUILD_THRESHOLD;
-    if (K < 0 || !(K >= 1)) K = INFINITY; /* "never" (K < 1 would rebuild every frame: refused by the CLI) */
+    if (!(K >= 1)) /* K < 1 would store a hierarchy at every frame; NaN means nothing */
+        return rtp_fail(err, RTP_ERR_USAGE, "rebuild threshold %g: expected >= 1, 0 (default) or RTP_REBUILD_THRESHOLD_NEVER", K);
     stats->rebuild_threshold = K;
 
     if ((st = rtp_scene_classify(scene, tol, err))) return st;

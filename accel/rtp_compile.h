@@ -7,6 +7,8 @@
 #include "rtp_accel.h"
 #include "rtpack.h"
 
+#include <math.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -27,7 +29,8 @@ typedef struct rtp_compile_options {
     int no_zstd;
     /* Keyframe hierarchies: a rebuilt hierarchy is stored wherever the
      * refitted SAH cost would exceed rebuild_threshold x the freshly built
-     * cost. 0 = RTP_DEFAULT_REBUILD_THRESHOLD; INFINITY (or < 0) = never. */
+     * cost. 0 = RTP_DEFAULT_REBUILD_THRESHOLD; RTP_REBUILD_THRESHOLD_NEVER = only the
+     * first; otherwise >= 1 (anything else is RTP_ERR_USAGE). */
     double rebuild_threshold;
     int store_normals;         /* NORMALS section (rtp_pack_input.store_normals) */
 } rtp_compile_options;
@@ -35,6 +38,8 @@ typedef struct rtp_compile_options {
 /* Default K: see FORMAT.md "Choosing K" for the measurement on the cloth
  * and twist samples (tests/bench/bench_format.c). */
 #define RTP_DEFAULT_REBUILD_THRESHOLD 1.25
+/* rebuild_threshold meaning "never": one spelling, the cost ratio no refit reaches. */
+#define RTP_REBUILD_THRESHOLD_NEVER ((double)INFINITY)
 /* Refit-vs-fresh ratios are measured with a fresh build every s-th frame,
  * s chosen so that triangles x checked frames stays within this budget
  * (s = 1 for small scenes), and at every frame where the refitted cost
@@ -71,9 +76,6 @@ typedef struct rtp_compile_stats {
     double keyframe_ms;        /* refit/rebuild search through the sequence */
     double rebuild_threshold;  /* K applied */
 } rtp_compile_stats;
-
-/* Parses "0.001", "0.1%" or "1e-4rel" into value and relative flag. */
-rtp_status rtp_parse_tolerance(const char *s, double *value, int *relative, rtp_error *err);
 
 rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const char *out_path,
                        rtp_compile_stats *stats, rtp_error *err);

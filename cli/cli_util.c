@@ -101,6 +101,25 @@ int cli_parse_double(const char *s, double *out)
     return 1;
 }
 
+rtp_status cli_parse_tolerance(const char *s, double *value, int *relative, rtp_error *err)
+{
+    char *end;
+    double v = strtod(s, &end);
+    *relative = 0;
+    if (end == s || !isfinite(v) || v < 0)
+        return rtp_fail(err, RTP_ERR_USAGE, "--tolerance: '%s' is not a non-negative number", s);
+    if (strcmp(end, "%") == 0) {
+        v /= 100;
+        *relative = 1;
+    } else if (strcmp(end, "rel") == 0) {
+        *relative = 1;
+    } else if (*end) {
+        return rtp_fail(err, RTP_ERR_USAGE, "--tolerance: '%s': expected a number, N%% or Nrel", s);
+    }
+    *value = v;
+    return RTP_OK;
+}
+
 void cli_set_threads(int threads)
 {
     if (threads > 0) omp_set_num_threads(threads);

@@ -23,6 +23,9 @@ uint64_t cli_peak_rss_bytes(void);
 
 int cli_parse_u32(const char *s, uint32_t *out);
 int cli_parse_double(const char *s, double *out);
+/* --tolerance: "0.001" (absolute), "0.1%" or "1e-4rel" (of the bounding
+ * diagonal) into value and relative flag; RTP_ERR_USAGE otherwise. */
+rtp_status cli_parse_tolerance(const char *s, double *value, int *relative, rtp_error *err);
 /* Sets the OpenMP thread count (0 = all cores). */
 void cli_set_threads(int threads);
 /* Checks that OpenMP's team can be created (libgomp exits with status 1

@@ -192,7 +192,7 @@ static int parse_args(int argc, char **argv, args *a)
                 return cli_usage_error(TOOL, "--gop: '%s' is not a positive integer", optarg);
             break;
         case OPT_REBUILD:
-            if (strcmp(optarg, "never") == 0 || strcmp(optarg, "off") == 0) a->rebuild_threshold = -1;
+            if (strcmp(optarg, "never") == 0 || strcmp(optarg, "off") == 0) a->rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER;
             else if (!cli_parse_double(optarg, &a->rebuild_threshold) || !(a->rebuild_threshold >= 1))
                 return cli_usage_error(TOOL, "--rebuild-threshold: '%s' is not a number >= 1 or 'never'", optarg);
             break;
@@ -291,7 +291,7 @@ static int cmd_compile(args *a)
     rtp_compile_options co;
     memset(&co, 0, sizeof co);
     co.tolerance = -1;
-    if (a->tolerance && rtp_parse_tolerance(a->tolerance, &co.tolerance, &co.tolerance_relative, &err))
+    if (a->tolerance && cli_parse_tolerance(a->tolerance, &co.tolerance, &co.tolerance_relative, &err))
         return cli_report(TOOL, &err);
     co.builder = a->builder;
     co.accel = a->accel;

@@ -928,7 +928,7 @@ static void test_keyframe_hierarchies(void **state)
     snprintf(d, sizeof d, "%s", d0);
     char sd[4300];
     snprintf(sd, sizeof sd, "%s/twist", d);
-    const double Ks[] = {1.05, -1};
+    const double Ks[] = {1.05, RTP_REBUILD_THRESHOLD_NEVER};
     for (int i = 0; i < 2; i++) {
         rtp_scene s;
         rtp_test_import_sample("twist", 24, sd, &s);
@@ -2127,7 +2127,7 @@ static void test_fuzz_corpus(void **state)
         snprintf(path, sizeof path, "%s/%s.rtpack", dir_, seeds[i].name);
         rtp_compile_options co = {.tolerance = seeds[i].tol, .tolerance_relative = !widths, .frame_mode = seeds[i].mode,
                                   .accel = seeds[i].accel, .gop = seeds[i].gop,
-                                  .rebuild_threshold = seeds[i].sample ? -1 : 1.0001,
+                                  .rebuild_threshold = seeds[i].sample ? RTP_REBUILD_THRESHOLD_NEVER : 1.0001,
                                   .options_string = "seed", .store_normals = normals};
         compile_ok(&s, &co, path, NULL);
         rtp_scene_free(&s);

@@ -125,7 +125,7 @@ static void codec_table(const char *name, uint32_t frames, int quick)
     for (size_t c = 0; c < sizeof cfg / sizeof cfg[0]; c++) {
         if (quick && c == 2) continue;
         rtp_compile_options co = {.tolerance = cfg[c].tol, .tolerance_relative = 1, .frame_mode = cfg[c].mode,
-                                  .no_zstd = cfg[c].no_zstd, .rebuild_threshold = -1};
+                                  .no_zstd = cfg[c].no_zstd, .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
         rtp_compile_stats cs;
         compile(name, frames, &co, &cs);
         rtp_pack *p = open_tmp();
@@ -176,7 +176,7 @@ static void gop_table(const char *name, uint32_t frames)
     printf("\n== %s, %u frames, default tolerance: size against seek time ==\n", name, frames);
     printf("%6s %10s %12s %14s %14s %12s\n", "G", "B/v/frame", "play ms/f", "seek mean ms", "seek max ms", "blocks/seek");
     for (int g = 0; g < 4; g++) {
-        rtp_compile_options co = {.tolerance = -1, .gop = gops[g], .rebuild_threshold = -1};
+        rtp_compile_options co = {.tolerance = -1, .gop = gops[g], .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
         rtp_compile_stats cs;
         compile(name, frames, &co, &cs);
         rtp_pack *p = open_tmp();
@@ -212,7 +212,7 @@ static void gop_table(const char *name, uint32_t frames)
 /* SAH cost of a fresh build at every decoded frame (for K's mean ratio). */
 static double *fresh_costs(const char *name, uint32_t frames)
 {
-    rtp_compile_options co = {.tolerance = -1, .rebuild_threshold = -1};
+    rtp_compile_options co = {.tolerance = -1, .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
     rtp_compile_stats cs;
     compile(name, frames, &co, &cs);
     rtp_pack *p = open_tmp();
@@ -251,7 +251,7 @@ static double *fresh_costs(const char *name, uint32_t frames)
 
 static void k_table(const char *name, uint32_t frames)
 {
-    const double Ks[] = {1.05, 1.1, 1.25, 1.5, 2, 3, -1};
+    const double Ks[] = {1.05, 1.1, 1.25, 1.5, 2, 3, RTP_REBUILD_THRESHOLD_NEVER};
     double *fresh = fresh_costs(name, frames);
     printf("\n== %s, %u frames: keyframe hierarchies per K (BVH, SAH builder) ==\n", name, frames);
     printf("%6s %9s %12s %10s %10s %12s %10s %12s\n", "K", "keyframes", "hier bytes", "worst", "mean", "compile worst",
@@ -283,7 +283,7 @@ static void k_table(const char *name, uint32_t frames)
         free(work);
         free(pos);
         char kl[16];
-        snprintf(kl, sizeof kl, Ks[k] < 0 ? "never" : "%.2f", Ks[k]);
+        snprintf(kl, sizeof kl, isinf(Ks[k]) ? "never" : "%.2f", Ks[k]);
         printf("%6s %9u %12llu %10.3f %10.3f %12.3f %10.3f %12.0f\n", kl, cs.keyframes[RTP_HIER_BVH2],
                (unsigned long long)hb, worst, sum / m->frame_count, cs.worst_ratio[RTP_HIER_BVH2],
                cs.bytes_per_vertex_frame, cs.keyframe_ms);
@@ -320,7 +320,7 @@ static void data_table(const char *dir)
             rtp_import_options io = {.scene_index = -1};
             if (rtp_import_files(in, 1, &io, &s, &err)) die(&err);
             rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .frame_mode = cfg[c].mode,
-                                      .no_zstd = cfg[c].no_zstd, .rebuild_threshold = -1};
+                                      .no_zstd = cfg[c].no_zstd, .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
             rtp_compile_stats cs;
             if (rtp_compile(&s, &co, tmp_path, &cs, &err)) die(&err);
             rtp_scene_free(&s);
