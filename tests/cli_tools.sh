@@ -312,6 +312,14 @@ expect 2 "rtplay on a FIFO (no hang)" timeout 20 "$RTPLAY" "$T/fs/fifo.rtpack" -
 printf 'i 0 fifo.aff\n' > "$T/fs/incl.aff"
 expect 2 "an AFF include that is a FIFO (no hang)" timeout 20 "$RTPACK" compile "$T/fs/incl.aff" -o "$T/fs/x.rtpack"
 grep_err "fifo.aff: not a regular file" "AFF include FIFO named"
+# F15: a 123-byte AFF asking for 1M frames of a keyframed sphere (1.8 GB of
+# positions) is refused at once with exit 4; an explicit --frames is taken as asked.
+printf 'a 0 1 1048576\nk n { transl 4 0 0 0 0 0 0 0 1 1 0 0 0 0 0 2 2 0 0 0 0 0 3 3 0 0 0 0 0 }\nx n { s 0 0 0 1 c 0 0 0 1 0 1 0 1 }\n' > "$T/fs/bomb.aff"
+check '[ $(wc -c < "$T/fs/bomb.aff") = 123 ]' "the AFF bomb is 123 bytes"
+expect 4 "an AFF whose frames expand past the limit" timeout 20 "$RTPACK" compile "$T/fs/bomb.aff" -o "$T/fs/x.rtpack"
+grep_err "^rtpack: error: $T/fs/bomb.aff: sampling 1048576 frames at 2.0 KiB a frame \(positions and transform evaluations\) takes the scene past its expansion limit of 64 MiB \(64 MiB \+ 2 KiB per byte of the 123 bytes of distinct files read\); --frames N samples N frames as asked$" "expansion limit message"
+check '[ $(wc -l < "$T/err") = 1 ]' "expansion limit: one line"
+expect 0 "the same AFF with --frames 3" "$RTPACK" compile "$T/fs/bomb.aff" -o "$T/fs/x.rtpack" -q --frames 3
 # F24: option values.
 expect 1 "compile -o ''" "$RTPACK" compile "$T/fs/a.obj" -o ''
 expect 1 "compile --frames 1e3" "$RTPACK" compile "$T/fs/a.obj" -o "$T/fs/x.rtpack" --frames 1e3

@@ -491,6 +491,54 @@ static void test_malformed(void **state)
     assert_error("inc_bad.aff", RTP_ERR_INVALID, "unknown.aff:3:", "unknown directive");
 }
 
+/* F15: the expansion limit (aff.c's header comment). Each file is tiny and
+ * would have asked for gigabytes or hours. */
+static void test_expansion_limit(void **state)
+{
+    (void)state;
+    /* 1M frames of a keyframed sphere and cone: 123 bytes, 1.8 GB of positions. */
+    const char *bomb = "a 0 1 1048576\n"
+                       "k n { transl 4 0 0 0 0 0 0 0 1 1 0 0 0 0 0 2 2 0 0 0 0 0 3 3 0 0 0 0 0 }\n"
+                       "x n { s 0 0 0 1 c 0 0 0 1 0 1 0 1 }\n";
+    write_file("bomb.aff", bomb);
+    assert_error("bomb.aff", RTP_ERR_RUNTIME, "bomb.aff: sampling 1048576 frames at 2.0 KiB a frame",
+                 "past its expansion limit of 64 MiB (64 MiB + 2 KiB per byte of the 123 bytes of distinct files read); "
+                 "--frames N samples N frames as asked");
+    /* A count the caller gives is taken as asked. */
+    rtp_scene s;
+    rtp_error err;
+    assert_int_equal(load("bomb.aff", 4, &s, &err), RTP_OK);
+    assert_int_equal(s.frame_count, 4);
+    rtp_scene_free(&s);
+
+    /* 24 files, each including the next twice: 2^24 loads of the last. */
+    char name[32], text[128];
+    for (int i = 0; i < 24; i++) {
+        snprintf(name, sizeof name, "dbl%d.aff", i);
+        snprintf(text, sizeof text, "i 0 dbl%d.aff\ni 0 dbl%d.aff\n", i + 1, i + 1);
+        write_file(name, text);
+    }
+    write_file("dbl24.aff", "p 3 0 0 0 1 0 0 0 1 0\n");
+    assert_error("dbl0.aff", RTP_ERR_RUNTIME, "/dbl23.aff:2: include '",
+                 "/dbl24.aff' (file load 16525, 413158 bytes read) takes the scene past its expansion limit of 65 MiB "
+                 "(64 MiB + 2 KiB per byte of the 676 bytes of distinct files read)");
+
+    /* The same doubling over 20 spheres (200 bytes, 6760 elements): the
+     * geometry reaches the limit first. */
+    for (int i = 0; i < 12; i++) {
+        snprintf(name, sizeof name, "sph%d.aff", i);
+        snprintf(text, sizeof text, "i 0 sph%d.aff\ni 0 sph%d.aff\n", i + 1, i + 1);
+        write_file(name, text);
+    }
+    char spheres[256] = "";
+    for (int i = 0; i < 20; i++) strcat(spheres, "s 0 0 0 1\n");
+    write_file("sph12.aff", spheres);
+    assert_error("sph0.aff", RTP_ERR_RUNTIME,
+                 "/sph12.aff:2: the geometry takes the scene past its expansion limit of 65 MiB (64 MiB + 2 KiB per "
+                 "byte of the 518 bytes of distinct files read)",
+                 NULL);
+}
+
 /* Every prefix of a valid file either loads (and validates) or fails with a
  * message; never a crash (the sanitizers watch). */
 static void test_truncation_sweep(void **state)
@@ -699,6 +747,7 @@ int main(void)
         cmocka_unit_test(test_backwards_keys),
         cmocka_unit_test(test_frame_rule),
         cmocka_unit_test(test_malformed),
+        cmocka_unit_test(test_expansion_limit),
         cmocka_unit_test(test_truncation_sweep),
         cmocka_unit_test(test_kitchen),
         cmocka_unit_test(test_robots),

@@ -50,6 +50,23 @@
  *
  * Numbers are read as float and widened, as BART's fscanf("%f") does, so
  * the spline values equal those of BART's own previewer.
+ *
+ * Expansion limit: an AFF scene can ask for far more than its bytes pay
+ * for: "a 0 1 1048576" over one keyframed sphere is 1.8 GB of positions
+ * from 120 bytes, a chain of files each including the next twice doubles
+ * the work per file, a 10-byte sphere tessellates to 338 elements. So
+ * everything the importer makes is charged in units of about a byte of
+ * memory (or a few nanoseconds of work): 12 a vertex or triangle, a node's
+ * record, a key's spline segment, and for the frames it samples the
+ * positions and transform evaluations of every frame; reading costs a unit
+ * a byte plus AFF_LOAD_COST a file opened. The total may not pass
+ * AFF_LIMIT_FLOOR + AFF_LIMIT_PER_BYTE units per byte of the distinct files
+ * read (a file included again adds no allowance); past it the import fails
+ * with RTP_ERR_RUNTIME (exit 4) naming the place. BART's Robots (2.4 MB of
+ * files, 836 file loads, 800 frames of 116k moving vertices) takes 0.25 of
+ * its limit, the Kitchen 0.02. A frame count the caller gives
+ * (opt->frames, `--frames`) is taken as asked: only what the file chooses
+ * is bounded by the file.
  */
 #include "rtp_import.h"
 
@@ -72,6 +89,10 @@
 #define AFF_SPHERE_STACKS 8 /* 114 vertices, 224 triangles per sphere */
 #define AFF_CONE_SEGMENTS 16 /* 32 vertices, 32 triangles, no end caps (NFF) */
 #define AFF_PI 3.1415926535897932384626433
+/* The expansion limit (see the header comment; README "Source files"). */
+#define AFF_LIMIT_FLOOR (UINT64_C(64) << 20)
+#define AFF_LIMIT_PER_BYTE 2048u
+#define AFF_LOAD_COST 4096u
 
 /* ---- growable arrays --------------------------------------------------- */
 
@@ -172,6 +193,12 @@ typedef struct aff_ctx {
     uint64_t n_normals, n_texcoords, n_detail_skipped, n_visibility, n_hither, n_resolution, n_extra_views, n_dup_anims, n_backwards;
     char backwards_where[600];
     uint64_t origin; /* hash of the open file's canonical path, for duplicate `k` detection */
+
+    /* The expansion limit: units spent, and the bytes of the distinct files
+     * read (set of their canonical paths' hashes, 0 = empty slot). */
+    uint64_t spent, distinct_bytes, bytes_read;
+    uint64_t *seen;
+    size_t seen_n, seen_cap;
 } aff_ctx;
 
 typedef struct aff_lex {
@@ -231,6 +258,65 @@ static rtp_status nomem(aff_ctx *c, const aff_lex *lx)
 {
     if (lx) return lex_fail(c, lx, RTP_ERR_NOMEM, "out of memory");
     return rtp_fail(c->err, RTP_ERR_NOMEM, "out of memory");
+}
+
+/* ---- the expansion limit ----------------------------------------------- */
+
+static uint64_t limit_of(const aff_ctx *c) { return AFF_LIMIT_FLOOR + (uint64_t)AFF_LIMIT_PER_BYTE * c->distinct_bytes; }
+
+/* Spends units; 0 when that would pass the limit (nothing is spent then). */
+static int charge(aff_ctx *c, uint64_t units)
+{
+    uint64_t lim = limit_of(c);
+    if (c->spent > lim || units > lim - c->spent) return 0;
+    c->spent += units;
+    return 1;
+}
+
+/* The message for a charge that failed; `what` says what asked for it. */
+static rtp_status over_limit(aff_ctx *c, const char *where, const char *what)
+{
+    return rtp_fail(c->err, RTP_ERR_RUNTIME,
+                    "%s: %s takes the scene past its expansion limit of %.0f MiB (64 MiB + 2 KiB per byte of the %llu "
+                    "bytes of distinct files read)",
+                    where, what, (double)limit_of(c) / 1048576.0, (unsigned long long)c->distinct_bytes);
+}
+
+static rtp_status lex_over_limit(aff_ctx *c, const aff_lex *lx, const char *what)
+{
+    char where[4200];
+    snprintf(where, sizeof where, "%s:%u", lx->path, lx->tok_line);
+    return over_limit(c, where, what);
+}
+
+/* Adds a file (by the hash of its canonical path) to the distinct set;
+ * returns 1 when it is new, 0 when seen before, -1 out of memory. A hash
+ * collision only leaves a file's bytes out of the allowance. */
+static int seen_add(aff_ctx *c, uint64_t h)
+{
+    if (!h) h = 1;
+    if (c->seen_n + 1 > c->seen_cap / 2) {
+        size_t cap = c->seen_cap ? c->seen_cap * 2 : 64;
+        uint64_t *t = calloc(cap, sizeof *t);
+        if (!t) return -1;
+        for (size_t i = 0; i < c->seen_cap; i++) {
+            if (!c->seen[i]) continue;
+            size_t j = (size_t)c->seen[i] & (cap - 1);
+            while (t[j]) j = (j + 1) & (cap - 1);
+            t[j] = c->seen[i];
+        }
+        free(c->seen);
+        c->seen = t;
+        c->seen_cap = cap;
+    }
+    size_t j = (size_t)h & (c->seen_cap - 1);
+    while (c->seen[j]) {
+        if (c->seen[j] == h) return 0;
+        j = (j + 1) & (c->seen_cap - 1);
+    }
+    c->seen[j] = h;
+    c->seen_n++;
+    return 1;
 }
 
 /* ---- lexer ------------------------------------------------------------- */
@@ -408,6 +494,7 @@ static rtp_status check_vertex_room(aff_ctx *c, aff_lex *lx, uint64_t add_verts)
     uint64_t have = cur(c)->pos.n / 3;
     if (add_verts > UINT32_MAX - have)
         return lex_fail(c, lx, RTP_ERR_INVALID, "more than %u vertices under one transform", UINT32_MAX);
+    if (!charge(c, add_verts * 12)) return lex_over_limit(c, lx, "the geometry");
     if (!fbuf_reserve(&cur(c)->pos, (size_t)add_verts * 3)) return nomem(c, lx);
     return RTP_OK;
 }
@@ -425,6 +512,7 @@ static void push_vertex(aff_ctx *c, const double p[3])
 
 static rtp_status push_tris(aff_ctx *c, aff_lex *lx, const uint32_t *tri, size_t count3)
 {
+    if (!charge(c, (uint64_t)count3 * 4)) return lex_over_limit(c, lx, "the geometry");
     if (!ubuf_reserve(&cur(c)->idx, count3)) return nomem(c, lx);
     memcpy(cur(c)->idx.v + cur(c)->idx.n, tri, count3 * sizeof *tri);
     cur(c)->idx.n += count3;
@@ -638,6 +726,8 @@ static rtp_status parse_tpa(aff_ctx *c, aff_lex *lx)
     if (n < 1) return lex_fail(c, lx, RTP_ERR_INVALID, "tpa needs at least 1 key");
     if (cur(c)->tpa_count == UINT32_MAX / 3) return lex_fail(c, lx, RTP_ERR_INVALID, "too many animated triangles under one transform");
     if (c->tpa_key_count > UINT32_MAX - n) return lex_fail(c, lx, RTP_ERR_INVALID, "too many tpa keys");
+    if (!charge(c, sizeof(aff_tpa) + (uint64_t)n * (sizeof(double) + 9 * sizeof(float))))
+        return lex_over_limit(c, lx, "the animated triangle");
     if (!grow((void **)&c->tpas, &c->tpa_cap, c->tpa_count + 1, sizeof *c->tpas) ||
         !grow((void **)&c->tpa_times, &c->tpa_key_cap, c->tpa_key_count + n, sizeof *c->tpa_times) ||
         !fbuf_reserve(&c->tpa_verts, (size_t)n * 9))
@@ -713,6 +803,11 @@ static rtp_status parse_anim_xform(aff_ctx *c, aff_lex *lx)
         free(name);
         return st;
     }
+    /* A node's record and, when the frames are sampled, its world matrix. */
+    if (!charge(c, sizeof(aff_group) + 12 * sizeof(double))) {
+        free(name);
+        return lex_over_limit(c, lx, "the transform");
+    }
     if (c->group_count >= INT32_MAX || !grow((void **)&c->groups, &c->group_cap, c->group_count + 1, sizeof *c->groups)) {
         free(name);
         return nomem(c, lx);
@@ -787,6 +882,10 @@ static rtp_status parse_keyframes(aff_ctx *c, aff_lex *lx)
             }
             c->n_visibility++;
             continue;
+        }
+        if (!charge(c, (uint64_t)n * (kind == 2 ? sizeof(rtp_aff_rot_seg) : sizeof(rtp_aff_pos_seg)))) {
+            st = lex_over_limit(c, lx, "the keyframe track");
+            goto fail;
         }
         void *keys = calloc(n, kind == 2 ? sizeof(rtp_aff_rot_key) : sizeof(rtp_aff_pos_key));
         if (!keys) {
@@ -1073,6 +1172,23 @@ static rtp_status parse_file(aff_ctx *c, const char *path, const aff_lex *from)
             return rtp_fail(c->err, ioerr.code, "%s:%u: include: %s", from->path, from->tok_line, ioerr.message);
         return rtp_fail(c->err, ioerr.code, "%s", ioerr.message);
     }
+    /* A file read again (an include repeated) adds its bytes to the work
+     * but nothing to the allowance. */
+    uint64_t h = hash_str(real);
+    int fresh = seen_add(c, h);
+    if (fresh < 0) {
+        free(data);
+        return nomem(c, from);
+    }
+    if (fresh) c->distinct_bytes += size;
+    if (!charge(c, (uint64_t)size + AFF_LOAD_COST)) {
+        free(data);
+        char what[4200];
+        snprintf(what, sizeof what, "include '%s' (file load %llu, %llu bytes read)", path,
+                 (unsigned long long)c->n_files + 1, (unsigned long long)c->bytes_read + size);
+        return from ? lex_over_limit(c, from, what) : over_limit(c, path, what);
+    }
+    c->bytes_read += size;
     c->incl[c->incl_depth] = dup_n(real, strlen(real));
     if (!c->incl[c->incl_depth]) {
         free(data);
@@ -1082,7 +1198,7 @@ static rtp_status parse_file(aff_ctx *c, const char *path, const aff_lex *from)
     c->n_files++;
     aff_lex lx = {path, (const char *)data, (const char *)data + size, 1, 1};
     uint64_t saved_origin = c->origin;
-    c->origin = hash_str(real);
+    c->origin = h;
     rtp_status st = parse_stream(c, &lx);
     c->origin = saved_origin;
     free(data);
@@ -1231,6 +1347,33 @@ static rtp_status build_scene(aff_ctx *c, const char *path)
     if (!(step > 0) || !isfinite(step)) step = 1.0 / 30.0;
     s->frame_count = (uint32_t)frames;
     s->seconds_per_frame = step;
+
+    /* The expansion limit on sampling: every frame writes the moving
+     * positions and the camera, evaluates every node's world matrix and the
+     * used keyframe sets (a segment search each), and interpolates the
+     * animated triangles (a key search each). A count the caller gave is
+     * taken as asked. */
+    if (!opt->frames) {
+        uint64_t per = cam >= 0 || c->have_v ? 10 * sizeof(float) : 0;
+        for (size_t g = 0; g < c->group_count; g++) {
+            const aff_group *gr = &c->groups[g];
+            per += 12 * sizeof(double) + (uint64_t)gr->tpa_count * 9 * sizeof(float);
+            if (gr->animated) per += (uint64_t)gr->pos.n * sizeof(float);
+        }
+        per += (uint64_t)(c->tpa_key_count + c->anim_count) * sizeof(double);
+        for (size_t i = 0; i < c->anim_count; i++)
+            if (c->anims[i].used || (int32_t)i == cam)
+                per += 12 * sizeof(double) +
+                       sizeof(double) * ((uint64_t)c->anims[i].t.seg_count + c->anims[i].r.seg_count + c->anims[i].s.seg_count);
+        uint64_t units;
+        if (!rtp_mul_ok(per, frames, &units) || !charge(c, units))
+            return rtp_fail(c->err, RTP_ERR_RUNTIME,
+                            "%s: sampling %llu frames at %.1f KiB a frame (positions and transform evaluations) takes "
+                            "the scene past its expansion limit of %.0f MiB (64 MiB + 2 KiB per byte of the %llu bytes "
+                            "of distinct files read); --frames N samples N frames as asked",
+                            path, (unsigned long long)frames, (double)per / 1024.0, (double)limit_of(c) / 1048576.0,
+                            (unsigned long long)c->distinct_bytes);
+    }
 
     /* Objects. */
     uint32_t *instance = calloc(c->group_count, sizeof *instance);
@@ -1472,6 +1615,7 @@ static void ctx_free(aff_ctx *c)
     free(c->tpa_times);
     free(c->tpa_verts.v);
     free(c->xs);
+    free(c->seen);
     for (int i = 0; i < c->incl_depth; i++) free(c->incl[i]);
 }
 
