@@ -210,13 +210,6 @@ void cli_on_sigabrt(const char *tool, const char *what)
     on_fatal(SIGABRT);
 }
 
-rtp_status cli_pack_open(const char *path, rtp_pack **p, rtp_error *err)
-{
-    *p = NULL;
-    rtp_status st = rtp_check_regular(path, err);
-    return st ? st : rtp_pack_open(path, p, err);
-}
-
 int cli_make_parent_dirs(const char *path)
 {
     char buf[4096];

@@ -39,9 +39,6 @@ void cli_on_sigbus(const char *tool, const char *path);
  * throw std::system_error under a memory limit, and terminate) prints one
  * line naming `what` and exits 4 instead. */
 void cli_on_sigabrt(const char *tool, const char *what);
-/* rtp_pack_open after checking that path is a regular file (the reader's
- * open() would wait forever for a FIFO's writer). */
-rtp_status cli_pack_open(const char *path, rtp_pack **p, rtp_error *err);
 /* mkdir -p of the directory part of path. */
 int cli_make_parent_dirs(const char *path);
 

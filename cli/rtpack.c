@@ -401,7 +401,7 @@ static int cmd_info(args *a)
     if (a->input_count != 1) return cli_usage_error(TOOL, "info: expected one .rtpack file");
     rtp_error err = {0};
     rtp_pack *p;
-    if (cli_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+    if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
     const rtp_meta *m = rtp_pack_meta(p);
     const rtp_object_rec *objs = rtp_pack_objects(p);
     uint64_t fsize = rtp_pack_file_size(p);
@@ -611,7 +611,7 @@ static int cmd_verify(args *a)
     if (a->input_count < 1) return cli_usage_error(TOOL, "verify: expected FILE.rtpack");
     rtp_error err = {0};
     rtp_pack *p;
-    if (cli_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+    if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
     if (verify_deep(p, a->inputs[0], &err)) {
         rtp_pack_close(p);
         return cli_report(TOOL, &err);
@@ -726,7 +726,7 @@ static int cmd_extract(args *a)
         /* Rebuild a one-frame scene from the decoded file: one object per
          * stored object, world-space positions of frame N. */
         rtp_pack *p;
-        if (cli_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+        if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
         const rtp_meta *m = rtp_pack_meta(p);
         const uint32_t file_frames = m->frame_count;
         if (a->frame >= m->frame_count) {

@@ -259,7 +259,7 @@ int main(int argc, char **argv)
         if (!st) st = rtp_pack_open(tmp, &p, &err);
         remove(tmp);
         if (st) return cli_report(TOOL, &err);
-    } else if (cli_pack_open(path, &p, &err))
+    } else if (rtp_pack_open(path, &p, &err))
         return cli_report(TOOL, &err);
     cli_on_sigbus(TOOL, path);
     const rtp_meta *m = rtp_pack_meta(p);

@@ -37,15 +37,6 @@ rtp_status rtp_open_regular(const char *path, int *fd_out, uint64_t *size, rtp_e
     return RTP_OK;
 }
 
-rtp_status rtp_check_regular(const char *path, rtp_error *err)
-{
-    int fd;
-    uint64_t size;
-    rtp_status st = rtp_open_regular(path, &fd, &size, err);
-    if (st == RTP_OK) close(fd);
-    return st;
-}
-
 rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_error *err)
 {
     *data = NULL;

@@ -9,13 +9,12 @@
 extern "C" {
 #endif
 
-/* Every source reader opens its files through these: only regular files are
- * read (a directory, FIFO or device fails with RTP_ERR_IO "PATH: not a
- * regular file", without blocking on a FIFO). rtp_open_regular returns an
- * open read-only descriptor (close it) and the size fstat reported;
- * rtp_check_regular only checks. */
+/* Every file rtpack reads (sources, includes, buffers, the .rtpack reader's
+ * mapping) is opened through this: only regular files are read (a
+ * directory, FIFO or device fails with RTP_ERR_IO "PATH: not a regular
+ * file", without blocking on a FIFO). Returns an open read-only descriptor
+ * (close it) and the size fstat reported on it. */
 rtp_status rtp_open_regular(const char *path, int *fd, uint64_t *size, rtp_error *err);
-rtp_status rtp_check_regular(const char *path, rtp_error *err);
 
 /* Reads a whole regular file into a malloc'd buffer (+1 NUL byte, not
  * counted). */

@@ -9,16 +9,15 @@
  * for files of a few MB and more: a 1M-triangle file (52 MB) opens in about
  * 7 ms instead of 14. */
 #include "rtpack_internal.h"
+#include "rtp_file.h"
 
 #include <errno.h>
-#include <fcntl.h>
 #include <float.h>
 #include <math.h>
 #include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/mman.h>
-#include <sys/stat.h>
 #include <unistd.h>
 #include <xxhash.h>
 
@@ -697,14 +696,16 @@ rtp_status rtp_pack_open_memory(const void *data, size_t size, const char *name,
 rtp_status rtp_pack_open(const char *path, rtp_pack **out, rtp_error *err)
 {
     *out = NULL;
-    int fd = open(path, O_RDONLY | O_CLOEXEC);
-    if (fd < 0) return rtp_fail(err, RTP_ERR_IO, "%s: cannot open: %s", path, strerror(errno));
-    struct stat sb;
-    if (fstat(fd, &sb) != 0 || !S_ISREG(sb.st_mode)) {
+    /* The shared gate: only a regular file, and never a block on a FIFO. */
+    int fd;
+    uint64_t fsize;
+    rtp_status ost = rtp_open_regular(path, &fd, &fsize, err);
+    if (ost) return ost;
+    if (fsize > SIZE_MAX) {
         close(fd);
-        return rtp_fail(err, RTP_ERR_IO, "%s: not a regular file", path);
+        return rtp_fail(err, RTP_ERR_NOMEM, "%s: %llu bytes cannot be mapped", path, (unsigned long long)fsize);
     }
-    size_t size = (size_t)sb.st_size;
+    size_t size = (size_t)fsize;
     if (size == 0) {
         close(fd);
         return rtp_fail(err, RTP_ERR_INVALID, "%s: byte 0: empty file", path);

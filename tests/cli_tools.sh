@@ -307,8 +307,17 @@ grep_err "dir.obj: not a regular file" "directory: 'not a regular file' naming i
 mkfifo "$T/fs/fifo.obj" "$T/fs/fifo.rtpack" "$T/fs/fifo.aff"
 expect 2 "a FIFO as input (no hang)" timeout 20 "$RTPACK" compile "$T/fs/fifo.obj" -o "$T/fs/x.rtpack"
 grep_err "fifo.obj: not a regular file" "FIFO: 'not a regular file' naming it"
-expect 2 "info on a FIFO (no hang)" timeout 20 "$RTPACK" info "$T/fs/fifo.rtpack"
-expect 2 "rtplay on a FIFO (no hang)" timeout 20 "$RTPLAY" "$T/fs/fifo.rtpack" -o "$T/fs/x.png"
+# The .rtpack reader itself opens through the same gate (rtp_open_regular):
+# a FIFO or a directory never blocks, for every tool that maps a .rtpack.
+mkdir "$T/fs/dir.rtpack"
+for p in fifo dir; do
+  expect 2 "info on a $p (no hang)" timeout 20 "$RTPACK" info "$T/fs/$p.rtpack"
+  grep_err "^rtpack: error: $T/fs/$p.rtpack: not a regular file$" "info on a $p: message"
+  expect 2 "verify on a $p (no hang)" timeout 20 "$RTPACK" verify "$T/fs/$p.rtpack"
+  grep_err "^rtpack: error: $T/fs/$p.rtpack: not a regular file$" "verify on a $p: message"
+  expect 2 "rtplay on a $p (no hang)" timeout 20 "$RTPLAY" "$T/fs/$p.rtpack" -o "$T/fs/x.png"
+  grep_err "^rtplay: error: $T/fs/$p.rtpack: not a regular file$" "rtplay on a $p: message"
+done
 printf 'i 0 fifo.aff\n' > "$T/fs/incl.aff"
 expect 2 "an AFF include that is a FIFO (no hang)" timeout 20 "$RTPACK" compile "$T/fs/incl.aff" -o "$T/fs/x.rtpack"
 grep_err "fifo.aff: not a regular file" "AFF include FIFO named"

@@ -1176,6 +1176,42 @@ static void test_truncation_at_every_length(void **state)
     free(good.data);
 }
 
+/* rtp_pack_open reads only regular files, through rtp_open_regular: a FIFO
+ * (it used to block in open() waiting for a writer) and a directory fail
+ * at once with RTP_ERR_IO naming the path; an empty file is invalid. */
+static void test_open_only_regular_files(void **state)
+{
+    (void)state;
+    const char *d = rtp_test_tmpdir("format_open");
+    assert_non_null(d);
+    char fifo[4096], dir[4096], empty[4096], want[4200];
+    snprintf(fifo, sizeof fifo, "%.4000s/fifo.rtpack", d);
+    snprintf(dir, sizeof dir, "%.4000s/dir.rtpack", d);
+    snprintf(empty, sizeof empty, "%.4000s/empty.rtpack", d);
+    remove(fifo);
+    rmdir(dir);
+    assert_int_equal(mkfifo(fifo, 0600), 0);
+    assert_int_equal(mkdir(dir, 0700), 0);
+    assert_int_equal(rtp_test_write(empty, "", 0), 0);
+    const char *paths[2] = {fifo, dir};
+    for (int i = 0; i < 2; i++) {
+        rtp_error err = {0};
+        rtp_pack *p = (rtp_pack *)&err;
+        assert_int_equal(rtp_pack_open(paths[i], &p, &err), RTP_ERR_IO);
+        assert_null(p);
+        snprintf(want, sizeof want, "%s: not a regular file", paths[i]);
+        assert_string_equal(err.message, want);
+    }
+    rtp_error err = {0};
+    rtp_pack *p;
+    assert_int_equal(rtp_pack_open(empty, &p, &err), RTP_ERR_INVALID);
+    snprintf(want, sizeof want, "%s: byte 0: empty file", empty);
+    assert_string_equal(err.message, want);
+    remove(fifo);
+    rmdir(dir);
+    remove(empty);
+}
+
 static rtp_hierarchy_rec *bvh_head(const blob *b) { return sec_data(b, RTP_SEC_HIERARCHY, 0); }
 static rtp_bvh_node *bvh_nodes(const blob *b)
 {
@@ -2157,6 +2193,7 @@ int main(void)
         cmocka_unit_test(test_changed_byte_in_each_section),
         cmocka_unit_test(test_large_file_checksum_wins),
         cmocka_unit_test(test_truncation_at_every_length),
+        cmocka_unit_test(test_open_only_regular_files),
         cmocka_unit_test(test_hostile_hierarchies),
         cmocka_unit_test(test_hostile_topology_positions),
         cmocka_unit_test(test_hostile_node_layouts),
