@@ -574,14 +574,10 @@ static rtp_status verify_deep(rtp_pack *p, const char *path, rtp_error *err)
     rtp_status st = pos ? rtp_frame_decoder_create(p, &d, &e) : rtp_fail(&e, RTP_ERR_NOMEM, "out of memory");
     if (st) st = rtp_fail(err, st, "%s: %s", path, e.message);
     for (uint32_t f = 0; f < m->frame_count && !st; f++) {
-        if ((st = rtp_frame_decoder_decode(d, f, pos, &e))) {
-            st = rtp_fail(err, st, "%s: %s", path, e.message);
-            break;
-        }
         /* Decoded geometry inside the frame's stored box: a hostile
          * record (a changed wrap_base moves a whole axis by multiples of
          * 256 grid steps) decodes without error, but not inside it. */
-        if ((st = rtp_pack_check_frame_bounds(p, f, pos, &e))) {
+        if ((st = rtp_frame_decoder_decode_checked(d, f, pos, &e))) {
             st = rtp_fail(err, st, "%s: %s", path, e.message);
             break;
         }

@@ -511,6 +511,12 @@ static rtp_status apply_last(rtp_frame_decoder *d, uint32_t f, int delta, uint32
     return RTP_OK;
 }
 
+rtp_status rtp_frame_not_finite(rtp_error *err, uint32_t frame, uint32_t object, uint64_t vertex)
+{
+    return rtp_fail(err, RTP_ERR_INVALID, "FRAME_DATA: frame %u: object %u: vertex %llu: coordinate not finite", frame,
+                    object, (unsigned long long)vertex);
+}
+
 /* RAW floats and LOSSLESS bit patterns can hold NaN or infinity (a
  * QUANTIZED grid decodes to finite values only, checked at open): the
  * deforming coordinates of a decoded frame must be finite (FORMAT.md
@@ -528,8 +534,7 @@ static rtp_status check_finite(const rtp_pack *p, uint32_t frame, const float *o
         if (!bad) continue;
         size_t k = 0;
         while ((u[k] & 0x7F800000u) != 0x7F800000u) k++;
-        return rtp_fail(err, RTP_ERR_INVALID, "FRAME_DATA: frame %u: object %u: vertex %zu: coordinate not finite", frame,
-                        i, k / 3);
+        return rtp_frame_not_finite(err, frame, i, k / 3);
     }
     return RTP_OK;
 }
@@ -539,6 +544,15 @@ rtp_status rtp_frame_decoder_decode(rtp_frame_decoder *d, uint32_t frame, float 
     rtp_status st = frame_decode(d, frame, out, err);
     if (!st && d->p->meta->frame_encoding != RTP_FRAME_QUANTIZED) st = check_finite(d->p, frame, out, err);
     return st;
+}
+
+/* The box check finds every non-finite coordinate too (no comparison with
+ * NaN or infinity holds) and names a deforming one as check_finite does,
+ * so its one pass replaces check_finite's. */
+rtp_status rtp_frame_decoder_decode_checked(rtp_frame_decoder *d, uint32_t frame, float *out, rtp_error *err)
+{
+    rtp_status st = frame_decode(d, frame, out, err);
+    return st ? st : rtp_pack_check_frame_bounds(d->p, frame, out, err);
 }
 
 static rtp_status frame_decode(rtp_frame_decoder *d, uint32_t frame, float *out, rtp_error *err)

@@ -339,8 +339,11 @@ rtp_status rtp_pack_decode_frame(const rtp_pack *p, uint32_t frame, float *out, 
  * every vertex of the frame's TOPOLOGY_FRAMES records must be finite and
  * inside the frame's box widened by META.max_error (FORMAT.md
  * "FRAME_BOUNDS"; static objects were checked against every frame's box at
- * open). RTP_ERR_INVALID names the frame, object and vertex. Linear in the
- * frame's moving vertices; `rtpack verify` and rtplay run it on every frame. */
+ * open). RTP_ERR_INVALID names the frame, object and vertex; a deforming
+ * vertex with a coordinate that is not finite gets the decoder's message
+ * ("FRAME_DATA: frame F: object O: vertex V: coordinate not finite").
+ * Linear in the frame's moving vertices; `rtpack verify` and rtplay run it
+ * on every frame, through rtp_frame_decoder_decode_checked. */
 rtp_status rtp_pack_check_frame_bounds(const rtp_pack *p, uint32_t frame, const float *positions, rtp_error *err);
 
 /* Stored normals (a NORMALS section, `rtpack compile --normals store`):
@@ -357,6 +360,11 @@ rtp_status rtp_pack_decode_normals(const rtp_pack *p, uint32_t frame, float *out
 typedef struct rtp_frame_decoder rtp_frame_decoder;
 rtp_status rtp_frame_decoder_create(const rtp_pack *p, rtp_frame_decoder **out, rtp_error *err);
 rtp_status rtp_frame_decoder_decode(rtp_frame_decoder *d, uint32_t frame, float *out, rtp_error *err);
+/* rtp_frame_decoder_decode and rtp_pack_check_frame_bounds in one: the box
+ * check's pass over the moving vertices also catches what the decoder's
+ * finite check would (with its message), so RAW and LOSSLESS frames are
+ * scanned once, not twice. */
+rtp_status rtp_frame_decoder_decode_checked(rtp_frame_decoder *d, uint32_t frame, float *out, rtp_error *err);
 /* Blocks decoded by the last rtp_frame_decoder_decode call (0 for a repeat
  * of the current state): the cost model players and benchmarks report. */
 uint32_t rtp_frame_decoder_last_blocks(const rtp_frame_decoder *d);

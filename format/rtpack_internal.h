@@ -82,6 +82,12 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
                              void (*get)(void *ctx, uint32_t frame, float *out), void *ctx, rtp_frame_rec *table,
                              uint8_t **data, uint64_t *data_size, uint32_t *max_usize, rtp_error *err);
 
+/* frame_codec.c: the error of a decoded coordinate that is not finite
+ * (RAW or LOSSLESS frames), one text for the decoder's own check and for
+ * rtp_pack_check_frame_bounds, which finds it in the same pass as a
+ * vertex outside the box. */
+rtp_status rtp_frame_not_finite(rtp_error *err, uint32_t frame, uint32_t object, uint64_t vertex);
+
 /* normals.c: the NORMALS section's bytes for a classified scene (nv
  * fixed-topology vertices, dv of them deforming), and its validation. */
 rtp_status rtp_normals_encode(const rtp_scene *s, uint32_t nv, uint32_t dv, int no_zstd, uint8_t **data,

@@ -811,6 +811,9 @@ rtp_status rtp_pack_check_frame_bounds(const rtp_pack *p, uint32_t frame, const 
         if (o->cls == RTP_CLASS_TOPOLOGY) rtp_pack_topology_frame(p, o->slot, frame, &n, &v, &tr, &t);
         else v = positions + (size_t)o->first_vertex * 3;
         const uint64_t q = first_outside(v, n, b, m->max_error);
+        if (q < n && o->cls == RTP_CLASS_DEFORMING &&
+            !(isfinite(v[q * 3]) && isfinite(v[q * 3 + 1]) && isfinite(v[q * 3 + 2])))
+            return rtp_frame_not_finite(err, frame, i, q);
         if (q < n)
             return rtp_fail(err, RTP_ERR_INVALID,
                             "FRAME_BOUNDS: frame %u: object %u: vertex %llu (%g, %g, %g) outside the frame's box "

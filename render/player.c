@@ -239,13 +239,13 @@ static rtp_status stage_decode(player *pl, uint32_t f, rtp_frame_report *r, rtp_
     const double t1 = now_ms();
     r->load_ms = t1 - t0;
     if (pl->animated) {
-        rtp_status st = rtp_frame_decoder_decode(pl->dec, f, pl->pos, err);
         /* The decoded frame inside its stored box (FRAME_BOUNDS): what the
          * structural checks at open cannot see (a changed delta chain, a
          * huge scale in a transform) is refused here instead of traced. One
          * pass over the frame's vertices (the cloth: decode 0.10 -> 0.15 ms
-         * a frame, beside 1 ms of refit and normals). */
-        if (!st) st = rtp_pack_check_frame_bounds(pl->p, f, pl->pos, err);
+         * a frame, beside 1 ms of refit and normals), which is also the
+         * finite check of RAW and LOSSLESS frames. */
+        rtp_status st = rtp_frame_decoder_decode_checked(pl->dec, f, pl->pos, err);
         if (st) return st;
     }
     r->decode_ms = now_ms() - t1;

@@ -104,6 +104,36 @@ PY
   check '[ -e "$T/img/box_0002.ppm" ] && [ ! -e "$T/img/box_0003.ppm" ]' "frames before it written, none from it"
   expect 3 "a frame box that a static object leaves is refused at open" "$RTPACK" info "$T/box0.rtpack"
   grep_err "static object .* frame 3" "the error names the static object and the frame"
+  # RAW frames of the twist: verify and rtplay scan each decoded frame once
+  # (the box check is also the finite check) and still tell the two apart:
+  # a NaN in frame 2 is FRAME_DATA's "not finite", a finite 1e30 FRAME_BOUNDS.
+  expect 0 "sample twist" "$RTPACK" sample twist -o "$T/twist" --frames 4
+  expect 0 "compile the twist with RAW frames" "$RTPACK" compile "$T/twist/twist.obj" "$T/twist/twist.pc2" -o "$T/twist_raw.rtpack" --encoding raw -q
+  for val in nan 1e30; do
+    python3 - "$T/twist_raw.rtpack" "$T/twist_${val}_raw.rtpack" "$RTPACK" $val <<'PY'
+import json, struct, subprocess, sys
+src, out, rtpack, val = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4])
+info = json.loads(subprocess.run([rtpack, "info", src, "--json"], capture_output=True, text=True, check=True).stdout)
+sec = {s["type"]: s for s in info["sections"]}
+b = bytearray(open(src, "rb").read())
+rec = sec["FRAME_TABLE"]["offset"] + 2 * 32
+off, size = struct.unpack("<QI", b[rec:rec + 12])
+at = sec["FRAME_DATA"]["offset"] + off + 5 * 12 + 4   # frame 2, vertex 5, y
+b[at:at + 4] = struct.pack("<f", val)
+open(out, "wb").write(b)
+PY
+    "$RESEAL" "$T/twist_${val}_raw.rtpack" "$T/twist_$val.rtpack" >/dev/null 2>&1
+  done
+  expect 0 "a RAW NaN after frame 0 opens" "$RTPACK" info "$T/twist_nan.rtpack"
+  expect 3 "verify refuses the RAW NaN" "$RTPACK" verify "$T/twist_nan.rtpack"
+  grep_err "^rtpack: error: $T/twist_nan.rtpack: FRAME_DATA: frame 2: object 0: vertex 5: coordinate not finite$" "verify: the NaN named as not finite"
+  expect 3 "rtplay refuses the RAW NaN" "$RTPLAY" "$T/twist_nan.rtpack" -o "$T/img/tn_%04d.ppm" --size 8x8
+  grep_err "FRAME_DATA: frame 2: object 0: vertex 5: coordinate not finite$" "rtplay: the NaN named as not finite"
+  check '[ -e "$T/img/tn_0001.ppm" ] && [ ! -e "$T/img/tn_0002.ppm" ]' "RAW NaN: frames before it written, none from it"
+  expect 3 "verify refuses the RAW 1e30" "$RTPACK" verify "$T/twist_1e30.rtpack"
+  grep_err "^rtpack: error: $T/twist_1e30.rtpack: FRAME_BOUNDS: frame 2: object 0: vertex 5 \([^,]*, 1e\+30, [^)]*\) outside the frame's box" "verify: 1e30 named as outside the box"
+  expect 3 "rtplay refuses the RAW 1e30" "$RTPLAY" "$T/twist_1e30.rtpack" -o "$T/img/tb_%04d.ppm" --size 8x8
+  grep_err "FRAME_BOUNDS: frame 2: object 0: vertex 5 \([^,]*, 1e\+30, [^)]*\) outside the frame's box" "rtplay: 1e30 named as outside the box"
 fi
 expect 0 "info" "$RTPACK" info "$T/rigid.rtpack"
 check 'grep -q "rigid" "$T/out" && grep -q "static" "$T/out"' "info lists classes"

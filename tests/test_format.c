@@ -1784,8 +1784,44 @@ static void test_hostile_values(void **state)
         assert_int_equal(rtp_pack_decode_frame(p, 6, pos, &err), RTP_ERR_INVALID);
         assert_non_null(strstr(err.message, "FRAME_DATA: frame 6"));
         assert_non_null(strstr(err.message, "vertex 2"));
-        free(pos);
+        /* The one-pass decode (rtplay, verify: the box check is the finite
+         * check too) names the NaN and the infinity as the decoder does,
+         * and a finite vertex outside the frame's box as FRAME_BOUNDS. */
+        char want[256];
+        const uint32_t obj = (uint32_t)(strstr(err.message, "object ")[7] - '0');
+        snprintf(want, sizeof want, "FRAME_DATA: frame 6: object %u: vertex 2: coordinate not finite", obj);
+        assert_string_equal(err.message, want);
+        rtp_frame_decoder *dec;
+        assert_int_equal(rtp_frame_decoder_create(p, &dec, &err), RTP_OK);
+        assert_int_equal(rtp_frame_decoder_decode_checked(dec, 5, pos, &err), RTP_OK);
+        memset(&err, 0, sizeof err);
+        assert_int_equal(rtp_frame_decoder_decode_checked(dec, 6, pos, &err), RTP_ERR_INVALID);
+        assert_string_equal(err.message, want);
+        rtp_frame_decoder_free(dec);
         rtp_pack_close(p);
+        const float wild[2] = {INFINITY, 1e30f};
+        for (int w = 0; w < 2; w++) {
+            v[7] = wild[w];
+            reseal(&r);
+            assert_int_equal(rtp_pack_open_memory(r.data, r.size, "t", &p, &err), RTP_OK);
+            assert_int_equal(rtp_frame_decoder_create(p, &dec, &err), RTP_OK);
+            memset(&err, 0, sizeof err);
+            assert_int_equal(rtp_frame_decoder_decode_checked(dec, 6, pos, &err), RTP_ERR_INVALID);
+            if (w == 0) {
+                assert_string_equal(err.message, want);
+            } else {
+                snprintf(want, sizeof want,
+                         "FRAME_BOUNDS: frame 6: object %u: vertex 2 (0, 1e+30, -0.5) outside the frame's box "
+                         "[-2 0 -2, 2 1.15873 2] widened by max_error 0",
+                         obj);
+                assert_string_equal(err.message, want);
+                /* The plain decoder sees a finite value: only the box check refuses it. */
+                assert_int_equal(rtp_pack_decode_frame(p, 6, pos, &err), RTP_OK);
+            }
+            rtp_frame_decoder_free(dec);
+            rtp_pack_close(p);
+        }
+        free(pos);
         free(r.data);
     }
 }
