@@ -10,10 +10,10 @@
  *     64-bit array carries both. Stable radix sort over the code bits only:
  *     one MSD pass on the 8 highest differing bits over fixed chunks
  *     (per-chunk histograms, fixed prefix), then each bucket LSD-sorted in
- *     cache (radix_sort, the parallel LSD over fixed chunks, for a bucket
- *     too big for that). The order is the unique stable order, whatever the
- *     thread count; equal (truncated) codes stay in index order. The node
- *     array is the sort's scratch.
+ *     cache (a bucket too big for that gets an MSD pass of its own, on the
+ *     bits that vary inside it). The order is the unique stable order,
+ *     whatever the thread count; equal (truncated) codes stay in index
+ *     order. The node array is the sort's scratch.
  *  3. Topology top-down on the truncated codes: a range [f, l] of sorted
  *     triangles splits where the highest bit differing between code[f] and
  *     code[l] flips (binary search); ranges of equal codes split at the
@@ -35,8 +35,6 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-#if defined(__linux__)
-#endif
 #if defined(__BMI2__) && !defined(RTPACK_NO_SIMD)
 #include <immintrin.h>
 #define LBVH_PDEP 1
@@ -47,20 +45,20 @@ rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, 
 int rtp_accel_threads_(int requested); /* bvh_build.c */
 
 #define LBVH_CHUNK 65536u
-#define LBVH_MAX_DIGIT_BITS 12
 /* msd_sort: the first digit's bits (256 buckets: few enough write streams
  * for the scatter, a few thousand keys per bucket at 1M), the digit bits of
  * the in-cache passes, the bucket size sorted in cache (larger ones, from
- * clustered input, go through radix_sort), and the size below which a
- * bucket is insertion-sorted. */
+ * clustered input, get an MSD pass of their own), and the size below which
+ * a bucket is insertion-sorted. */
 #define LBVH_MSD_BITS 8
 #define LBVH_BUCKET_DIGIT_BITS 10
 #define LBVH_BUCKET_MAX 65536u
 #define LBVH_INSERTION_MAX 32u
 #define LBVH_MORTON_BITS 21
 /* Morton bits kept in a sort key (fewer if the index needs more than 28):
- * 12 per axis, three 12-bit radix passes. Measured on spheres, soups and
- * the wide-range test mesh, 44 bits gave the same SAH cost within 0.01%. */
+ * 12 per axis (msd_sort: one 8-bit pass, then in-cache passes of at most
+ * 10 bits). Measured on spheres, soups and the wide-range test mesh, 44
+ * bits gave the same SAH cost within 0.01%. */
 #define LBVH_KEY_CODE_BITS 36
 /* Below this many triangles every phase runs on one thread: parallel regions
  * cost barriers that stall when the cores are shared. (Any choice gives the
@@ -233,60 +231,6 @@ static int emit_top(const lbvh_ctx *c, uint32_t f, uint32_t l, uint32_t node, ui
            emit_top(c, sp + 1, l, right, depth + 1, top, ntop, tasks, ntask, cap);
 }
 
-/* Stable LSD radix sort of key[] on bits [lo_bit, 64), tmp as scratch;
- * result in key. */
-static int radix_sort(uint64_t *key, uint64_t *tmp, uint32_t n, int lo_bit, int threads)
-{
-    int cb = 64 - lo_bit;
-    int passes = (cb + LBVH_MAX_DIGIT_BITS - 1) / LBVH_MAX_DIGIT_BITS;
-    int dbits = (cb + passes - 1) / passes;
-    uint32_t buckets = 1u << dbits, dmask = buckets - 1;
-    uint32_t nch = (n + LBVH_CHUNK - 1) / LBVH_CHUNK;
-    uint32_t *hist = malloc((size_t)nch * buckets * sizeof *hist);
-    if (!hist) return 0;
-    uint64_t *src = key, *dst = tmp;
-    for (int p = 0; p < passes; p++) {
-        int shift = lo_bit + p * dbits;
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (n >= LBVH_PAR_MIN)
-        for (uint32_t ch = 0; ch < nch; ch++) {
-            uint32_t *h = hist + (size_t)ch * buckets;
-            memset(h, 0, buckets * sizeof *h);
-            uint32_t b = ch * LBVH_CHUNK, e = n - b > LBVH_CHUNK ? b + LBVH_CHUNK : n;
-            for (uint32_t i = b; i < e; i++) h[(src[i] >> shift) & dmask]++;
-        }
-        /* Exclusive prefix over (digit, chunk); skip a pass that would not move anything. */
-        uint32_t run = 0;
-        int trivial = 0;
-        for (uint32_t d = 0; d < buckets; d++) {
-            uint32_t tot = 0;
-            for (uint32_t ch = 0; ch < nch; ch++) {
-                uint32_t *h = hist + (size_t)ch * buckets + d;
-                uint32_t v = *h;
-                *h = run;
-                run += v;
-                tot += v;
-            }
-            if (tot == n) trivial = 1;
-        }
-        if (trivial) continue;
-#pragma omp parallel for schedule(dynamic, 1) num_threads(threads) if (n >= LBVH_PAR_MIN)
-        for (uint32_t ch = 0; ch < nch; ch++) {
-            uint32_t *h = hist + (size_t)ch * buckets;
-            uint32_t b = ch * LBVH_CHUNK, e = n - b > LBVH_CHUNK ? b + LBVH_CHUNK : n;
-            for (uint32_t i = b; i < e; i++) {
-                uint64_t k = src[i];
-                dst[h[(k >> shift) & dmask]++] = k;
-            }
-        }
-        uint64_t *t = src;
-        src = dst;
-        dst = t;
-    }
-    if (src != key) memcpy(key, src, (size_t)n * sizeof *key);
-    free(hist);
-    return 1;
-}
-
 /* Stable LSD sort of a (cache-sized) bucket on bits [lo_bit, hi_bit) of
  * its keys, from a, with b as scratch (both of n keys); returns which of
  * the two holds the result. */
@@ -336,13 +280,15 @@ static uint64_t *bucket_sort(uint64_t *a, uint64_t *b, uint32_t n, int lo_bit, i
     return src;
 }
 
-/* The same order as radix_sort (the unique stable order on bits [lo_bit,
- * 64); the keys are distinct anyway), with far fewer passes over memory:
- * one most-significant-digit pass (LBVH_MSD_BITS below the highest bit
- * that differs between keys, `varying`) over fixed chunks into tmp, then
- * every bucket, a few thousand keys, sorted in cache by bucket_sort in
- * parallel and written back to key. A bucket too big for that (clustered
- * input) goes through radix_sort. */
+/* The unique stable order of key[] on bits [lo_bit, 64) (the keys are
+ * distinct anyway: their low bits are the index), in place, tmp as scratch,
+ * with few passes over memory: one most-significant-digit pass
+ * (LBVH_MSD_BITS below the highest bit that differs between keys,
+ * `varying`) over fixed chunks into tmp, then every bucket, a few thousand
+ * keys, sorted in cache by bucket_sort in parallel and written back to key.
+ * A bucket too big for that (clustered input) is copied back and sorted the
+ * same way on the bits that vary inside it, which lie below this pass's
+ * digit: each level takes at least one bit. */
 static int msd_sort(uint64_t *key, uint64_t *tmp, uint32_t n, int lo_bit, uint64_t varying, int threads)
 {
     varying &= ~(((uint64_t)1 << lo_bit) - 1);
@@ -392,8 +338,13 @@ static int msd_sort(uint64_t *key, uint64_t *tmp, uint32_t n, int lo_bit, uint64
     for (uint32_t d = 0; d < buckets && ok; d++) {
         uint32_t b = start[d], e = d + 1 < buckets ? start[d + 1] : n;
         if (e - b <= LBVH_BUCKET_MAX) continue;
-        ok = radix_sort(tmp + b, key + b, e - b, lo_bit, threads);
-        memcpy(key + b, tmp + b, (size_t)(e - b) * sizeof *key);
+        uint64_t kand = ~(uint64_t)0, kor = 0;
+        for (uint32_t i = b; i < e; i++) {
+            key[i] = tmp[i];
+            kand &= tmp[i];
+            kor |= tmp[i];
+        }
+        ok = msd_sort(key + b, tmp + b, e - b, lo_bit, kand ^ kor, threads);
     }
     free(hist);
     return ok;

@@ -182,11 +182,15 @@ static void test_depth_bound(void **state)
 }
 
 /* Byte-identical trees for 1 and 2 threads, on a tm_mesh big enough for the
- * parallel top phase (several partition chunks and tasks). */
+ * parallel top phase (several partition chunks and tasks); the third mesh
+ * is clustered (150,000 of its 300,000 triangles in a 1e-3 corner), so the
+ * LBVH's first sort pass leaves a bucket beyond LBVH_BUCKET_MAX that is
+ * sorted by a pass of its own. */
 static void test_thread_independence(void **state)
 {
-    tm_mesh ms[2] = {tm_soup(300000, -1, 2, 0.01, 3), tm_same_centroid(40000)}; /* > LBVH_PAR_MIN, > PAR_MIN */
-    for (int k = 0; k < 2; k++)
+    tm_mesh ms[3] = {tm_soup(300000, -1, 2, 0.01, 3), tm_same_centroid(40000), tm_soup(300000, 0, 1, 0.001, 9)};
+    for (size_t v = 0; v < (size_t)150000 * 9; v++) ms[2].pos[v] *= 1e-3f;
+    for (int k = 0; k < 3; k++)
         for (int bi = 0; bi < N_BUILDERS; bi++) {
             uint32_t *li;
             rtp_bvh a = build_ok(&ms[k], (rtp_builder)bi, 1, &li);
@@ -201,8 +205,7 @@ static void test_thread_independence(void **state)
             rtp_bvh_free(&a);
             rtp_bvh_free(&b);
         }
-    tm_mesh_free(&ms[0]);
-    tm_mesh_free(&ms[1]);
+    for (int k = 0; k < 3; k++) tm_mesh_free(&ms[k]);
 }
 
 /* Refit: on unchanged positions it reproduces the build bit for bit; after a
