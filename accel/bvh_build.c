@@ -63,7 +63,7 @@
  *   the rest of the build (about 2.3 ms per MB here). Allocation per top
  *   node only.
  */
-#include "rtp_accel.h"
+#include "rtp_accel_internal.h"
 
 #include <float.h>
 #include <math.h>
@@ -1266,38 +1266,13 @@ static void top_task(build_ctx *ctx, scratch **tws, range r, node_bins *nb, uint
     top_task(ctx, tws, R, kr, right, depth + 1);
 }
 
-/* Packs the used slots into the depth-first array in place. Visiting in
+/* Packs the used slots into the depth-first array in place, knowing where
+ * whole subtrees sit: each block (already depth-first and contiguous) is
+ * copied in one pass with its right-child offsets moved by the same
+ * distance; the rest goes node by node through the stack. Visiting in
  * pre-order meets the slots in increasing index order and the write index k
- * never passes the read index, so nothing unread is overwritten. */
-uint32_t rtp_bvh_compact_(rtp_bvh_node *nodes);
-uint32_t rtp_bvh_compact_(rtp_bvh_node *nodes)
-{
-    uint32_t st_old[RTP_BVH_MAX_DEPTH + 2], st_parent[RTP_BVH_MAX_DEPTH + 2];
-    uint32_t sp = 0, j = 0, k = 0;
-    for (;;) {
-        rtp_bvh_node n = nodes[j];
-        nodes[k] = n;
-        if (n.count == 0) {
-            st_old[sp] = n.offset;
-            st_parent[sp] = k;
-            sp++;
-            j++;
-            k++;
-            continue;
-        }
-        k++;
-        if (sp == 0) break;
-        sp--;
-        nodes[st_parent[sp]].offset = k;
-        j = st_old[sp];
-    }
-    return k;
-}
-
-/* The same packing, knowing where whole subtrees sit: each block (already
- * depth-first and contiguous) is copied in one pass with its right-child
- * offsets moved by the same distance, instead of node by node through the
- * stack. blocks sorted by first slot. */
+ * never passes the read index, so nothing unread is overwritten. blocks
+ * sorted by first slot. */
 static uint32_t compact_blocks(rtp_bvh_node *nodes, const uint32_t (*blocks)[2], uint32_t nblocks)
 {
     uint32_t st_old[RTP_BVH_MAX_DEPTH + 2], st_parent[RTP_BVH_MAX_DEPTH + 2];
@@ -1338,14 +1313,7 @@ static int block_cmp(const void *a, const void *b)
     return (x > y) - (x < y);
 }
 
-/* ---- shared plumbing ---- */
-
-/* Internal to accel/ (no private header in this folder yet): bvh_lbvh.c. */
-rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, uint32_t tri_count,
-                               const rtp_build_options *opt, rtp_bvh *out, rtp_error *err);
-int rtp_accel_threads_(int requested);
-rtp_status rtp_accel_check_input_(const float *positions, uint32_t vertex_count, const uint32_t *indices,
-                                  uint32_t tri_count, int threads, rtp_error *err);
+/* ---- shared plumbing (rtp_accel_internal.h) ---- */
 
 int rtp_accel_threads_(int requested)
 {

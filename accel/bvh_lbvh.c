@@ -30,7 +30,7 @@
  * (huge pages: with 4 KB pages the first touch of these 76 MB per million
  * triangles cost more than the build itself).
  */
-#include "rtp_accel.h"
+#include "rtp_accel_internal.h"
 
 #include <math.h>
 #include <stdlib.h>
@@ -39,10 +39,6 @@
 #include <immintrin.h>
 #define LBVH_PDEP 1
 #endif
-
-rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, uint32_t tri_count,
-                               const rtp_build_options *opt, rtp_bvh *out, rtp_error *err);
-int rtp_accel_threads_(int requested); /* bvh_build.c */
 
 #define LBVH_CHUNK 65536u
 /* msd_sort: the first digit's bits (256 buckets: few enough write streams

@@ -1,4 +1,5 @@
 /* compile.c - the `rtpack compile` pipeline. */
+#include "rtp_accel_internal.h"
 #include "rtp_compile.h"
 #include "rtp_skd.h"
 
@@ -7,8 +8,6 @@
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
-
-int rtp_accel_threads_(int requested); /* bvh_build.c */
 
 /* Compiles retried on a finer grid at most (see rtp_compile). */
 #define RTP_GRID_RETRIES 6

@@ -189,20 +189,34 @@ static inline int rtp_slab(const rtp_ray_pre *p, const float bmin[3], const floa
     return t0 <= t1;
 }
 
-/* Frustum of a ray packet with a common origin whose directions all have
- * the same nonzero sign on axis k: the four planes through the origin that
- * bound the rays' projections (d[u]/d[k], d[v]/d[k]) onto the plane
- * d[k] = sign. n[i] points inward; a point x is outside plane i when
- * dot(n[i], x - org) < 0. */
 /* Conservative parametric interval [t0, t1] of a ray in a box (the skd's
  * root region); traverse_skd.c. */
 int rtp_skd_root_interval(const rtp_ray_pre *p, const float bmin[3], const float bmax[3], float tmin, float tmax,
                           float *t0, float *t1);
 
+/* Frustum of a ray packet with a common origin whose directions all have
+ * the same nonzero sign on axis k: the four planes through the origin that
+ * bound the rays' projections (d[u]/d[k], d[v]/d[k]) onto the plane
+ * d[k] = sign. n[i] points inward; a point x is outside plane i when
+ * dot(n[i], x - org) < 0. */
 typedef struct rtp_frustum {
     float org[3];
     float n[4][3];
     int valid;
 } rtp_frustum;
+
+/* ---- build plumbing (bvh_build.c; used by bvh_lbvh.c, skd_build.c and
+ * compile.c too) ---- */
+
+/* Threads a build runs on: requested when > 0, else OpenMP's default; >= 1. */
+int rtp_accel_threads_(int requested);
+/* Every builder's input check: at most RTP_BVH_MAX_TRIANGLES triangles,
+ * positions and indices given, every index below vertex_count (the first
+ * bad one named, whatever the thread count). */
+rtp_status rtp_accel_check_input_(const float *positions, uint32_t vertex_count, const uint32_t *indices,
+                                  uint32_t tri_count, int threads, rtp_error *err);
+/* The LBVH builder behind rtp_bvh_build (bvh_lbvh.c); input checked. */
+rtp_status rtp_bvh_build_lbvh_(const float *positions, const uint32_t *indices, uint32_t tri_count,
+                               const rtp_build_options *opt, rtp_bvh *out, rtp_error *err);
 
 #endif

@@ -25,16 +25,13 @@
  * built in parallel into per-task node buffers and spliced in depth-first
  * order at the end, so the tree does not depend on the thread count.
  */
+#include "rtp_accel_internal.h"
 #include "rtp_skd.h"
 
 #include <float.h>
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
-
-int rtp_accel_threads_(int requested); /* bvh_build.c */
-rtp_status rtp_accel_check_input_(const float *positions, uint32_t vertex_count, const uint32_t *indices,
-                                  uint32_t tri_count, int threads, rtp_error *err);
 
 #define SKD_COST_TRAV 1.0f
 #define SKD_COST_ISECT 1.0f
