@@ -196,30 +196,31 @@ static int sizes(const wctx *c, int par)
 }
 
 /* Adds BVH2 node n as slot i (its area: inner slots only). */
-static int put_slot(const wctx *c, wsel *s, double *area, int i, uint32_t n)
+static void put_slot(const wctx *c, wsel *s, double *area, int i, uint32_t n)
 {
     s->slot[i] = n;
     if (!leaf_range(c, n, &s->first[i], &s->cnt[i])) {
         /* An inner slot is likely split next; its second child is far away
          * in the array (the first is the next node). */
         const uint32_t o = c->b[n].offset;
-        if (o < c->node_count) __builtin_prefetch(&c->b[o]), __builtin_prefetch(&c->sat[o]);
+        __builtin_prefetch(&c->b[o]), __builtin_prefetch(&c->sat[o]);
         s->cnt[i] = 0, area[i] = half_area(&c->b[n]);
     }
-    return 1;
 }
 
 /* The slots of the wide node made from BVH2 node n: starting from its two
  * children, the inner slot of largest surface area (the first of equal
  * ones) is replaced by its two children until eight slots are used or only
- * leaves remain. 0 for a malformed tree. */
-static int select_slots(const wctx *c, uint32_t n, wsel *s)
+ * leaves remain. Only ever called on nodes reachable from the root, whose
+ * child indices sizes() has checked: a selection cannot fail. */
+static void select_slots(const wctx *c, uint32_t n, wsel *s)
 {
     double area[RTP_WIDE_WIDTH];
     s->m = 1;
-    if (!put_slot(c, s, area, 0, n)) return 0;
-    if (s->cnt[0]) return 1; /* the root alone is a leaf */
-    if (!put_slot(c, s, area, 0, n + 1) || !put_slot(c, s, area, 1, c->b[n].offset)) return 0;
+    put_slot(c, s, area, 0, n);
+    if (s->cnt[0]) return; /* the root alone is a leaf */
+    put_slot(c, s, area, 0, n + 1);
+    put_slot(c, s, area, 1, c->b[n].offset);
     s->m = 2;
     while (s->m < RTP_WIDE_WIDTH) {
         int best = -1;
@@ -228,20 +229,22 @@ static int select_slots(const wctx *c, uint32_t n, wsel *s)
             if (!s->cnt[i] && area[i] > best_a) best_a = area[i], best = i;
         if (best < 0) break;
         const uint32_t x = s->slot[best];
-        if (bad_inner(c, x) || !put_slot(c, s, area, best, x + 1) || !put_slot(c, s, area, s->m, c->b[x].offset))
-            return 0;
+        put_slot(c, s, area, best, x + 1);
+        put_slot(c, s, area, s->m, c->b[x].offset);
         s->m++;
     }
-    return 1;
 }
 
 /* Finds the smallest power-of-two scale for which every child's bounds
  * round outward into 0..255 and decode (fmaf) to a box containing the
- * original. Returns 0 only for non-finite input. Dividing by s is
- * multiplying by 1 / s: both powers of two, so the double product is exact. */
+ * original. Returns 0 only for non-finite input, refused before any of it
+ * is converted to an integer. Dividing by s is multiplying by 1 / s: both
+ * powers of two, so the double product is exact. */
 static int quantize_axis(float origin, float top, const float *clo, const float *chi, int m, float *scale,
                          uint8_t *qlo, uint8_t *qhi)
 {
+    for (int i = 0; i < m; i++) /* origin and top are their min and max */
+        if (!isfinite(clo[i]) || !isfinite(chi[i])) return 0;
     const double ext = (double)top - origin;
     int e = -126;
     if (ext > 0) {
@@ -326,21 +329,19 @@ static void store(const wctx *c, const wsel *s, const rtp_wide_node *w, uint32_t
     decode_node(w, &c->f[me]);
 }
 
-/* Pass 1: wide nodes in the subtree made from BVH2 node n (0: malformed);
- * *tri_end grows to the end of its triangles. */
+/* Pass 1: wide nodes in the subtree made from BVH2 node n; *tri_end grows
+ * to the end of its triangles. */
 static uint32_t count_subtree(const wctx *c, uint32_t n, uint32_t *tri_end)
 {
     wsel s;
-    if (!select_slots(c, n, &s)) return 0;
+    select_slots(c, n, &s);
     uint32_t k = 1;
     for (int i = 0; i < s.m; i++) {
         if (s.cnt[i]) {
             if (s.first[i] + s.cnt[i] > *tri_end) *tri_end = s.first[i] + s.cnt[i];
             continue;
         }
-        const uint32_t ck = count_subtree(c, s.slot[i], tri_end);
-        if (!ck) return 0;
-        k += ck;
+        k += count_subtree(c, s.slot[i], tri_end);
     }
     return k;
 }
@@ -351,7 +352,8 @@ static uint32_t emit_subtree(const wctx *c, uint32_t n, uint32_t me)
 {
     wsel s;
     rtp_wide_node w;
-    if (!select_slots(c, n, &s) || !make_node(c, &s, &w)) return 0;
+    select_slots(c, n, &s);
+    if (!make_node(c, &s, &w)) return 0;
     uint32_t next = me + 1;
     for (int i = 0; i < s.m && next; i++)
         if (!s.cnt[i]) w.child[i] = next, next = emit_subtree(c, s.slot[i], next);
@@ -377,18 +379,18 @@ typedef struct wplan {
     int ntop, nfr;
 } wplan;
 
+/* Selects the top node made from BVH2 node n and, below it, the top levels;
+ * returns its index in p->top. */
 static int plan_top(const wctx *c, wplan *p, uint32_t n, int level)
 {
     const int t = p->ntop++;
     wtop *tp = &p->top[t];
-    if (!select_slots(c, n, &tp->s)) return -1;
+    select_slots(c, n, &tp->s);
     for (int i = 0; i < tp->s.m; i++) {
         tp->kid[i] = 0;
         if (tp->s.cnt[i]) continue;
         if (level + 1 < WIDE_TOP_LEVELS) {
-            const int k = plan_top(c, p, tp->s.slot[i], level + 1);
-            if (k < 0) return -1;
-            p->top[t].kid[i] = k;
+            p->top[t].kid[i] = plan_top(c, p, tp->s.slot[i], level + 1);
         } else {
             p->fr[p->nfr] = (wfront){tp->s.slot[i], 0, 0, 0};
             tp->kid[i] = -1 - p->nfr++;
@@ -436,22 +438,18 @@ rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const 
         return rtp_fail(err, RTP_ERR_NOMEM, "wide BVH: out of memory for %u nodes", node_count);
     }
     p->ntop = p->nfr = 0;
-    if (!sizes(&c, par) || plan_top(&c, p, 0, 0) < 0) {
+    /* The one structural check: every node reachable from the root has its
+     * children in range (and leaves of at most RTP_MAX_LEAF_SIZE), so the
+     * selections below cannot fail; only a box that is not finite can
+     * (make_node). */
+    if (!sizes(&c, par)) {
         free(p);
         rtp_big_free(c.sat);
         return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: malformed BVH2");
     }
-    int bad = 0;
-#pragma omp parallel for schedule(dynamic, 1) reduction(| : bad) if (par)
-    for (int i = 0; i < p->nfr; i++) {
-        p->fr[i].count = count_subtree(&c, p->fr[i].n, &p->fr[i].tri_end);
-        bad |= !p->fr[i].count;
-    }
-    if (bad) {
-        free(p);
-        rtp_big_free(c.sat);
-        return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: malformed BVH2");
-    }
+    plan_top(&c, p, 0, 0);
+#pragma omp parallel for schedule(dynamic, 1) if (par)
+    for (int i = 0; i < p->nfr; i++) p->fr[i].count = count_subtree(&c, p->fr[i].n, &p->fr[i].tri_end);
     uint32_t tri_count = 0;
     for (int t = 0; t < p->ntop; t++)
         for (int i = 0; i < p->top[t].s.m; i++)
@@ -476,6 +474,7 @@ rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const 
     }
     memset(c.tris + (size_t)tri_count * 9, 0, 32);
     const int jobs = p->ntop + p->nfr;
+    int bad = 0;
 #pragma omp parallel for schedule(dynamic, 1) reduction(| : bad) if (par)
     for (int j = 0; j < jobs; j++) {
         if (j < p->nfr) {
@@ -499,7 +498,7 @@ rtp_status rtp_wide_build(const rtp_bvh_node *nodes, uint32_t node_count, const 
         rtp_big_free(c.w);
         rtp_big_free(c.f);
         rtp_big_free(c.tris);
-        return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: cannot quantize (non-finite boxes or malformed tree)");
+        return rtp_fail(err, RTP_ERR_INVALID, "wide BVH: cannot quantize a box that is not finite");
     }
     out->nodes = c.w;
     out->node_count = count;

@@ -1200,6 +1200,34 @@ static void test_wide_leaf_counts(void **state)
     mesh_free(&m);
 }
 
+/* A BVH2 made at run time reaches rtp_wide_build unchecked: a child box that
+ * is not finite is refused (it used to be converted to an integer: garbage
+ * boxes, undefined behaviour), and nothing is returned. */
+static void test_wide_non_finite_boxes(void **state)
+{
+    (void)state;
+    mesh m = closed_sphere(96, 64, 1.0, (double[3]){0, 0, 0});
+    const float bad[3] = {NAN, INFINITY, -INFINITY};
+    for (int b = 0; b < 3; b++)
+        for (int node = 1; node < 3; node++) {
+            rtp_bvh_node n[3];
+            memset(n, 0, sizeof n);
+            for (int i = 0; i < 3; i++)
+                for (int k = 0; k < 3; k++) n[i].bmin[k] = -1.0f, n[i].bmax[k] = 1.0f;
+            n[0].offset = 2;
+            n[1].offset = 0, n[1].count = 255;
+            n[2].offset = 255, n[2].count = 200;
+            if (b == 2) n[node].bmin[node] = bad[b];
+            else n[node].bmax[node] = bad[b];
+            rtp_wide w;
+            rtp_error err = {0};
+            assert_int_equal(rtp_wide_build(n, 3, m.pos, m.idx, &w, &err), RTP_ERR_INVALID);
+            assert_string_equal(err.message, "wide BVH: cannot quantize a box that is not finite");
+            assert_null(w.nodes);
+        }
+    mesh_free(&m);
+}
+
 /* With denormals-are-zero (callers of Embree are told to set it) the
  * reciprocal of a huge direction reads as 0, every slab product is NaN and
  * the slab test keeps its interval: an unused BVH8 slot (an empty box) then
@@ -1341,6 +1369,7 @@ int main(void)
         cmocka_unit_test(test_wide_blocks), cmocka_unit_test(test_wide_packets),
         cmocka_unit_test(test_wide_daz), cmocka_unit_test(test_wide_threads),
         cmocka_unit_test(test_wide_leaf_counts),
+        cmocka_unit_test(test_wide_non_finite_boxes),
         cmocka_unit_test(test_offset_hostile_normals),
     };
     /* RTP_TEST_FILTER=test_packet_sizes (a cmocka pattern) runs a subset */
