@@ -48,10 +48,17 @@ typedef struct tree {
     double cost;
 } tree;
 
+/* Frees an array a builder of this kind returned: rtp_bvh_build's nodes
+ * and prim_order come from rtp_big_alloc, rtp_skd_build's from malloc. */
+static void builder_free(rtp_hier_kind kind, void *p)
+{
+    if (kind == RTP_HIER_BVH2) rtp_big_free(p);
+    else free(p);
+}
+
 static void tree_free(tree *t)
 {
-    if (t->kind == RTP_HIER_BVH2) rtp_big_free(t->nodes); /* rtp_bvh_build's array */
-    else free(t->nodes);
+    builder_free(t->kind, t->nodes);
     rtp_big_free(t->leaf_tris);
     memset(t, 0, sizeof *t);
 }
@@ -89,18 +96,17 @@ static rtp_status tree_build(rtp_hier_kind kind, const float *pos, uint32_t nv, 
         t->cost = rtp_skd_sah_cost(k.nodes, k.node_count, k.bmin, k.bmax);
     }
     t->leaf_tris = rtp_big_alloc((size_t)nt * 12 + 16);
+    if (t->leaf_tris) {
+        /* a gather from all over tris: parallel, like the build it follows */
+        int threads = rtp_accel_threads_(bo ? bo->threads : 0);
+#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && nt >= 262144)
+        for (uint32_t k = 0; k < nt; k++) memcpy(t->leaf_tris + (size_t)k * 3, tris + (size_t)order[k] * 3, 12);
+    }
+    builder_free(kind, order);
     if (!t->leaf_tris) {
-        if (kind == RTP_HIER_BVH2) rtp_big_free(order);
-        else free(order);
         tree_free(t);
         return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     }
-    /* a gather from all over tris: parallel, like the build it follows */
-    int threads = rtp_accel_threads_(bo ? bo->threads : 0);
-#pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1 && nt >= 262144)
-    for (uint32_t k = 0; k < nt; k++) memcpy(t->leaf_tris + (size_t)k * 3, tris + (size_t)order[k] * 3, 12);
-    if (kind == RTP_HIER_BVH2) rtp_big_free(order);
-    else free(order);
     return RTP_OK;
 }
 
@@ -124,6 +130,17 @@ typedef struct keyframe {
     uint32_t worst_frame;
     double worst_cost;
 } keyframe;
+
+/* Appends k to *kf (count *n), which then owns its tree; 0 when out of
+ * memory (k still the caller's). */
+static int push_keyframe(keyframe **kf, uint32_t *n, const keyframe *k)
+{
+    keyframe *g = realloc(*kf, (*n + 1) * sizeof **kf);
+    if (!g) return 0;
+    *kf = g;
+    (*kf)[(*n)++] = *k;
+    return 1;
+}
 
 /* Refits through every decoded frame (what the player sees) and stores a
  * rebuilt hierarchy wherever refit cost / fresh cost would exceed K.
@@ -166,18 +183,13 @@ static rtp_status keyframes_for(rtp_hier_kind kind, const rtp_pack *view, const 
             ratio = fresh.cost > 0 ? c_ref / fresh.cost : 1;
             if (fresh.cost > 0) c_fresh = fresh.cost;
             if (ratio > K) {
-                keyframe *g = realloc(*kf, (*n + 1) * sizeof **kf);
                 void *w2 = realloc(work, (size_t)fresh.node_count * node_size(kind) + 64);
-                if (!g || !w2) {
-                    if (g) *kf = g;
-                    if (w2) work = w2;
+                if (w2) work = w2;
+                if (!w2 || !push_keyframe(kf, n, &cur)) {
                     tree_free(&fresh);
                     st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
                     break;
                 }
-                *kf = g;
-                work = w2;
-                (*kf)[(*n)++] = cur;
                 memset(&cur, 0, sizeof cur);
                 cur.t = fresh;
                 cur.start = f;
@@ -195,13 +207,8 @@ static rtp_status keyframes_for(rtp_hier_kind kind, const rtp_pack *view, const 
         }
     }
     if (!st) {
-        keyframe *g = realloc(*kf, (*n + 1) * sizeof **kf);
-        if (!g) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
-        else {
-            *kf = g;
-            (*kf)[(*n)++] = cur;
-            memset(&cur, 0, sizeof cur);
-        }
+        if (push_keyframe(kf, n, &cur)) memset(&cur, 0, sizeof cur);
+        else st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     }
     tree_free(&cur.t);
     free(work);
