@@ -83,9 +83,8 @@ rtp_status rtp_skd_validate(const rtp_skd_node *nodes, uint32_t node_count, cons
     if (node_count == 0) return RTP_OK;
     if (!bmin || !bmax || !positions || !indices)
         return rtp_fail(err, RTP_ERR_USAGE, "skd validate: NULL argument");
-    for (int a = 0; a < 3; a++)
-        if (!(isfinite(bmin[a]) && isfinite(bmax[a]) && bmin[a] <= bmax[a]))
-            return rtp_fail(err, RTP_ERR_INVALID, "skd: root box axis %d is not finite and ordered", a);
+    const int bad = rtp_box_bad_axis(bmin, bmax);
+    if (bad >= 0) return rtp_fail(err, RTP_ERR_INVALID, "skd: root box axis %d is not finite and ordered", bad);
     /* Then the geometry: every leaf's vertices inside the region the planes
      * above it cut, walked with the layout already known to be a tree of
      * bounded depth. */

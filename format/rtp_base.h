@@ -6,6 +6,7 @@
 #ifndef RTP_BASE_H
 #define RTP_BASE_H
 
+#include <float.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -66,6 +67,15 @@ static inline int rtp_add_ok(uint64_t a, uint64_t b, uint64_t *out)
 static inline int rtp_range_ok(uint64_t offset, uint64_t len, uint64_t size)
 {
     return offset <= size && len <= size - offset;
+}
+
+/* A box read from a file: the first axis (0..2) on which [lo, hi] is not
+ * finite with lo <= hi (NaN fails every comparison), or -1 when it is. */
+static inline int rtp_box_bad_axis(const float lo[3], const float hi[3])
+{
+    for (int k = 0; k < 3; k++)
+        if (!(lo[k] <= hi[k] && lo[k] >= -FLT_MAX && hi[k] <= FLT_MAX)) return k;
+    return -1;
 }
 
 /* Grows *p (an array of *cap elements of elem bytes) to hold at least need

@@ -47,8 +47,6 @@ static rtp_status check_leaf(uint32_t i, uint32_t end, uint32_t first, uint32_t 
     return RTP_OK;
 }
 
-#define FLT_MAX_BOX 3.40282347e38f /* FLT_MAX: infinities are refused */
-
 rtp_status rtp_bvh_check_nodes(const rtp_bvh_node *nodes, uint32_t node_count, uint32_t tri_count, rtp_error *err)
 {
     int walk;
@@ -63,11 +61,10 @@ rtp_status rtp_bvh_check_nodes(const rtp_bvh_node *nodes, uint32_t node_count, u
         const rtp_bvh_node *n = &nodes[w.i];
         if (n->flags) return FAIL("node %u: reserved flags %u not zero", w.i, n->flags);
         if (n->axis > 2) return FAIL("node %u: axis %u (0..2)", w.i, n->axis);
-        /* Finite boxes with min <= max (NaN fails the comparison): the BVH8
-         * collapse quantizes them to integers. */
-        for (int k = 0; k < 3; k++)
-            if (!(n->bmin[k] <= n->bmax[k]) || !(n->bmin[k] >= -FLT_MAX_BOX) || !(n->bmax[k] <= FLT_MAX_BOX))
-                return FAIL("node %u: box not a finite box with min <= max on axis %d", w.i, k);
+        /* Finite boxes with min <= max: the BVH8 collapse quantizes them
+         * to integers. */
+        const int bad = rtp_box_bad_axis(n->bmin, n->bmax);
+        if (bad >= 0) return FAIL("node %u: box not a finite box with min <= max on axis %d", w.i, bad);
         if (n->count) {
             if ((st = check_leaf(w.i, w.end, n->offset, n->count, tri_count, &next, err))) return st;
             continue;

@@ -157,16 +157,6 @@ rtp_status rtp_scene_validate(const rtp_scene *s, rtp_error *err)
     return RTP_OK;
 }
 
-static void grow_box(float bmin[3], float bmax[3], const float *p, uint64_t n)
-{
-    for (uint64_t i = 0; i < n; i++)
-        for (int k = 0; k < 3; k++) {
-            float v = p[i * 3 + k];
-            if (v < bmin[k]) bmin[k] = v;
-            if (v > bmax[k]) bmax[k] = v;
-        }
-}
-
 int rtp_scene_frame_bounds(const rtp_scene *s, uint32_t frame, float bmin[3], float bmax[3])
 {
     for (int k = 0; k < 3; k++) {
@@ -176,9 +166,9 @@ int rtp_scene_frame_bounds(const rtp_scene *s, uint32_t frame, float bmin[3], fl
     for (uint32_t i = 0; i < s->object_count; i++) {
         const rtp_object *o = &s->objects[i];
         if (o->frames)
-            grow_box(bmin, bmax, o->frames[frame].positions, o->frames[frame].vertex_count);
+            rtp_bounds_grow(bmin, bmax, o->frames[frame].positions, o->frames[frame].vertex_count);
         else
-            grow_box(bmin, bmax, rtp_object_frame(s, o, frame), o->vertex_count);
+            rtp_bounds_grow(bmin, bmax, rtp_object_frame(s, o, frame), o->vertex_count);
     }
     return bmin[0] <= bmax[0];
 }

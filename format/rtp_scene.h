@@ -139,6 +139,18 @@ void rtp_normals_compute(const float *positions, uint32_t vertex_count, const ui
 void rtp_normals_compute_range(const float *positions, uint32_t lo, uint32_t hi, const uint32_t *triangles,
                                uint32_t triangle_count, float *out);
 
+/* Grows the box [bmin, bmax] by n points (xyz); a NaN coordinate is
+ * skipped (no comparison with it holds). */
+static inline void rtp_bounds_grow(float bmin[3], float bmax[3], const float *p, uint64_t n)
+{
+    for (uint64_t i = 0; i < n; i++)
+        for (int k = 0; k < 3; k++) {
+            const float v = p[i * 3 + k];
+            bmin[k] = v < bmin[k] ? v : bmin[k];
+            bmax[k] = v > bmax[k] ? v : bmax[k];
+        }
+}
+
 static inline void rtp_xform_point(const float m[12], const float p[3], float out[3])
 {
     float x = p[0], y = p[1], z = p[2];

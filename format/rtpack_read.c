@@ -90,12 +90,16 @@ static rtp_status validate_nodes(const char *name, uint32_t h, const rtp_hierarc
     return st ? rtp_fail(err, st, "%s: hierarchy %u: %s", name, h, e.message) : RTP_OK;
 }
 
-/* A box min xyz, max xyz: finite, min <= max per axis. */
-static int box_ok(const float b[6])
+/* Box b (min xyz, max xyz) widened by w, and by 2^-40 of its coordinates'
+ * magnitudes for rounding, on every side (FORMAT.md "FRAME_BOUNDS"): the
+ * box every check of positions against FRAME_BOUNDS uses. */
+static void widen_box(const float b[6], double w, double lo[3], double hi[3])
 {
-    for (int k = 0; k < 3; k++)
-        if (!isfinite(b[k]) || !isfinite(b[k + 3]) || !(b[k] <= b[k + 3])) return 0;
-    return 1;
+    for (int k = 0; k < 3; k++) {
+        const double slack = w + 0x1p-40 * (fabs(b[k]) + fabs(b[k + 3]));
+        lo[k] = b[k] - slack;
+        hi[k] = b[k + 3] + slack;
+    }
 }
 
 /* The rule of FORMAT.md "CAMERAS" (the same as rtplay's --camera): NULL when
@@ -137,12 +141,14 @@ static rtp_status validate_values(rtp_pack *p, const char *name, rtp_error *err)
         const float *b = p->frame_bounds + (size_t)f * 6;
         int zero = 1;
         for (int k = 0; k < 6; k++) zero &= b[k] == 0;
-        if (!box_ok(b)) return BAD("%s: FRAME_BOUNDS: frame %u: box not finite or min > max", name, f);
+        if (rtp_box_bad_axis(b, b + 3) >= 0)
+            return BAD("%s: FRAME_BOUNDS: frame %u: box not finite or min > max", name, f);
         for (int k = 0; k < 3 && !zero; k++)
             if (b[k] < m->bounds[k] || b[k + 3] > m->bounds[k + 3])
                 return BAD("%s: FRAME_BOUNDS: frame %u: box outside META.bounds", name, f);
     }
-    const float *b0 = p->frame_bounds;
+    double b0lo[3], b0hi[3];
+    widen_box(p->frame_bounds, w, b0lo, b0hi);
     for (uint32_t i = 0; i < m->object_count; i++) {
         const rtp_object_rec *o = &p->objects[i];
         if (o->cls == RTP_CLASS_TOPOLOGY) continue;
@@ -157,10 +163,9 @@ static rtp_status validate_values(rtp_pack *p, const char *name, rtp_error *err)
                 hi[k] = x > hi[k] ? x : hi[k];
             }
         for (int k = 0; k < 3 && o->vertex_count; k++) {
-            const double slack = w + 0x1p-40 * (fabs(b0[k]) + fabs(b0[k + 3]));
             if (!finite || !(lo[k] >= -RTP_POS_LIMIT && hi[k] <= RTP_POS_LIMIT))
                 return BAD("%s: BASE_POSITIONS: object %u: a coordinate is not finite or beyond 2^126", name, i);
-            if (lo[k] < b0[k] - slack || hi[k] > b0[k + 3] + slack)
+            if (lo[k] < b0lo[k] || hi[k] > b0hi[k])
                 return BAD("%s: BASE_POSITIONS: object %u: outside FRAME_BOUNDS of frame 0", name, i);
         }
         /* A static object is where it is in every frame: inside every
@@ -168,12 +173,11 @@ static rtp_status validate_values(rtp_pack *p, const char *name, rtp_error *err)
          * vertex when frames are decoded (rtp_pack_check_frame_bounds). */
         if (o->cls == RTP_CLASS_STATIC && o->vertex_count)
             for (uint32_t f = 1; f < nf; f++) {
-                const float *b = p->frame_bounds + (size_t)f * 6;
-                for (int k = 0; k < 3; k++) {
-                    const double slack = w + 0x1p-40 * (fabs(b[k]) + fabs(b[k + 3]));
-                    if (lo[k] < b[k] - slack || hi[k] > b[k + 3] + slack)
+                double blo[3], bhi[3];
+                widen_box(p->frame_bounds + (size_t)f * 6, w, blo, bhi);
+                for (int k = 0; k < 3; k++)
+                    if (lo[k] < blo[k] || hi[k] > bhi[k])
                         return BAD("%s: BASE_POSITIONS: static object %u: outside FRAME_BOUNDS of frame %u", name, i, f);
-                }
             }
         if (o->cls != RTP_CLASS_RIGID) continue;
         for (uint32_t f = 0; f < nf; f++) {
@@ -477,7 +481,7 @@ static rtp_status validate_body(rtp_pack *p, const char *name, const rtp_section
         return BAD("%s: META: tolerance not a finite number >= 0", name);
     if (!(m->max_error >= 0) || !(m->max_error <= m->tolerance))
         return BAD("%s: META: max_error %g not in [0, tolerance %g]", name, m->max_error, m->tolerance);
-    if (!box_ok(m->bounds)) return BAD("%s: META: bounds not finite or min > max", name);
+    if (rtp_box_bad_axis(m->bounds, m->bounds + 3) >= 0) return BAD("%s: META: bounds not finite or min > max", name);
     if (m->hierarchy_count != hier) return BAD("%s: META: hierarchy_count %u but %u HIERARCHY sections", name,
                                                m->hierarchy_count, hier);
 
@@ -787,11 +791,7 @@ uint64_t rtp_pack_frame_data_size(const rtp_pack *p) { return p->frame_data_size
 static uint64_t first_outside(const float *v, uint64_t n, const float b[6], double w)
 {
     double lo[3], hi[3];
-    for (int k = 0; k < 3; k++) {
-        const double slack = w + 0x1p-40 * (fabs(b[k]) + fabs(b[k + 3]));
-        lo[k] = b[k] - slack;
-        hi[k] = b[k + 3] + slack;
-    }
+    widen_box(b, w, lo, hi);
     for (uint64_t i = 0; i < n; i++)
         for (int k = 0; k < 3; k++)
             if (!(v[i * 3 + k] >= lo[k] && v[i * 3 + k] <= hi[k])) return i;

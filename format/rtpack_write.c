@@ -130,16 +130,6 @@ static double grid_ulp(const float b[6], double tol)
  * per coordinate (FORMAT.md, "QUANTIZED"). Falls back to LOSSLESS when the
  * tolerance is at or below float resolution or the grid would need more
  * than RTP_GRID_MAX steps. */
-/* Grows box b (min xyz, max xyz) by n points. */
-static void box_grow(float b[6], const float *v, uint32_t n)
-{
-    for (size_t i = 0; i < n; i++)
-        for (int k = 0; k < 3; k++) {
-            b[k] = fminf(b[k], v[i * 3 + k]);
-            b[k + 3] = fmaxf(b[k + 3], v[i * 3 + k]);
-        }
-}
-
 static void choose_encoding(const rtp_pack_input *in, const float bounds[6], rtp_meta *meta, rtp_frame_params *prm)
 {
     memset(prm, 0, sizeof *prm);
@@ -443,10 +433,10 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
         st = rtp_frame_decoder_decode(d, f, dec, err);
         if (st) break;
         float b[6] = {INFINITY, INFINITY, INFINITY, -INFINITY, -INFINITY, -INFINITY};
-        box_grow(b, dec, nv);
+        rtp_bounds_grow(b, b + 3, dec, nv);
         for (uint32_t i = 0; i < s->object_count; i++)
             if (s->objects[i].cls == RTP_CLASS_TOPOLOGY)
-                box_grow(b, s->objects[i].frames[f].positions, s->objects[i].frames[f].vertex_count);
+                rtp_bounds_grow(b, b + 3, s->objects[i].frames[f].positions, s->objects[i].frames[f].vertex_count);
         if (!(b[0] <= b[3]))
             for (int k = 0; k < 6; k++) b[k] = 0;
         else
