@@ -17,7 +17,7 @@ endif()
 # with -DRTPACK_WITH_EMBREE=ON Embree 3 rtcIntersect1/4/8/16 and rtcOccluded1
 # on the same rays, with ratios and hit agreement. Run by hand:
 #   ./build-trav/tests/bench/bench_trace --threads 2
-add_executable(bench_trace bench_trace.c)
+add_executable(bench_trace bench_trace.c bench_mesh.c)
 target_link_libraries(bench_trace PRIVATE rtpack_accel rtpack_samples rtpack_import rtpack_format OpenMP::OpenMP_C m)
 target_compile_definitions(bench_trace PRIVATE RTPACK_SHARED_DATA_DEFAULT="${RTPACK_SHARED_DATA}")
 if(RTPACK_WITH_EMBREE)
@@ -59,6 +59,6 @@ target_link_libraries(bench_image PRIVATE rtpack_render rtpack_format PkgConfig:
 # median of fresh collapses, and a hash of the output that must not depend
 # on the thread count (exit 1 when it does). Run by hand:
 #   ./build/tests/bench/bench_wide --threads 1,2
-add_executable(bench_wide bench_wide.c)
+add_executable(bench_wide bench_wide.c bench_mesh.c)
 target_link_libraries(bench_wide PRIVATE rtpack_accel rtpack_samples rtpack_import rtpack_format OpenMP::OpenMP_C m)
 target_compile_definitions(bench_wide PRIVATE RTPACK_SHARED_DATA_DEFAULT="${RTPACK_SHARED_DATA}")

@@ -26,9 +26,8 @@
  *   bench_trace [--threads N] [--size W] [--reps R] [--data DIR]
  *               [--meshes cloth,grid1m,bunny,horse] [--modes i,j,..] [--no-wide] [--no-ao]
  */
+#include "bench_mesh.h"
 #include "rtp_accel.h"
-#include "rtp_import.h"
-#include "rtp_samples.h"
 #include "rtp_skd.h"
 #include "rtp_wide.h"
 
@@ -41,13 +40,6 @@
 #ifdef RTPACK_WITH_EMBREE
 #include <embree3/rtcore.h>
 #endif
-
-typedef struct mesh {
-    char name[64];
-    float *pos; /* padded by 4 floats: Embree reads 16 bytes per vertex */
-    uint32_t *idx;
-    uint32_t nv, nt;
-} mesh;
 
 static double now(void)
 {
@@ -67,79 +59,10 @@ static double cpu_now(void)
  * times the thread count estimates the uncontended throughput. */
 static double g_last_cpu;
 
-static int mesh_alloc(mesh *m, uint32_t nv, uint32_t nt)
-{
-    m->nv = nv, m->nt = nt;
-    m->pos = calloc((size_t)nv * 3 + 4, sizeof(float));
-    m->idx = calloc((size_t)nt * 3 + 3, sizeof(uint32_t));
-    return m->pos && m->idx;
-}
-
-static void mesh_free(mesh *m)
-{
-    free(m->pos);
-    free(m->idx);
-    memset(m, 0, sizeof *m);
-}
-
-static int from_scene(mesh *m, const rtp_scene *s)
-{
-    uint32_t nv = 0, nt = 0;
-    for (uint32_t o = 0; o < s->object_count; o++) {
-        if (s->objects[o].frames) continue;
-        nv += s->objects[o].vertex_count, nt += s->objects[o].triangle_count;
-    }
-    if (!nt || !mesh_alloc(m, nv, nt)) return 0;
-    uint32_t vb = 0, tb = 0;
-    for (uint32_t o = 0; o < s->object_count; o++) {
-        const rtp_object *ob = &s->objects[o];
-        if (ob->frames) continue;
-        memcpy(m->pos + (size_t)vb * 3, rtp_object_frame(s, ob, 0), (size_t)ob->vertex_count * 12);
-        for (size_t i = 0; i < (size_t)ob->triangle_count * 3; i++) m->idx[(size_t)tb * 3 + i] = ob->indices[i] + vb;
-        vb += ob->vertex_count, tb += ob->triangle_count;
-    }
-    return 1;
-}
-
-static int load_mesh(mesh *m, const char *what, const char *data)
-{
-    memset(m, 0, sizeof *m);
-    snprintf(m->name, sizeof m->name, "%s", what);
-    rtp_error err = {0};
-    rtp_scene s;
-    rtp_scene_init(&s);
-    int ok = 0;
-    if (strcmp(what, "cloth") == 0) {
-        ok = rtp_sample_generate("cloth", 1, &s, &err) == RTP_OK && from_scene(m, &s);
-    } else if (strcmp(what, "grid1m") == 0) {
-        /* The 1M grid of ../shared/BENCH-SCENES.md, exactly (the sample). */
-        ok = rtp_sample_generate("grid1m", 1, &s, &err) == RTP_OK && from_scene(m, &s);
-    } else {
-        char path[1024];
-        const char *rel = strcmp(what, "bunny") == 0 ? "static/stanford-bunny/bun_zipper.ply"
-                          : strcmp(what, "horse") == 0 ? "static/cyberware-horse/horse.ply"
-                                                       : what;
-        snprintf(path, sizeof path, "%s/%s", data, rel);
-        ok = rtp_import_ply(path, NULL, &s, &err) == RTP_OK && from_scene(m, &s);
-        if (!ok) fprintf(stderr, "bench_trace: %s: %s\n", path, err.message);
-    }
-    rtp_scene_free(&s);
-    if (!ok) mesh_free(m);
-    return ok;
-}
-
-static uint32_t *permute(const mesh *m, const uint32_t *order)
-{
-    uint32_t *out = malloc((size_t)m->nt * 12 + 12);
-    for (uint32_t k = 0; k < m->nt; k++)
-        for (int v = 0; v < 3; v++) out[3 * (size_t)k + v] = m->idx[3 * (size_t)order[k] + v];
-    return out;
-}
-
 /* ---------------------------------------------------------------- scene */
 
 typedef struct scene {
-    mesh m;
+    bench_mesh m;
     rtp_bvh bvh;
     uint32_t *bidx;
     rtp_wide wide;
@@ -569,7 +492,7 @@ static int mode_on(int m)
     return strstr(buf, key) != NULL;
 }
 
-static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
+static void bench_scene(scene *s, int threads, int reps, int skip_wide)
 {
     rtp_error err = {0};
     rtp_build_options opt = {RTP_BUILDER_SAH, 0, threads};
@@ -578,7 +501,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
         fprintf(stderr, "bvh build: %s\n", err.message);
         return;
     }
-    s->bidx = permute(&s->m, s->bvh.prim_order);
+    s->bidx = bench_mesh_permute(&s->m, s->bvh.prim_order);
     double tw = now();
     if (rtp_wide_build(s->bvh.nodes, s->bvh.node_count, s->m.pos, s->bidx, &s->wide, &err) != RTP_OK) {
         fprintf(stderr, "wide build: %s\n", err.message);
@@ -589,7 +512,7 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
         fprintf(stderr, "skd build: %s\n", err.message);
         return;
     }
-    s->sidx = permute(&s->m, s->skd.prim_order);
+    s->sidx = bench_mesh_permute(&s->m, s->skd.prim_order);
     double te = now();
     printf("\n== %s: %u triangles; BVH2 %u nodes (%.0f ms), BVH8 %u nodes (%.0f ms collapse), skd %u nodes (%.0f ms)\n",
            s->m.name, s->m.nt, s->bvh.node_count, (tw - tb) * 1e3, s->wide.node_count, (ts - tw) * 1e3,
@@ -748,13 +671,13 @@ int main(int argc, char **argv)
 #ifdef RTPACK_WITH_EMBREE
         s->dev = dev;
 #endif
-        if (!load_mesh(&s->m, tok, data)) {
+        if (!bench_mesh_load(&s->m, tok, data)) {
             printf("\n== %s: not available, skipped\n", tok);
             free(s);
             continue;
         }
-        bench_mesh(s, threads, reps, skip_wide);
-        mesh_free(&s->m);
+        bench_scene(s, threads, reps, skip_wide);
+        bench_mesh_free(&s->m);
         free(s);
     }
 #ifdef RTPACK_WITH_EMBREE

@@ -7,11 +7,10 @@
  *
  *   bench_wide [--threads 1,2] [--reps R] [--data DIR] [--meshes grid1m,cloth,bunny,horse]
  *
- * Meshes and BVH2 (SAH) as bench_trace builds them. Measured, never
+ * Meshes (bench_mesh.c) and BVH2 (SAH) as bench_trace builds them. Measured, never
  * asserted (apart from the determinism check). */
+#include "bench_mesh.h"
 #include "rtp_accel.h"
-#include "rtp_import.h"
-#include "rtp_samples.h"
 #include "rtp_wide.h"
 
 #include <omp.h>
@@ -30,56 +29,6 @@ static double clock_ms(clockid_t id)
     struct timespec t;
     clock_gettime(id, &t);
     return 1e3 * (double)t.tv_sec + 1e-6 * (double)t.tv_nsec;
-}
-
-typedef struct mesh {
-    float *pos;
-    uint32_t *idx;
-    uint32_t nv, nt;
-} mesh;
-
-static int from_scene(mesh *m, const rtp_scene *s)
-{
-    uint32_t nv = 0, nt = 0;
-    for (uint32_t o = 0; o < s->object_count; o++) {
-        if (s->objects[o].frames) continue;
-        nv += s->objects[o].vertex_count, nt += s->objects[o].triangle_count;
-    }
-    if (!nt) return 0;
-    m->nv = nv, m->nt = nt;
-    m->pos = calloc((size_t)nv * 3 + 4, sizeof(float));
-    m->idx = calloc((size_t)nt * 3 + 3, sizeof(uint32_t));
-    if (!m->pos || !m->idx) return 0;
-    uint32_t vb = 0, tb = 0;
-    for (uint32_t o = 0; o < s->object_count; o++) {
-        const rtp_object *ob = &s->objects[o];
-        if (ob->frames) continue;
-        memcpy(m->pos + (size_t)vb * 3, rtp_object_frame(s, ob, 0), (size_t)ob->vertex_count * 12);
-        for (size_t i = 0; i < (size_t)ob->triangle_count * 3; i++) m->idx[(size_t)tb * 3 + i] = ob->indices[i] + vb;
-        vb += ob->vertex_count, tb += ob->triangle_count;
-    }
-    return 1;
-}
-
-static int load_mesh(mesh *m, const char *what, const char *data)
-{
-    memset(m, 0, sizeof *m);
-    rtp_error err = {0};
-    rtp_scene s;
-    rtp_scene_init(&s);
-    int ok;
-    if (!strcmp(what, "cloth") || !strcmp(what, "grid1m")) {
-        ok = rtp_sample_generate(what, 1, &s, &err) == RTP_OK && from_scene(m, &s);
-    } else {
-        char path[1024];
-        const char *rel = !strcmp(what, "bunny")   ? "static/stanford-bunny/bun_zipper.ply"
-                          : !strcmp(what, "horse") ? "static/cyberware-horse/horse.ply"
-                                                   : what;
-        snprintf(path, sizeof path, "%s/%s", data, rel);
-        ok = rtp_import_ply(path, NULL, &s, &err) == RTP_OK && from_scene(m, &s);
-    }
-    rtp_scene_free(&s);
-    return ok;
 }
 
 static int cmp_d(const void *a, const void *b)
@@ -120,8 +69,8 @@ int main(int argc, char **argv)
     char list[512];
     snprintf(list, sizeof list, "%s", meshes);
     for (char *save = NULL, *tok = strtok_r(list, ",", &save); tok; tok = strtok_r(NULL, ",", &save)) {
-        mesh m;
-        if (!load_mesh(&m, tok, data)) {
+        bench_mesh m;
+        if (!bench_mesh_load(&m, tok, data)) {
             printf("== %s: not available, skipped\n", tok);
             continue;
         }
@@ -132,9 +81,11 @@ int main(int argc, char **argv)
             fprintf(stderr, "bvh build: %s\n", err.message);
             return 1;
         }
-        uint32_t *bidx = malloc((size_t)m.nt * 12);
-        for (uint32_t k = 0; k < m.nt; k++)
-            for (int v = 0; v < 3; v++) bidx[3 * (size_t)k + v] = m.idx[3 * (size_t)bvh.prim_order[k] + v];
+        uint32_t *bidx = bench_mesh_permute(&m, bvh.prim_order);
+        if (!bidx) {
+            fprintf(stderr, "bench_wide: out of memory\n");
+            return 1;
+        }
         printf("== %s: %u triangles, BVH2 %u nodes\n", tok, m.nt, bvh.node_count);
         uint64_t first_hash = 0;
         int have_hash = 0;
@@ -179,8 +130,7 @@ int main(int argc, char **argv)
         }
         free(bidx);
         rtp_bvh_free(&bvh);
-        free(m.pos);
-        free(m.idx);
+        bench_mesh_free(&m);
     }
     return bad;
 }
