@@ -87,11 +87,13 @@ static inline void rtp_ray_prepare_i(const rtp_ray *r, rtp_ray_pre *p)
 #endif
 }
 
-/* 1 + 2 * gamma(3), gamma(n) = n u / (1 - n u), u = 2^-24 (pbrt-v4). */
-#define RTP_FAR_SCALE (1.0f + 2.0f * (3.0f * 0x1p-24f / (1.0f - 3.0f * 0x1p-24f)))
-/* The matching lower bound for distances that bound an interval from below
- * (skd planes); 1 - 2 * gamma(3). */
-#define RTP_NEAR_SCALE (1.0f - 2.0f * (3.0f * 0x1p-24f / (1.0f - 3.0f * 0x1p-24f)))
+/* gamma(3), gamma(n) = n u / (1 - n u), u = 2^-24 (pbrt-v4): the relative
+ * error bound of a slab distance. */
+#define RTP_GAMMA3 (3.0f * 0x1p-24f / (1.0f - 3.0f * 0x1p-24f))
+/* Far distances times 1 + 2 gamma(3); the matching lower bound for
+ * distances that bound an interval from below (skd planes), 1 - 2 gamma(3). */
+#define RTP_FAR_SCALE (1.0f + 2.0f * RTP_GAMMA3)
+#define RTP_NEAR_SCALE (1.0f - 2.0f * RTP_GAMMA3)
 
 /* Boxes are culled against the closest hit times this factor (and stack
  * entries on pop likewise): a box whose entry lies barely beyond the current
