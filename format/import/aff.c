@@ -52,8 +52,8 @@
  * the spline values equal those of BART's own previewer.
  *
  * Expansion limit: an AFF scene can ask for far more than its bytes pay
- * for: "a 0 1 1048576" over one keyframed sphere is 1.8 GB of positions
- * from 120 bytes, a chain of files each including the next twice doubles
+ * for: "a 0 1 1048576" over a keyframed sphere and cone is 1.8 GB of
+ * positions from 123 bytes, a chain of files each including the next twice doubles
  * the work per file, a 10-byte sphere tessellates to 338 elements. So
  * everything the importer makes is charged in units of about a byte of
  * memory (or a few nanoseconds of work): 12 a vertex or triangle, a node's
