@@ -433,7 +433,7 @@ static int cmd_info(args *a)
     if (a->input_count != 1) return cli_usage_error(TOOL, "info: expected one .rtpack file");
     rtp_error err = {0};
     rtp_pack *p;
-    if (cli_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+    if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
     const rtp_meta *m = rtp_pack_meta(p);
     const rtp_object_rec *objs = rtp_pack_objects(p);
     uint64_t fsize = rtp_pack_file_size(p);
@@ -606,14 +606,10 @@ static rtp_status verify_deep(rtp_pack *p, const char *path, rtp_error *err)
     rtp_status st = pos ? rtp_frame_decoder_create(p, &d, &e) : rtp_fail(&e, RTP_ERR_NOMEM, "out of memory");
     if (st) st = rtp_fail(err, st, "%s: %s", path, e.message);
     for (uint32_t f = 0; f < m->frame_count && !st; f++) {
-        if ((st = rtp_frame_decoder_decode(d, f, pos, &e))) {
-            st = rtp_fail(err, st, "%s: %s", path, e.message);
-            break;
-        }
         /* Decoded geometry inside the frame's stored box: a hostile
          * record (a changed wrap_base moves a whole axis by multiples of
          * 256 grid steps) decodes without error, but not inside it. */
-        if ((st = rtp_pack_check_frame_bounds(p, f, pos, &e))) {
+        if ((st = rtp_frame_decoder_decode_checked(d, f, pos, &e))) {
             st = rtp_fail(err, st, "%s: %s", path, e.message);
             break;
         }
@@ -643,7 +639,7 @@ static int cmd_verify(args *a)
     if (a->input_count < 1) return cli_usage_error(TOOL, "verify: expected FILE.rtpack");
     rtp_error err = {0};
     rtp_pack *p;
-    if (cli_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+    if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
     if (verify_deep(p, a->inputs[0], &err)) {
         rtp_pack_close(p);
         return cli_report(TOOL, &err);
@@ -759,7 +755,7 @@ static int cmd_extract(args *a)
         /* Rebuild a one-frame scene from the decoded file: one object per
          * stored object, world-space positions of frame N. */
         rtp_pack *p;
-        if (cli_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
+        if (rtp_pack_open(a->inputs[0], &p, &err)) return cli_report(TOOL, &err);
         const rtp_meta *m = rtp_pack_meta(p);
         const uint32_t file_frames = m->frame_count;
         if (a->frame >= m->frame_count) {

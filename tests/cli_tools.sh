@@ -136,6 +136,36 @@ PY
   check '[ -e "$T/img/box_0002.ppm" ] && [ ! -e "$T/img/box_0003.ppm" ]' "frames before it written, none from it"
   expect 3 "a frame box that a static object leaves is refused at open" "$RTPACK" info "$T/box0.rtpack"
   grep_err "static object .* frame 3" "the error names the static object and the frame"
+  # RAW frames of the twist: verify and rtplay scan each decoded frame once
+  # (the box check is also the finite check) and still tell the two apart:
+  # a NaN in frame 2 is FRAME_DATA's "not finite", a finite 1e30 FRAME_BOUNDS.
+  expect 0 "sample twist" "$RTPACK" sample twist -o "$T/twist" --frames 4
+  expect 0 "compile the twist with RAW frames" "$RTPACK" compile "$T/twist/twist.obj" "$T/twist/twist.pc2" -o "$T/twist_raw.rtpack" --encoding raw -q
+  for val in nan 1e30; do
+    python3 - "$T/twist_raw.rtpack" "$T/twist_${val}_raw.rtpack" "$RTPACK" $val <<'PY'
+import json, struct, subprocess, sys
+src, out, rtpack, val = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4])
+info = json.loads(subprocess.run([rtpack, "info", src, "--json"], capture_output=True, text=True, check=True).stdout)
+sec = {s["type"]: s for s in info["sections"]}
+b = bytearray(open(src, "rb").read())
+rec = sec["FRAME_TABLE"]["offset"] + 2 * 32
+off, size = struct.unpack("<QI", b[rec:rec + 12])
+at = sec["FRAME_DATA"]["offset"] + off + 5 * 12 + 4   # frame 2, vertex 5, y
+b[at:at + 4] = struct.pack("<f", val)
+open(out, "wb").write(b)
+PY
+    "$RESEAL" "$T/twist_${val}_raw.rtpack" "$T/twist_$val.rtpack" >/dev/null 2>&1
+  done
+  expect 0 "a RAW NaN after frame 0 opens" "$RTPACK" info "$T/twist_nan.rtpack"
+  expect 3 "verify refuses the RAW NaN" "$RTPACK" verify "$T/twist_nan.rtpack"
+  grep_err "^rtpack: error: $T/twist_nan.rtpack: FRAME_DATA: frame 2: object 0: vertex 5: coordinate not finite$" "verify: the NaN named as not finite"
+  expect 3 "rtplay refuses the RAW NaN" "$RTPLAY" "$T/twist_nan.rtpack" -o "$T/img/tn_%04d.ppm" --size 8x8
+  grep_err "FRAME_DATA: frame 2: object 0: vertex 5: coordinate not finite$" "rtplay: the NaN named as not finite"
+  check '[ -e "$T/img/tn_0001.ppm" ] && [ ! -e "$T/img/tn_0002.ppm" ]' "RAW NaN: frames before it written, none from it"
+  expect 3 "verify refuses the RAW 1e30" "$RTPACK" verify "$T/twist_1e30.rtpack"
+  grep_err "^rtpack: error: $T/twist_1e30.rtpack: FRAME_BOUNDS: frame 2: object 0: vertex 5 \([^,]*, 1e\+30, [^)]*\) outside the frame's box" "verify: 1e30 named as outside the box"
+  expect 3 "rtplay refuses the RAW 1e30" "$RTPLAY" "$T/twist_1e30.rtpack" -o "$T/img/tb_%04d.ppm" --size 8x8
+  grep_err "FRAME_BOUNDS: frame 2: object 0: vertex 5 \([^,]*, 1e\+30, [^)]*\) outside the frame's box" "rtplay: 1e30 named as outside the box"
 fi
 expect 0 "info" "$RTPACK" info "$T/rigid.rtpack"
 check 'grep -q "rigid" "$T/out" && grep -q "static" "$T/out"' "info lists classes"
@@ -339,11 +369,28 @@ grep_err "dir.obj: not a regular file" "directory: 'not a regular file' naming i
 mkfifo "$T/fs/fifo.obj" "$T/fs/fifo.rtpack" "$T/fs/fifo.aff"
 expect 2 "a FIFO as input (no hang)" timeout 20 "$RTPACK" compile "$T/fs/fifo.obj" -o "$T/fs/x.rtpack"
 grep_err "fifo.obj: not a regular file" "FIFO: 'not a regular file' naming it"
-expect 2 "info on a FIFO (no hang)" timeout 20 "$RTPACK" info "$T/fs/fifo.rtpack"
-expect 2 "rtplay on a FIFO (no hang)" timeout 20 "$RTPLAY" "$T/fs/fifo.rtpack" -o "$T/fs/x.png"
+# The .rtpack reader itself opens through the same gate (rtp_open_regular):
+# a FIFO or a directory never blocks, for every tool that maps a .rtpack.
+mkdir "$T/fs/dir.rtpack"
+for p in fifo dir; do
+  expect 2 "info on a $p (no hang)" timeout 20 "$RTPACK" info "$T/fs/$p.rtpack"
+  grep_err "^rtpack: error: $T/fs/$p.rtpack: not a regular file$" "info on a $p: message"
+  expect 2 "verify on a $p (no hang)" timeout 20 "$RTPACK" verify "$T/fs/$p.rtpack"
+  grep_err "^rtpack: error: $T/fs/$p.rtpack: not a regular file$" "verify on a $p: message"
+  expect 2 "rtplay on a $p (no hang)" timeout 20 "$RTPLAY" "$T/fs/$p.rtpack" -o "$T/fs/x.png"
+  grep_err "^rtplay: error: $T/fs/$p.rtpack: not a regular file$" "rtplay on a $p: message"
+done
 printf 'i 0 fifo.aff\n' > "$T/fs/incl.aff"
 expect 2 "an AFF include that is a FIFO (no hang)" timeout 20 "$RTPACK" compile "$T/fs/incl.aff" -o "$T/fs/x.rtpack"
 grep_err "fifo.aff: not a regular file" "AFF include FIFO named"
+# F15: a 123-byte AFF asking for 1M frames of a keyframed sphere (1.8 GB of
+# positions) is refused at once with exit 4; an explicit --frames is taken as asked.
+printf 'a 0 1 1048576\nk n { transl 4 0 0 0 0 0 0 0 1 1 0 0 0 0 0 2 2 0 0 0 0 0 3 3 0 0 0 0 0 }\nx n { s 0 0 0 1 c 0 0 0 1 0 1 0 1 }\n' > "$T/fs/bomb.aff"
+check '[ $(wc -c < "$T/fs/bomb.aff") = 123 ]' "the AFF bomb is 123 bytes"
+expect 4 "an AFF whose frames expand past the limit" timeout 20 "$RTPACK" compile "$T/fs/bomb.aff" -o "$T/fs/x.rtpack"
+grep_err "^rtpack: error: $T/fs/bomb.aff: sampling 1048576 frames at 2.0 KiB a frame \(positions and transform evaluations\) takes the scene past its expansion limit of 64 MiB \(64 MiB \+ 2 KiB per byte of the 123 bytes of distinct files read\); --frames N samples N frames as asked$" "expansion limit message"
+check '[ $(wc -l < "$T/err") = 1 ]' "expansion limit: one line"
+expect 0 "the same AFF with --frames 3" "$RTPACK" compile "$T/fs/bomb.aff" -o "$T/fs/x.rtpack" -q --frames 3
 # F24: option values.
 expect 1 "compile -o ''" "$RTPACK" compile "$T/fs/a.obj" -o ''
 expect 1 "compile --frames 1e3" "$RTPACK" compile "$T/fs/a.obj" -o "$T/fs/x.rtpack" --frames 1e3

@@ -1176,6 +1176,42 @@ static void test_truncation_at_every_length(void **state)
     free(good.data);
 }
 
+/* rtp_pack_open reads only regular files, through rtp_open_regular: a FIFO
+ * (it used to block in open() waiting for a writer) and a directory fail
+ * at once with RTP_ERR_IO naming the path; an empty file is invalid. */
+static void test_open_only_regular_files(void **state)
+{
+    (void)state;
+    const char *d = rtp_test_tmpdir("format_open");
+    assert_non_null(d);
+    char fifo[4096], dir[4096], empty[4096], want[4200];
+    snprintf(fifo, sizeof fifo, "%.4000s/fifo.rtpack", d);
+    snprintf(dir, sizeof dir, "%.4000s/dir.rtpack", d);
+    snprintf(empty, sizeof empty, "%.4000s/empty.rtpack", d);
+    remove(fifo);
+    rmdir(dir);
+    assert_int_equal(mkfifo(fifo, 0600), 0);
+    assert_int_equal(mkdir(dir, 0700), 0);
+    assert_int_equal(rtp_test_write(empty, "", 0), 0);
+    const char *paths[2] = {fifo, dir};
+    for (int i = 0; i < 2; i++) {
+        rtp_error err = {0};
+        rtp_pack *p = (rtp_pack *)&err;
+        assert_int_equal(rtp_pack_open(paths[i], &p, &err), RTP_ERR_IO);
+        assert_null(p);
+        snprintf(want, sizeof want, "%s: not a regular file", paths[i]);
+        assert_string_equal(err.message, want);
+    }
+    rtp_error err = {0};
+    rtp_pack *p;
+    assert_int_equal(rtp_pack_open(empty, &p, &err), RTP_ERR_INVALID);
+    snprintf(want, sizeof want, "%s: byte 0: empty file", empty);
+    assert_string_equal(err.message, want);
+    remove(fifo);
+    rmdir(dir);
+    remove(empty);
+}
+
 static rtp_hierarchy_rec *bvh_head(const blob *b) { return sec_data(b, RTP_SEC_HIERARCHY, 0); }
 static rtp_bvh_node *bvh_nodes(const blob *b)
 {
@@ -1748,8 +1784,44 @@ static void test_hostile_values(void **state)
         assert_int_equal(rtp_pack_decode_frame(p, 6, pos, &err), RTP_ERR_INVALID);
         assert_non_null(strstr(err.message, "FRAME_DATA: frame 6"));
         assert_non_null(strstr(err.message, "vertex 2"));
-        free(pos);
+        /* The one-pass decode (rtplay, verify: the box check is the finite
+         * check too) names the NaN and the infinity as the decoder does,
+         * and a finite vertex outside the frame's box as FRAME_BOUNDS. */
+        char want[256];
+        const uint32_t obj = (uint32_t)(strstr(err.message, "object ")[7] - '0');
+        snprintf(want, sizeof want, "FRAME_DATA: frame 6: object %u: vertex 2: coordinate not finite", obj);
+        assert_string_equal(err.message, want);
+        rtp_frame_decoder *dec;
+        assert_int_equal(rtp_frame_decoder_create(p, &dec, &err), RTP_OK);
+        assert_int_equal(rtp_frame_decoder_decode_checked(dec, 5, pos, &err), RTP_OK);
+        memset(&err, 0, sizeof err);
+        assert_int_equal(rtp_frame_decoder_decode_checked(dec, 6, pos, &err), RTP_ERR_INVALID);
+        assert_string_equal(err.message, want);
+        rtp_frame_decoder_free(dec);
         rtp_pack_close(p);
+        const float wild[2] = {INFINITY, 1e30f};
+        for (int w = 0; w < 2; w++) {
+            v[7] = wild[w];
+            reseal(&r);
+            assert_int_equal(rtp_pack_open_memory(r.data, r.size, "t", &p, &err), RTP_OK);
+            assert_int_equal(rtp_frame_decoder_create(p, &dec, &err), RTP_OK);
+            memset(&err, 0, sizeof err);
+            assert_int_equal(rtp_frame_decoder_decode_checked(dec, 6, pos, &err), RTP_ERR_INVALID);
+            if (w == 0) {
+                assert_string_equal(err.message, want);
+            } else {
+                snprintf(want, sizeof want,
+                         "FRAME_BOUNDS: frame 6: object %u: vertex 2 (0, 1e+30, -0.5) outside the frame's box "
+                         "[-2 0 -2, 2 1.15873 2] widened by max_error 0",
+                         obj);
+                assert_string_equal(err.message, want);
+                /* The plain decoder sees a finite value: only the box check refuses it. */
+                assert_int_equal(rtp_pack_decode_frame(p, 6, pos, &err), RTP_OK);
+            }
+            rtp_frame_decoder_free(dec);
+            rtp_pack_close(p);
+        }
+        free(pos);
         free(r.data);
     }
 }
@@ -2157,6 +2229,7 @@ int main(void)
         cmocka_unit_test(test_changed_byte_in_each_section),
         cmocka_unit_test(test_large_file_checksum_wins),
         cmocka_unit_test(test_truncation_at_every_length),
+        cmocka_unit_test(test_open_only_regular_files),
         cmocka_unit_test(test_hostile_hierarchies),
         cmocka_unit_test(test_hostile_topology_positions),
         cmocka_unit_test(test_hostile_node_layouts),
