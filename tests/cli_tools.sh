@@ -55,6 +55,38 @@ check 'python3 -c "import json,sys; d=json.load(open(\"$T/out\")); assert d[\"cl
 expect 0 "compile rigid on 1 thread" "$RTPACK" compile "$input" -o "$T/rigid-t1.rtpack" --threads 1 --json
 expect 0 "compile rigid on 2 threads" "$RTPACK" compile "$input" -o "$T/rigid-t2.rtpack" --threads 2 -q
 check 'cmp -s "$T/rigid-t1.rtpack" "$T/rigid-t2.rtpack" && cmp -s "$T/rigid.rtpack" "$T/rigid-t2.rtpack"' "byte-identical files whatever the thread count (--threads, --json, -q not recorded)"
+# A 5.8 KB glTF keying 200 vertices at t = 33000 s asks for 990,001 frames
+# (2.4 GB): past the expansion limit, exit 4 at once; --frames takes a count
+# as asked.
+python3 - "$T/keys.gltf" 33000 <<'PY'
+import json, struct, base64, sys
+n = 200
+pos = b"".join(struct.pack("<3f", i * 0.01, (i % 2) * 0.01, 0) for i in range(n))
+idx = b"".join(struct.pack("<3H", i, i + 1, i + 2) for i in range(n - 2))
+idx += b"\0" * (-len(idx) % 4)
+times = struct.pack("<2f", 0.0, float(sys.argv[2]))
+tr = struct.pack("<6f", 0, 0, 0, 1, 0, 0)
+buf = pos + idx + times + tr
+o_idx, o_t, o_tr = len(pos), len(pos) + len(idx), len(pos) + len(idx) + 8
+g = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+     "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+     "buffers": [{"byteLength": len(buf), "uri": "data:application/octet-stream;base64," + base64.b64encode(buf).decode()}],
+     "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": len(pos)},
+                     {"buffer": 0, "byteOffset": o_idx, "byteLength": (n - 2) * 6},
+                     {"buffer": 0, "byteOffset": o_t, "byteLength": 8},
+                     {"buffer": 0, "byteOffset": o_tr, "byteLength": 24}],
+     "accessors": [{"bufferView": 0, "componentType": 5126, "count": n, "type": "VEC3", "min": [0, 0, 0], "max": [(n - 1) * 0.01, 0.01, 0]},
+                   {"bufferView": 1, "componentType": 5123, "count": (n - 2) * 3, "type": "SCALAR"},
+                   {"bufferView": 2, "componentType": 5126, "count": 2, "type": "SCALAR", "min": [0], "max": [float(sys.argv[2])]},
+                   {"bufferView": 3, "componentType": 5126, "count": 2, "type": "VEC3"}],
+     "animations": [{"samplers": [{"input": 2, "output": 3}], "channels": [{"sampler": 0, "target": {"node": 0, "path": "translation"}}]}]}
+open(sys.argv[1], "w").write(json.dumps(g))
+PY
+expect 4 "glTF whose key times ask for a million frames" "$RTPACK" compile "$T/keys.gltf" -o "$T/keys.rtpack"
+grep_err "keys.gltf: sampling 990001 frames \\(33000 s at 30 fps\\) at 2.5 KiB a frame takes the scene past its expansion limit" "the limit message names the file and the frames"
+check '[ $(wc -l < "$T/err") -eq 1 ] && [ ! -e "$T/keys.rtpack" ]' "one line, no output"
+expect 0 "the same glTF at --frames 4" "$RTPACK" compile "$T/keys.gltf" --frames 4 -o "$T/keys.rtpack"
+
 # Layers (--layer): a static triangle composed with the 12-frame rigid
 # sample; the single-frame layer holds for every frame.
 printf 'v 5 0 0\nv 6 0 0\nv 5 1 0\nf 1 2 3\n' > "$T/tri.obj"

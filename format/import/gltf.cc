@@ -1460,6 +1460,26 @@ void import(Ctx &c)
         frames = uint32_t(f);
     }
     if (frames > MAX_FRAMES) fail(RTP_ERR_USAGE, "%s: %u frames (limit %u)", c.path, frames, MAX_FRAMES);
+    /* The expansion limit on sampling (as the AFF importer's, README "Source
+     * files"): the frames an animation's key times ask for, times what a
+     * frame stores and evaluates, within 64 MiB + 2 KiB per byte of the
+     * glTF and its buffers. A 5.8 KB file keying 200 vertices at t = 33000 s
+     * asked for 2.4 GB. A count the caller gave is taken as asked. */
+    if (!c.opt->frames) {
+        uint64_t per = uint64_t(m.nodes.size()) * 128 + uint64_t(chans.size()) * 16;
+        for (const Instance &in : inst) {
+            const MeshGeom &g = meshes[size_t(in.mesh)];
+            per += uint64_t(g.nv) * 12 * (g.normals ? 2 : 1);
+        }
+        const uint64_t limit = (UINT64_C(64) << 20) + UINT64_C(2048) * c.input_bytes;
+        if (per * frames > limit)
+            fail(RTP_ERR_RUNTIME,
+                 "%s: sampling %u frames (%g s at %g fps) at %.1f KiB a frame takes the scene past its expansion "
+                 "limit of %.0f MiB (64 MiB + 2 KiB per byte of the %llu bytes of glTF and buffers); --frames N "
+                 "samples N frames as asked",
+                 c.path, frames, duration, fps, double(per) / 1024.0, double(limit) / 1048576.0,
+                 (unsigned long long)c.input_bytes);
+    }
     c.scene->frame_count = frames;
     c.scene->seconds_per_frame = spf;
 
