@@ -817,10 +817,7 @@ rtp_status rtp_frames_encode(const rtp_frame_params *prm, uint32_t frame_count, 
         memset(fr, 0, sizeof *fr);
         get(ctx, f, pos);
         if (prm->encoding == RTP_FRAME_QUANTIZED) {
-            for (size_t i = 0; i < n; i++) {
-                double x = floor(((double)pos[i] - prm->origin[i % 3]) / prm->step + 0.5);
-                cur[i] = x <= 0 ? 0u : x >= RTP_GRID_MAX ? RTP_GRID_MAX : (uint32_t)x;
-            }
+            for (size_t i = 0; i < n; i++) cur[i] = rtp_grid_quantize(prm->grid, (int)(i % 3), pos[i]);
         } else {
             memcpy(cur, pos, n * 4);
         }

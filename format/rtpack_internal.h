@@ -8,6 +8,8 @@
 
 #include "rtpack.h"
 
+#include <math.h>
+
 struct rtp_pack {
     const uint8_t *data;
     size_t size;
@@ -48,6 +50,21 @@ static inline float rtp_grid_decode(float origin, float step, uint32_t q)
     return (float)((double)origin + (double)step * (double)(int32_t)q);
 }
 
+/* The QUANTIZED grid of a scene, as META stores it. One owner makes it
+ * (grid_choose in rtpack_write.c) and it travels by value; every
+ * quantization, the frame codec's and the static objects' snap alike, is
+ * rtp_grid_quantize. */
+typedef struct rtp_grid {
+    float origin[3];
+    float step; /* > 0 */
+} rtp_grid;
+
+static inline uint32_t rtp_grid_quantize(rtp_grid g, int axis, float p)
+{
+    const double x = floor(((double)p - (double)g.origin[axis]) / (double)g.step + 0.5);
+    return x <= 0 ? 0u : x >= RTP_GRID_MAX ? RTP_GRID_MAX : (uint32_t)x;
+}
+
 /* Bytes per meshopt vertex of a QUANTIZED/LOSSLESS block of value width
  * code w (rtp_frame_rec.flags bits 1-2): 12 (u32 x, y, z), 8 (u16 x, y, z,
  * zero u16), 4 (u8 x, y, z, zero u8). The vertex codec needs multiples of 4,
@@ -64,7 +81,7 @@ size_t rtp_frame_block_bound(uint32_t vertex_count, uint32_t stride);
  * records) and a malloc'd FRAME_DATA buffer. Deterministic. */
 typedef struct rtp_frame_params {
     uint32_t encoding;        /* rtp_frame_encoding */
-    double origin[3], step;   /* QUANTIZED: the float32 grid values, widened */
+    rtp_grid grid;            /* QUANTIZED only */
     uint32_t gop;             /* >= 1 */
     int no_zstd;
     /* Deforming objects in slot order: their vertex span in the frame data

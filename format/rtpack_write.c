@@ -124,12 +124,26 @@ static double grid_ulp(const float b[6], double tol)
     return ldexp(1.0, ilogb(m) - 23);
 }
 
-/* Chooses the frame encoding and, for QUANTIZED, the scene-wide grid:
- * origin = the scene's bounds minimum, step the largest float32 <=
- * 2 (tolerance - ulp), so |decoded - source| <= step/2 + ulp/2 < tolerance
- * per coordinate (FORMAT.md, "QUANTIZED"). Falls back to LOSSLESS when the
- * tolerance is at or below float resolution or the grid would need more
- * than RTP_GRID_MAX steps. */
+/* The scene-wide grid for an error bound of tol: origin = the scene's
+ * bounds minimum, step the largest float32 <= 2 (tol - ulp), so
+ * |decoded - source| <= step/2 + ulp/2 < tol per coordinate (FORMAT.md,
+ * "QUANTIZED"). Returns 0 (no grid) when tol is at or below float
+ * resolution or the grid would need more than RTP_GRID_MAX steps. */
+static int grid_choose(const float bounds[6], double tol, rtp_grid *out)
+{
+    const double step = 2 * (tol - grid_ulp(bounds, tol));
+    double ext = 0;
+    for (int k = 0; k < 3; k++) ext = fmax(ext, (double)bounds[k + 3] - bounds[k]);
+    float fs = (float)step;
+    if (fs > step) fs = nextafterf(fs, 0);
+    if (!(step > 0) || !(fs > 0) || !isfinite(fs) || ext / fs >= (double)(RTP_GRID_MAX - 2)) return 0;
+    for (int k = 0; k < 3; k++) out->origin[k] = bounds[k];
+    out->step = fs;
+    return 1;
+}
+
+/* Chooses the frame encoding and, for QUANTIZED, the grid (for the finer
+ * grid_tolerance when one is asked); LOSSLESS when no grid fits. */
 static void choose_encoding(const rtp_pack_input *in, const float bounds[6], rtp_meta *meta, rtp_frame_params *prm)
 {
     memset(prm, 0, sizeof *prm);
@@ -138,20 +152,11 @@ static void choose_encoding(const rtp_pack_input *in, const float bounds[6], rtp
     else if (in->frame_mode != RTP_FRAMES_LOSSLESS && in->tolerance > 0) enc = RTP_FRAME_QUANTIZED;
     if (enc == RTP_FRAME_QUANTIZED) {
         const double gt = in->grid_tolerance > 0 && in->grid_tolerance < in->tolerance ? in->grid_tolerance : in->tolerance;
-        double step = 2 * (gt - grid_ulp(bounds, gt));
-        double ext = 0;
-        for (int k = 0; k < 3; k++) ext = fmax(ext, (double)bounds[k + 3] - bounds[k]);
-        float fs = (float)step;
-        if (fs > step) fs = nextafterf(fs, 0);
-        if (!(step > 0) || !(fs > 0) || !isfinite(fs) || ext / fs >= (double)(RTP_GRID_MAX - 2)) {
+        if (!grid_choose(bounds, gt, &prm->grid)) {
             enc = RTP_FRAME_LOSSLESS;
         } else {
-            for (int k = 0; k < 3; k++) {
-                meta->grid_origin[k] = bounds[k];
-                prm->origin[k] = bounds[k];
-            }
-            meta->grid_step = fs;
-            prm->step = fs;
+            memcpy(meta->grid_origin, prm->grid.origin, sizeof meta->grid_origin);
+            meta->grid_step = prm->grid.step;
         }
     }
     meta->frame_encoding = enc;
@@ -316,11 +321,11 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
         for (uint32_t i = 0; i < s->object_count; i++) {
             const rtp_object *o = &s->objects[i];
             if (o->cls == RTP_CLASS_TOPOLOGY) continue;
-            if (o->cls == RTP_CLASS_STATIC && o->fit_error + 0.5 * prm.step + grid_ulp(all, in->tolerance) <= in->tolerance)
+            if (o->cls == RTP_CLASS_STATIC && o->fit_error + 0.5 * prm.grid.step + grid_ulp(all, in->tolerance) <= in->tolerance)
                 for (size_t k = (size_t)at * 3; k < ((size_t)at + o->vertex_count) * 3; k++) {
-                    const double x = floor(((double)base[k] - prm.origin[k % 3]) / prm.step + 0.5);
-                    const uint32_t q = x <= 0 ? 0u : x >= RTP_GRID_MAX ? RTP_GRID_MAX : (uint32_t)x;
-                    base[k] = rtp_grid_decode(meta.grid_origin[k % 3], meta.grid_step, q);
+                    const int axis = (int)(k % 3);
+                    base[k] = rtp_grid_decode(prm.grid.origin[axis], prm.grid.step,
+                                              rtp_grid_quantize(prm.grid, axis, base[k]));
                 }
             at += o->vertex_count;
         }
