@@ -736,7 +736,7 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
     const float *tris = w->tris;
     rtp_ray_pre p;
     rtp_ray_prepare_i(ray, &p);
-    const float tmin = ray->tmin;
+    const float tmin = ray->tmin, tbox = tmin * RTP_TMIN_SCALE;
     int near[3], far[3]; /* rows of a float node: 0..2 lower bounds, 3..5 upper */
     for (int k = 0; k < 3; k++) {
         near[k] = p.neg[k] ? 3 + k : k;
@@ -755,7 +755,7 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
         if (cnt == 0) {
             const rtp_wide_fnode *nd = &nodes[ref];
             float tn[8];
-            unsigned bits = node_test(nd, &p, near, far, tmin, hit->t * RTP_CULL_SCALE, tn);
+            unsigned bits = node_test(nd, &p, near, far, tbox, hit->t * RTP_CULL_SCALE, tn);
             if (bits) {
                 unsigned i = (unsigned)__builtin_ctz(bits);
                 bits &= bits - 1;

@@ -102,6 +102,16 @@ static inline void rtp_ray_prepare_i(const rtp_ray *r, rtp_ray_pre *p)
  * order, and the modes could disagree. */
 #define RTP_CULL_SCALE (1.0f + 0x1p-16f)
 
+/* The same margin at the interval's near end: boxes are tested from
+ * tmin * RTP_TMIN_SCALE (still 0 for tmin = 0), triangles from tmin. A
+ * triangle's computed t and its box's computed exit carry different
+ * rounding errors too (more so when t is small against the triangle's
+ * size: the watertight test's T cancels), so a box whose computed exit
+ * lies barely before tmin may hold a triangle whose t is >= tmin; without
+ * the margin every kernel alike refused such a hit (an interval starting
+ * exactly at a hit), which the brute-force any-hit test found. */
+#define RTP_TMIN_SCALE (1.0f - 0x1p-16f)
+
 /* Traversal stack entries. Validated trees are at most RTP_MAX_TREE_DEPTH
  * deep, and a depth-first traversal keeps at most one entry per level for
  * a binary tree (seven for BVH8), so these sizes leave a wide margin; a

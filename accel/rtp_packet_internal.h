@@ -25,7 +25,8 @@ typedef struct pctx {
     _Alignas(64) float op[3][RTP_PACKET_MAX];   /* origin permuted: org[kx], org[ky], org[kz] */
     _Alignas(64) float sh[3][RTP_PACKET_MAX];   /* sx, sy, sz */
     _Alignas(64) float km[6][RTP_PACKET_MAX];   /* masks kx==0, kx==1, ky==0, ky==1, kz==0, kz==1 */
-    _Alignas(64) float tmin[RTP_PACKET_MAX];
+    _Alignas(64) float tmin[RTP_PACKET_MAX];    /* the triangle tests' */
+    _Alignas(64) float tbox[RTP_PACKET_MAX];    /* the box tests': tmin * RTP_TMIN_SCALE */
     int8_t perm[MAXG][3]; /* kx, ky, kz when uniform over the group's active lanes; perm[g][0] = -1 otherwise */
     uint8_t act[MAXG];
     uint32_t G;

@@ -23,14 +23,14 @@ static int traverse(const rtp_bvh_node *nodes, const float *pos, const uint32_t 
     if (!nodes || !rtp_ray_valid_i(ray)) return 0;
     rtp_ray_pre p;
     rtp_ray_prepare_i(ray, &p);
-    const float tmin = ray->tmin;
+    const float tmin = ray->tmin, tbox = tmin * RTP_TMIN_SCALE;
     stack_entry stack[RTP_STACK_SIZE];
     int sp = 0;
     uint32_t n = 0;
     float te;
     /* The root with the same margin as every other box (and as the packet
      * and wide kernels): see RTP_CULL_SCALE. */
-    if (!rtp_slab(&p, nodes[0].bmin, nodes[0].bmax, tmin, hit->t * RTP_CULL_SCALE, &te)) return 0;
+    if (!rtp_slab(&p, nodes[0].bmin, nodes[0].bmax, tbox, hit->t * RTP_CULL_SCALE, &te)) return 0;
     for (;;) {
         const rtp_bvh_node *nd = &nodes[n];
         if (nd->count) {
@@ -45,8 +45,8 @@ static int traverse(const rtp_bvh_node *nodes, const float *pos, const uint32_t 
             }
             float t_first, t_second;
             const float tcull = hit->t * RTP_CULL_SCALE;
-            int h_first = rtp_slab(&p, nodes[first].bmin, nodes[first].bmax, tmin, tcull, &t_first);
-            int h_second = rtp_slab(&p, nodes[second].bmin, nodes[second].bmax, tmin, tcull, &t_second);
+            int h_first = rtp_slab(&p, nodes[first].bmin, nodes[first].bmax, tbox, tcull, &t_first);
+            int h_second = rtp_slab(&p, nodes[second].bmin, nodes[second].bmax, tbox, tcull, &t_second);
             if (h_first && h_second) {
                 if (sp < RTP_STACK_SIZE) stack[sp++] = (stack_entry){second, t_second};
                 n = first;

@@ -303,6 +303,7 @@ static int setup(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask, rtp_pa
             _mm256_store_ps(c->negm[k] + i0, _mm256_castsi256_ps(_mm256_srai_epi32(_mm256_castps_si256(d[k]), 31)));
         }
         _mm256_store_ps(c->tmin + i0, tmin);
+        _mm256_store_ps(c->tbox + i0, _mm256_mul_ps(tmin, _mm256_set1_ps(RTP_TMIN_SCALE)));
         /* Untraced lanes report RTP_NO_HIT at their tmax; padding lanes are
          * scratch and get +inf. */
         const __m256 pad = _mm256_castsi256_ps(_mm256_cmpgt_epi32(_mm256_set1_epi32((int)(n - i0)),
@@ -414,7 +415,7 @@ static inline int ifc_cull(const pctx *c, const float *p0, const float *p1, cons
 /* Lanes of group g whose ray overlaps the box (rtp_slab's operations). */
 static inline unsigned slab8(const pctx *c, uint32_t g, const float bmin[3], const float bmax[3])
 {
-    __m256 t0 = L(c->tmin, g);
+    __m256 t0 = L(c->tbox, g);
     __m256 t1 = _mm256_mul_ps(L(c->h->t, g), _mm256_set1_ps(RTP_CULL_SCALE));
     for (int k = 0; k < 3; k++) {
         const __m256 o = L(c->o[k], g), inv = L(c->inv[k], g), ng = L(c->negm[k], g);
@@ -431,7 +432,7 @@ static inline unsigned slab8(const pctx *c, uint32_t g, const float bmin[3], con
 /* slab8 for a shared packet (sbox: box - origin taken once per node). */
 static inline unsigned slab8s(const pctx *c, uint32_t g, const sbox *b)
 {
-    __m256 t0 = L(c->tmin, g);
+    __m256 t0 = L(c->tbox, g);
     __m256 t1 = _mm256_mul_ps(L(c->h->t, g), _mm256_set1_ps(RTP_CULL_SCALE));
     for (int k = 0; k < 3; k++) {
         const __m256 inv = L(c->inv[k], g);
@@ -684,11 +685,11 @@ static void bvh_quad(pctx *c, const rtp_bvh_node *nodes, const float *pos, const
         memcpy(c->inv[k] + 4, c->inv[k], 16);
         memcpy(c->negm[k] + 4, c->negm[k], 16);
     }
-    memcpy(c->tmin + 4, c->tmin, 16);
+    memcpy(c->tbox + 4, c->tbox, 16);
     const __m256 o0 = L(c->o[0], 0), o1 = L(c->o[1], 0), o2 = L(c->o[2], 0);
     const __m256 i0 = L(c->inv[0], 0), i1 = L(c->inv[1], 0), i2 = L(c->inv[2], 0);
     const __m256 n0 = L(c->negm[0], 0), n1 = L(c->negm[1], 0), n2 = L(c->negm[2], 0);
-    const __m256 tmin = L(c->tmin, 0), far = _mm256_set1_ps(RTP_FAR_SCALE), cull = _mm256_set1_ps(RTP_CULL_SCALE);
+    const __m256 tbox = L(c->tbox, 0), far = _mm256_set1_ps(RTP_FAR_SCALE), cull = _mm256_set1_ps(RTP_CULL_SCALE);
     /* Usually all four rays have the direction signs of the first. */
     const unsigned act = c->act[0];
     int uni = 1;
@@ -714,7 +715,7 @@ static void bvh_quad(pctx *c, const rtp_bvh_node *nodes, const float *pos, const
             const __m256 A = _mm256_loadu_ps((const float *)&nodes[ca]), B = _mm256_loadu_ps((const float *)&nodes[cb]);
             const __m256 lo = _mm256_permute2f128_ps(A, B, 0x20), hi = _mm256_permute2f128_ps(A, B, 0x31);
             const __m256 ht = _mm256_broadcast_ps((const __m128 *)c->h->t);
-            __m256 t0 = tmin, t1 = _mm256_mul_ps(ht, cull);
+            __m256 t0 = tbox, t1 = _mm256_mul_ps(ht, cull);
 #define QAXIS(K, O, I, N)                                                                                             \
     do {                                                                                                              \
         const __m256 l = _mm256_mul_ps(_mm256_sub_ps(_mm256_permute_ps(lo, 0x55 * K), O), I);                         \
@@ -1013,7 +1014,7 @@ static void wide_quad(pctx *c, const rtp_wide_fnode *nodes, const float *tris)
             for (unsigned r = m; r;) {
                 const unsigned l = (unsigned)__builtin_ctz(r);
                 r &= r - 1;
-                __m256 t0 = _mm256_set1_ps(c->tmin[l]);
+                __m256 t0 = _mm256_set1_ps(c->tbox[l]);
                 __m256 t1 = _mm256_set1_ps(c->h->t[l] * RTP_CULL_SCALE);
                 for (int k = 0; k < 3; k++) {
                     uint32_t neg;

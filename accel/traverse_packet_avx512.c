@@ -37,7 +37,7 @@ static inline __mmask16 signs(const float *a, uint32_t g)
 static inline __mmask16 slab16(const q16 *q, uint32_t g, const float bmin[3], const float bmax[3])
 {
     const pctx *c = q->c;
-    __m512 t0 = L16(c->tmin, g);
+    __m512 t0 = L16(c->tbox, g);
     __m512 t1 = _mm512_mul_ps(_mm512_loadu_ps(c->h->t + 16 * g), _mm512_set1_ps(RTP_CULL_SCALE));
     for (int k = 0; k < 3; k++) {
         const __m512 o = L16(c->o[k], g), inv = L16(c->inv[k], g);
@@ -54,7 +54,7 @@ static inline __mmask16 slab16(const q16 *q, uint32_t g, const float bmin[3], co
 static inline __mmask16 slab16s(const q16 *q, uint32_t g, const sbox *b)
 {
     const pctx *c = q->c;
-    __m512 t0 = L16(c->tmin, g);
+    __m512 t0 = L16(c->tbox, g);
     __m512 t1 = _mm512_mul_ps(_mm512_loadu_ps(c->h->t + 16 * g), _mm512_set1_ps(RTP_CULL_SCALE));
     for (int k = 0; k < 3; k++) {
         const __m512 inv = L16(c->inv[k], g);

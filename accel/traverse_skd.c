@@ -56,7 +56,15 @@ static int traverse(const rtp_skd_node *nodes, const float bmin[3], const float 
     rtp_ray_prepare_i(ray, &p);
     const float tmin = ray->tmin;
     float t0, t1;
-    if (!rtp_skd_root_interval(&p, bmin, bmax, tmin, hit->t, &t0, &t1)) return 0;
+    /* The interval's ends with the BVH's margins (RTP_TMIN_SCALE,
+     * RTP_CULL_SCALE). Far end: a
+     * triangle on the root region's face (a closed mesh's outermost faces
+     * are) meets it at the same true distance, and its computed t may lie
+     * below the region's computed entry; without the margin a ray whose
+     * tmax is exactly that t was refused here, where the BVH's root test
+     * lets it through (and so, from then on, does every child interval,
+     * which inherits this end). */
+    if (!rtp_skd_root_interval(&p, bmin, bmax, tmin * RTP_TMIN_SCALE, hit->t * RTP_CULL_SCALE, &t0, &t1)) return 0;
     skd_entry stack[RTP_STACK_SIZE];
     int sp = 0;
     uint32_t n = 0;
