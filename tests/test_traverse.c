@@ -7,6 +7,7 @@
 #include <setjmp.h>
 #include <cmocka.h>
 
+#include "testmesh.h"
 #include "testutil.h"
 
 #include "rtp_accel.h"
@@ -24,11 +25,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-typedef struct mesh {
-    float *pos;
-    uint32_t *idx;
-    uint32_t nv, nt;
-} mesh;
+typedef tm_mesh mesh;
 
 static uint64_t rng_state;
 static double rnd(void)
@@ -51,73 +48,6 @@ static void mesh_free(mesh *m)
     free(m->pos);
     free(m->idx);
     memset(m, 0, sizeof *m);
-}
-
-/* Closed UV sphere: poles are single vertices, every edge is shared by
- * exactly two triangles. */
-static mesh closed_sphere(uint32_t rings, uint32_t cols, double r, const double c[3])
-{
-    mesh m;
-    mesh_alloc(&m, 2 + (rings - 1) * cols, 2 * cols * (rings - 1));
-    float *p = m.pos;
-    *p++ = (float)c[0], *p++ = (float)c[1], *p++ = (float)(c[2] + r);
-    for (uint32_t i = 1; i < rings; i++)
-        for (uint32_t j = 0; j < cols; j++) {
-            double th = M_PI * i / rings, ph = 2 * M_PI * j / cols;
-            *p++ = (float)(c[0] + r * sin(th) * cos(ph));
-            *p++ = (float)(c[1] + r * sin(th) * sin(ph));
-            *p++ = (float)(c[2] + r * cos(th));
-        }
-    *p++ = (float)c[0], *p++ = (float)c[1], *p++ = (float)(c[2] - r);
-    const uint32_t south = 1 + (rings - 1) * cols;
-    uint32_t *t = m.idx;
-#define RV(i, j) (1 + ((i) - 1) * cols + ((j) % cols))
-    for (uint32_t j = 0; j < cols; j++) *t++ = 0, *t++ = RV(1, j), *t++ = RV(1, j + 1);
-    for (uint32_t i = 1; i + 1 < rings; i++)
-        for (uint32_t j = 0; j < cols; j++) {
-            uint32_t a = RV(i, j), b = RV(i, j + 1), cc = RV(i + 1, j), d = RV(i + 1, j + 1);
-            *t++ = a, *t++ = cc, *t++ = b;
-            *t++ = b, *t++ = cc, *t++ = d;
-        }
-    for (uint32_t j = 0; j < cols; j++) *t++ = south, *t++ = RV(rings - 1, j + 1), *t++ = RV(rings - 1, j);
-#undef RV
-    assert_int_equal((uint32_t)(t - m.idx), 3 * m.nt);
-    return m;
-}
-
-/* Closed cube [-1,1]^3, n x n quads per face, vertices on the integer
- * lattice scaled by 2/n and shared between faces (lattice-indexed). */
-static mesh closed_cube(uint32_t n)
-{
-    mesh m;
-    const uint32_t s = n + 1;
-    mesh_alloc(&m, s * s * s, 12 * n * n);
-    for (uint32_t i = 0; i < s; i++)
-        for (uint32_t j = 0; j < s; j++)
-            for (uint32_t k = 0; k < s; k++) {
-                float *p = m.pos + 3 * ((size_t)(i * s + j) * s + k);
-                p[0] = -1.0f + 2.0f * (float)i / (float)n;
-                p[1] = -1.0f + 2.0f * (float)j / (float)n;
-                p[2] = -1.0f + 2.0f * (float)k / (float)n;
-            }
-    uint32_t *t = m.idx;
-    for (int axis = 0; axis < 3; axis++)
-        for (int side = 0; side < 2; side++)
-            for (uint32_t a = 0; a < n; a++)
-                for (uint32_t b = 0; b < n; b++) {
-                    uint32_t q[4][3];
-                    const uint32_t ua[4] = {a, a + 1, a, a + 1}, vb[4] = {b, b, b + 1, b + 1};
-                    for (int c = 0; c < 4; c++) {
-                        q[c][axis] = side ? n : 0;
-                        q[c][(axis + 1) % 3] = ua[c];
-                        q[c][(axis + 2) % 3] = vb[c];
-                    }
-                    uint32_t id[4];
-                    for (int c = 0; c < 4; c++) id[c] = (q[c][0] * s + q[c][1]) * s + q[c][2];
-                    *t++ = id[0], *t++ = id[1], *t++ = id[3];
-                    *t++ = id[0], *t++ = id[3], *t++ = id[2];
-                }
-    return m;
 }
 
 static mesh soup(uint32_t nt, double org, double size, double tri, uint64_t seed)
@@ -329,7 +259,7 @@ static rtp_ray *bounce_rays(const accel *a, const rtp_ray *p, uint32_t n, uint32
  * parts are returned too, for callers that free them). */
 static mesh sphere_and_soup(uint32_t stacks, uint32_t slices, uint32_t soup_tris, uint64_t seed, mesh *sp, mesh *so)
 {
-    *sp = closed_sphere(stacks, slices, 1.0, (double[3]){0, 0, 0});
+    *sp = tm_closed_sphere(stacks, slices, 1.0, (double[3]){0, 0, 0});
     *so = soup(soup_tris, -1.5, 3.0, 0.08, seed);
     mesh m;
     mesh_alloc(&m, sp->nv + so->nv, sp->nt + so->nt);
@@ -442,10 +372,10 @@ static uint64_t crack_misses(const mesh *m, const float c[3], float R, uint32_t 
 static void test_no_cracks(void **state)
 {
     (void)state;
-    mesh sp = closed_sphere(64, 128, 1.0, (double[3]){0.25, -0.5, 0.125});
+    mesh sp = tm_closed_sphere(64, 128, 1.0, (double[3]){0.25, -0.5, 0.125});
     assert_int_equal(crack_misses(&sp, (float[3]){0.25f, -0.5f, 0.125f}, 2.0f, 500000, 11), 0);
     mesh_free(&sp);
-    mesh cu = closed_cube(32);
+    mesh cu = tm_closed_cube(32);
     assert_int_equal(crack_misses(&cu, (float[3]){0, 0, 0}, 2.0f, 500000, 12), 0);
     /* Axis-parallel rays exactly along lattice lines of the cube's faces:
      * through shared edges and vertices, with +0.0 and -0.0 components. */
@@ -543,7 +473,7 @@ static void test_axis_parallel(void **state)
 static void test_refused(void **state)
 {
     (void)state;
-    mesh m = closed_sphere(8, 16, 1.0, (double[3]){0, 0, 0});
+    mesh m = tm_closed_sphere(8, 16, 1.0, (double[3]){0, 0, 0});
     accel a;
     accel_build(&a, &m);
     const rtp_ray bad[] = {
@@ -666,7 +596,7 @@ static void test_self_intersection(void **state)
     (void)state;
     uint64_t n2;
     /* 1e6 from the origin */
-    mesh sp = closed_sphere(64, 128, 1.0, (double[3]){1e6, 1e6, 1e6});
+    mesh sp = tm_closed_sphere(64, 128, 1.0, (double[3]){1e6, 1e6, 1e6});
     assert_int_equal(self_hits(&sp, (float[3]){1e6f + 2.5f, 1e6f + 1.5f, 1e6f + 2.0f}, (float[3]){1e6f, 1e6f, 1e6f},
                                40, &n2),
                      0);
@@ -679,7 +609,7 @@ static void test_self_intersection(void **state)
     mesh_free(&so);
     /* triangles of 1e-6 of the scene's size: a sphere of radius 1e-6 next to
      * a unit-sized soup, seen from close by */
-    mesh tiny = closed_sphere(16, 32, 1e-6, (double[3]){0.3, 0.2, 0.1});
+    mesh tiny = tm_closed_sphere(16, 32, 1e-6, (double[3]){0.3, 0.2, 0.1});
     mesh big = soup(2000, -1.0, 2.0, 0.05, 4);
     mesh m;
     mesh_alloc(&m, tiny.nv + big.nv, tiny.nt + big.nt);
@@ -1140,7 +1070,7 @@ static void test_wide_blocks(void **state)
 static void test_wide_leaf_counts(void **state)
 {
     (void)state;
-    mesh m = closed_sphere(96, 64, 1.0, (double[3]){0, 0, 0}); /* 12,160 triangles */
+    mesh m = tm_closed_sphere(96, 64, 1.0, (double[3]){0, 0, 0}); /* 12,160 triangles */
     assert_int_equal(m.nt, 12160);
     float lo[3] = {INFINITY, INFINITY, INFINITY}, hi[3] = {-INFINITY, -INFINITY, -INFINITY};
     for (uint32_t v = 0; v < m.nv; v++)

@@ -77,6 +77,75 @@ tm_mesh tm_sphere(uint32_t n, double r)
     return m;
 }
 
+/* Closed meshes (the traversal tests: no cracks, any hit): ----------- */
+
+/* Closed UV sphere: poles are single vertices, every edge is shared by
+ * exactly two triangles. */
+tm_mesh tm_closed_sphere(uint32_t rings, uint32_t cols, double r, const double c[3])
+{
+    tm_mesh m;
+    tm_mesh_alloc(&m, 2 + (rings - 1) * cols, 2 * cols * (rings - 1));
+    float *p = m.pos;
+    *p++ = (float)c[0], *p++ = (float)c[1], *p++ = (float)(c[2] + r);
+    for (uint32_t i = 1; i < rings; i++)
+        for (uint32_t j = 0; j < cols; j++) {
+            double th = M_PI * i / rings, ph = 2 * M_PI * j / cols;
+            *p++ = (float)(c[0] + r * sin(th) * cos(ph));
+            *p++ = (float)(c[1] + r * sin(th) * sin(ph));
+            *p++ = (float)(c[2] + r * cos(th));
+        }
+    *p++ = (float)c[0], *p++ = (float)c[1], *p++ = (float)(c[2] - r);
+    const uint32_t south = 1 + (rings - 1) * cols;
+    uint32_t *t = m.idx;
+#define RV(i, j) (1 + ((i) - 1) * cols + ((j) % cols))
+    for (uint32_t j = 0; j < cols; j++) *t++ = 0, *t++ = RV(1, j), *t++ = RV(1, j + 1);
+    for (uint32_t i = 1; i + 1 < rings; i++)
+        for (uint32_t j = 0; j < cols; j++) {
+            uint32_t a = RV(i, j), b = RV(i, j + 1), cc = RV(i + 1, j), d = RV(i + 1, j + 1);
+            *t++ = a, *t++ = cc, *t++ = b;
+            *t++ = b, *t++ = cc, *t++ = d;
+        }
+    for (uint32_t j = 0; j < cols; j++) *t++ = south, *t++ = RV(rings - 1, j + 1), *t++ = RV(rings - 1, j);
+#undef RV
+    assert_int_equal((uint32_t)(t - m.idx), 3 * m.nt);
+    return m;
+}
+
+/* Closed cube [-1,1]^3, n x n quads per face, vertices on the integer
+ * lattice scaled by 2/n and shared between faces (lattice-indexed). */
+tm_mesh tm_closed_cube(uint32_t n)
+{
+    tm_mesh m;
+    const uint32_t s = n + 1;
+    tm_mesh_alloc(&m, s * s * s, 12 * n * n);
+    for (uint32_t i = 0; i < s; i++)
+        for (uint32_t j = 0; j < s; j++)
+            for (uint32_t k = 0; k < s; k++) {
+                float *p = m.pos + 3 * ((size_t)(i * s + j) * s + k);
+                p[0] = -1.0f + 2.0f * (float)i / (float)n;
+                p[1] = -1.0f + 2.0f * (float)j / (float)n;
+                p[2] = -1.0f + 2.0f * (float)k / (float)n;
+            }
+    uint32_t *t = m.idx;
+    for (int axis = 0; axis < 3; axis++)
+        for (int side = 0; side < 2; side++)
+            for (uint32_t a = 0; a < n; a++)
+                for (uint32_t b = 0; b < n; b++) {
+                    uint32_t q[4][3];
+                    const uint32_t ua[4] = {a, a + 1, a, a + 1}, vb[4] = {b, b, b + 1, b + 1};
+                    for (int c = 0; c < 4; c++) {
+                        q[c][axis] = side ? n : 0;
+                        q[c][(axis + 1) % 3] = ua[c];
+                        q[c][(axis + 2) % 3] = vb[c];
+                    }
+                    uint32_t id[4];
+                    for (int c = 0; c < 4; c++) id[c] = (q[c][0] * s + q[c][1]) * s + q[c][2];
+                    *t++ = id[0], *t++ = id[1], *t++ = id[3];
+                    *t++ = id[0], *t++ = id[3], *t++ = id[2];
+                }
+    return m;
+}
+
 /* Hard cases --------------------------------------------------------- */
 
 /* (c + d, c - d, c): vertex mean and box centre both equal c. */
