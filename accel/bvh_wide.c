@@ -646,87 +646,7 @@ typedef struct wentry {
     float t;
 } wentry;
 
-/* Slab tests of one node's children; returns the hit mask of the used
- * slots (rtp_wide_used: why), entry distances in tn (8 floats).
- * near[k] / far[k]: axis k's near and far row (0..2 lo, 3..5 hi) for this
- * ray's direction signs. */
-static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p, const int near[3], const int far[3],
-                                 float tmin, float tmax, float *tn)
-{
-    const float *rows = &nd->lo[0][0];
-#ifdef WIDE_AVX2
-    __m256 t0 = _mm256_set1_ps(tmin), t1 = _mm256_set1_ps(tmax);
-    for (int k = 0; k < 3; k++) {
-        const __m256 ro = _mm256_set1_ps(p->org[k]), ri = _mm256_set1_ps(p->inv[k]);
-        const __m256 tnk = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(rows + 8 * near[k]), ro), ri);
-        const __m256 tfk = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(rows + 8 * far[k]), ro), ri),
-                                         _mm256_set1_ps(RTP_FAR_SCALE));
-        t0 = _mm256_max_ps(tnk, t0); /* NaN in tnk: returns t0 */
-        t1 = _mm256_min_ps(tfk, t1);
-    }
-    _mm256_storeu_ps(tn, t0);
-    return (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)) & rtp_wide_used(nd);
-#else
-    unsigned bits = 0;
-    for (int i = 0; i < RTP_WIDE_WIDTH; i++) {
-        float t0 = tmin, t1 = tmax;
-        for (int k = 0; k < 3; k++) {
-            const float tnk = (rows[8 * near[k] + i] - p->org[k]) * p->inv[k];
-            const float tfk = (rows[8 * far[k] + i] - p->org[k]) * p->inv[k] * RTP_FAR_SCALE;
-            t0 = tnk > t0 ? tnk : t0;
-            t1 = tfk < t1 ? tfk : t1;
-        }
-        tn[i] = t0;
-        if (t0 <= t1) bits |= 1u << i;
-    }
-    return bits & rtp_wide_used(nd);
-#endif
-}
-
-#ifdef WIDE_AVX2
-#define WRAY_ARG , &wr
-#else
-#define WRAY_ARG
-#endif
-
-/* Triangles [first, first + cnt) of a leaf child, block by block
- * (rtp_wide_block.h); 1 when hit improved (any: as soon as something is
- * hit). */
-static inline int leaf_test(const float *tris, uint32_t first, uint32_t cnt, const rtp_ray_pre *p,
-#ifdef WIDE_AVX2
-                            const wray *r,
-#endif
-                            float tmin, rtp_hit *hit, int any)
-{
-    int found = 0;
-    for (uint32_t s = first, e = first + cnt; s < e; s += RTP_WIDE_BLOCK) {
-        const uint32_t m = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
-        const float *blk = tris + (size_t)s * 9;
-#ifdef WIDE_AVX2
-        unsigned slow;
-        if (block_test(blk, m, s, r, tmin, hit, any, &slow)) {
-            if (any) return 1;
-            found = 1;
-        }
-        for (; slow; slow &= slow - 1) {
-            const unsigned j = (unsigned)__builtin_ctz(slow);
-            if (block_lane(p, tmin, blk, m, j, s + j, hit)) {
-                if (any) return 1;
-                found = 1;
-            }
-        }
-#else
-        for (uint32_t j = 0; j < m; j++)
-            if (block_lane(p, tmin, blk, m, j, s + j, hit)) {
-                if (any) return 1;
-                found = 1;
-            }
-#endif
-    }
-    return found;
-}
-
-static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit, int any)
+static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit)
 {
     hit->t = ray->tmax;
     hit->u = hit->v = 0;
@@ -734,20 +654,11 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
     if (!w || !w->fnodes || !rtp_ray_valid_i(ray)) return 0;
     const rtp_wide_fnode *nodes = w->fnodes;
     const float *tris = w->tris;
+    wray wr;
     rtp_ray_pre p;
     rtp_ray_prepare_i(ray, &p);
+    wray_init(&p, &wr);
     const float tmin = ray->tmin, tbox = tmin * RTP_TMIN_SCALE;
-    int near[3], far[3]; /* rows of a float node: 0..2 lower bounds, 3..5 upper */
-    for (int k = 0; k < 3; k++) {
-        near[k] = p.neg[k] ? 3 + k : k;
-        far[k] = p.neg[k] ? k : 3 + k;
-    }
-#ifdef WIDE_AVX2
-    wray wr;
-    wr.k[0] = p.kx, wr.k[1] = p.ky, wr.k[2] = p.kz;
-    wr.s[0] = _mm256_set1_ps(p.sx), wr.s[1] = _mm256_set1_ps(p.sy), wr.s[2] = _mm256_set1_ps(p.sz);
-    for (int k = 0; k < 3; k++) wr.o[k] = _mm256_set1_ps(p.org[wr.k[k]]);
-#endif
     wentry stack[RTP_WIDE_STACK_SIZE];
     int sp = 0;
     uint32_t ref = 0, cnt = 0;
@@ -755,7 +666,7 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
         if (cnt == 0) {
             const rtp_wide_fnode *nd = &nodes[ref];
             float tn[8];
-            unsigned bits = node_test(nd, &p, near, far, tbox, hit->t * RTP_CULL_SCALE, tn);
+            unsigned bits = node_test(nd, &p, &wr, tbox, hit->t * RTP_CULL_SCALE, tn);
             if (bits) {
                 unsigned i = (unsigned)__builtin_ctz(bits);
                 bits &= bits - 1;
@@ -765,27 +676,6 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
                     continue;
                 }
                 if (sp + RTP_WIDE_WIDTH > RTP_WIDE_STACK_SIZE) goto pop; /* refused trees only */
-                if (any) {
-                    /* Nothing is culled until the ray ends, so no order:
-                     * this node's leaves right away (each may end the ray,
-                     * with no stack traffic), then its inner children. */
-                    unsigned inner = 0;
-                    bits |= 1u << i;
-                    do {
-                        const unsigned j = (unsigned)__builtin_ctz(bits);
-                        bits &= bits - 1;
-                        if (!nd->count[j]) inner |= 1u << j;
-                        else if (leaf_test(tris, nd->child[j], nd->count[j], &p WRAY_ARG, tmin, hit, 1)) return 1;
-                    } while (bits);
-                    if (!inner) goto pop;
-                    i = (unsigned)__builtin_ctz(inner);
-                    inner &= inner - 1;
-                    for (; inner; inner &= inner - 1)
-                        stack[sp++] = (wentry){nd->child[__builtin_ctz(inner)], 0, 0.0f};
-                    ref = nd->child[i];
-                    cnt = 0;
-                    continue;
-                }
                 /* Insertion into [base, sp), descending t: the closest ends on top. */
                 const int base = sp;
                 for (;;) {
@@ -805,8 +695,8 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
                 cnt = stack[sp].cnt;
                 continue;
             }
-        } else if (leaf_test(tris, ref, cnt, &p WRAY_ARG, tmin, hit, any) && any) {
-            return 1;
+        } else {
+            leaf_test(tris, ref, cnt, &p, &wr, tmin, hit, 0);
         }
     pop:
         for (;;) {
@@ -819,10 +709,57 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit,
     }
 }
 
-int rtp_wide_intersect1(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit) { return wtraverse(w, ray, hit, 0); }
+int rtp_wide_intersect1(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit) { return wtraverse(w, ray, hit); }
 
-int rtp_wide_occluded1(const rtp_wide *w, const rtp_ray *ray)
+/* Any hit: nothing is culled before the ray ends, so there is no order to
+ * keep and no distance to store. The inner children a node's test hits are
+ * prefetched (four lines each), then its leaf children are tested while
+ * those lines arrive (each may end the ray, with no stack traffic), and the
+ * inner children go on the stack (the first one is taken at once).
+ * Prefetching the leaves' blocks as well, or all but the first one tested,
+ * was slower on the bunny and the horse (bench_trace, AO rays): their
+ * blocks are mostly in L2, and the loop over their lines costs more than it
+ * hides; the 1M grid's nodes are not, and the node prefetch is worth about
+ * 5% there. */
+static int woccluded(const rtp_wide *w, const rtp_ray *ray)
 {
-    rtp_hit h;
-    return wtraverse(w, ray, &h, 1);
+    if (!w || !w->fnodes || !rtp_ray_valid_i(ray)) return 0;
+    const rtp_wide_fnode *nodes = w->fnodes;
+    const float *tris = w->tris;
+    wray wr;
+    rtp_ray_pre p;
+    rtp_ray_prepare_i(ray, &p);
+    wray_init(&p, &wr);
+    const float tmin = ray->tmin, tbox = tmin * RTP_TMIN_SCALE, tcull = ray->tmax * RTP_CULL_SCALE;
+    rtp_hit hit = {ray->tmax, 0, 0, RTP_NO_HIT};
+    uint32_t stack[RTP_WIDE_STACK_SIZE];
+    int sp = 0;
+    uint32_t ref = 0;
+    for (;;) {
+        const rtp_wide_fnode *nd = &nodes[ref];
+        float tn[8];
+        unsigned bits = node_test(nd, &p, &wr, tbox, tcull, tn), inner = 0, leaves = 0;
+        for (unsigned b = bits; b; b &= b - 1) {
+            const unsigned j = (unsigned)__builtin_ctz(b);
+            if (nd->count[j]) {
+                leaves |= 1u << j;
+            } else {
+                inner |= 1u << j;
+                wide_prefetch(w, nd->child[j], 0);
+            }
+        }
+        for (; leaves; leaves &= leaves - 1) {
+            const unsigned j = (unsigned)__builtin_ctz(leaves);
+            if (leaf_test(tris, nd->child[j], nd->count[j], &p, &wr, tmin, &hit, 1)) return 1;
+        }
+        if (inner && sp + RTP_WIDE_WIDTH <= RTP_WIDE_STACK_SIZE) { /* else: refused trees only */
+            ref = nd->child[__builtin_ctz(inner)];
+            for (inner &= inner - 1; inner; inner &= inner - 1) stack[sp++] = nd->child[__builtin_ctz(inner)];
+            continue;
+        }
+        if (sp == 0) return 0;
+        ref = stack[--sp];
+    }
 }
+
+int rtp_wide_occluded1(const rtp_wide *w, const rtp_ray *ray) { return woccluded(w, ray); }

@@ -1,8 +1,11 @@
-/* rtp_wide_block.h - the test of one ray against one triangle block of the
- * wide tree (layout: rtp_wide.h), shared by the single-ray traversal
- * (bvh_wide.c) and the large-packet kernel on the BVH8 (traverse_packet.c,
- * which runs it lane by lane where few rays of a group reach a leaf), so
- * both answer with the very same operations.
+/* rtp_wide_block.h - one ray against the wide tree: its per-ray constants
+ * (wray), the test of one node's eight children (node_test), of one
+ * triangle block (block_test) and of a leaf's blocks (leaf_test), shared by
+ * the single-ray traversals (bvh_wide.c) and the packet kernels on the BVH8
+ * (traverse_packet.c: the large-packet kernel runs the block test lane by
+ * lane where few rays of a group reach a leaf, the secondary kernels run
+ * node and leaf tests ray by ray), so all answer with the very same
+ * operations.
  *
  * Up to eight triangles on the eight AVX2 lanes, lane by lane the
  * operations of rtp_tri_test (separate mul/sub intrinsics, and ISO C11
@@ -38,13 +41,51 @@ static inline int block_lane(const rtp_ray_pre *p, float tmin, const float *blk,
     return 1;
 }
 
-#ifdef WIDE_AVX2
-/* The block test's per-ray constants, broadcast once: origin and shear in
- * kx, ky, kz order. */
+/* A child's float node (four lines) or triangle blocks, fetched ahead of
+ * use: a pushed child while nearer siblings are traced (large packets),
+ * the inner children an occlusion ray reaches while it tests the node's
+ * leaves (bvh_wide.c). The blocks are 36 bytes a triangle and mostly not in
+ * any cache when a packet first reaches them. */
+static inline void wide_prefetch(const rtp_wide *w, uint32_t ref, uint32_t cnt)
+{
+    if (!cnt) {
+        const char *p = (const char *)&w->fnodes[ref];
+        for (int l = 0; l < 4; l++) __builtin_prefetch(p + 64 * l);
+        return;
+    }
+    /* Addresses as integers: rounding down to the line, or stepping past
+     * the end, would be out-of-object pointer arithmetic. */
+    const uintptr_t e = (uintptr_t)(w->tris + (size_t)(ref + cnt) * 9);
+    for (uintptr_t a = (uintptr_t)(w->tris + (size_t)ref * 9) & ~(uintptr_t)63; a < e; a += 64)
+        __builtin_prefetch((const char *)a);
+}
+
+/* A ray's constants for the wide tree, set once per ray (wray_init): the
+ * rows of a float node that hold its near and far planes (0..2 lower
+ * bounds, 3..5 upper, by the direction's signs), and for the block test
+ * the origin and shear in kx, ky, kz order, broadcast. */
 typedef struct wray {
+#ifdef WIDE_AVX2
     __m256 o[3], s[3];
+#endif
     int k[3];
+    int near[3], far[3];
 } wray;
+
+static inline void wray_init(const rtp_ray_pre *p, wray *r)
+{
+    r->k[0] = p->kx, r->k[1] = p->ky, r->k[2] = p->kz;
+    for (int k = 0; k < 3; k++) {
+        r->near[k] = p->neg[k] ? 3 + k : k;
+        r->far[k] = p->neg[k] ? k : 3 + k;
+    }
+#ifdef WIDE_AVX2
+    r->s[0] = _mm256_set1_ps(p->sx), r->s[1] = _mm256_set1_ps(p->sy), r->s[2] = _mm256_set1_ps(p->sz);
+    for (int k = 0; k < 3; k++) r->o[k] = _mm256_set1_ps(p->org[r->k[k]]);
+#endif
+}
+
+#ifdef WIDE_AVX2
 
 /* Lanes 0..m-1 of a block as a mask. */
 static inline __m256 block_live(uint32_t m)
@@ -58,10 +99,15 @@ static inline __m256 block_live(uint32_t m)
  * primary packet) can share it. */
 static inline void block_rows(const float *blk, uint32_t m, const int k[3], const __m256 o[3], __m256 d[9])
 {
-    const __m256i lm = _mm256_castps_si256(block_live(m));
+    /* Whole 8-float loads, not masked ones: a row of m < 8 triangles runs
+     * on into the next row (or, for the very last row, into the 32 zero
+     * bytes rtp_wide_build allocates past the blocks), and lanes m..7 are
+     * masked off by block_live in every decision of block_hit. Same
+     * answers; a few percent on single occlusion rays (bench_trace AO
+     * pass, three runs each under load: grid1m 0.91-0.96x of
+     * rtcOccluded1 with masked loads, 0.94-0.99x with these). */
     for (int v = 0; v < 3; v++)
-        for (int a = 0; a < 3; a++)
-            d[3 * v + a] = _mm256_sub_ps(_mm256_maskload_ps(blk + (size_t)(v * 3 + k[a]) * m, lm), o[a]);
+        for (int a = 0; a < 3; a++) d[3 * v + a] = _mm256_sub_ps(_mm256_loadu_ps(blk + (size_t)(v * 3 + k[a]) * m), o[a]);
 }
 
 /* The rest of rtp_tri_test, operation for operation, on the rows of a
@@ -130,5 +176,76 @@ static inline int block_test(const float *blk, uint32_t m, uint32_t s, const wra
     return block_hit(d, m, s, r->s, tmin, hit, any, slow);
 }
 #endif
+
+/* Slab tests of one node's children; returns the hit mask of the used
+ * slots (rtp_wide_used: why), entry distances in tn (8 floats).
+ * The rows read are the ray's near and far planes (wray). */
+static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p, const wray *r, float tmin, float tmax,
+                                 float *tn)
+{
+    const int *near = r->near, *far = r->far;
+    const float *rows = &nd->lo[0][0];
+#ifdef WIDE_AVX2
+    __m256 t0 = _mm256_set1_ps(tmin), t1 = _mm256_set1_ps(tmax);
+    for (int k = 0; k < 3; k++) {
+        const __m256 ro = _mm256_set1_ps(p->org[k]), ri = _mm256_set1_ps(p->inv[k]);
+        const __m256 tnk = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(rows + 8 * near[k]), ro), ri);
+        const __m256 tfk = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(rows + 8 * far[k]), ro), ri),
+                                         _mm256_set1_ps(RTP_FAR_SCALE));
+        t0 = _mm256_max_ps(tnk, t0); /* NaN in tnk: returns t0 */
+        t1 = _mm256_min_ps(tfk, t1);
+    }
+    _mm256_storeu_ps(tn, t0);
+    return (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)) & rtp_wide_used(nd);
+#else
+    unsigned bits = 0;
+    for (int i = 0; i < RTP_WIDE_WIDTH; i++) {
+        float t0 = tmin, t1 = tmax;
+        for (int k = 0; k < 3; k++) {
+            const float tnk = (rows[8 * near[k] + i] - p->org[k]) * p->inv[k];
+            const float tfk = (rows[8 * far[k] + i] - p->org[k]) * p->inv[k] * RTP_FAR_SCALE;
+            t0 = tnk > t0 ? tnk : t0;
+            t1 = tfk < t1 ? tfk : t1;
+        }
+        tn[i] = t0;
+        if (t0 <= t1) bits |= 1u << i;
+    }
+    return bits & rtp_wide_used(nd);
+#endif
+}
+
+/* Triangles [first, first + cnt) of a leaf child, block by block
+ * (block_test, then block_lane for the lanes it leaves); 1 when hit improved (any: as soon as something is
+ * hit). */
+static inline int leaf_test(const float *tris, uint32_t first, uint32_t cnt, const rtp_ray_pre *p, const wray *r,
+                            float tmin, rtp_hit *hit, int any)
+{
+    int found = 0;
+    for (uint32_t s = first, e = first + cnt; s < e; s += RTP_WIDE_BLOCK) {
+        const uint32_t m = e - s < RTP_WIDE_BLOCK ? e - s : RTP_WIDE_BLOCK;
+        const float *blk = tris + (size_t)s * 9;
+#ifdef WIDE_AVX2
+        unsigned slow;
+        if (block_test(blk, m, s, r, tmin, hit, any, &slow)) {
+            if (any) return 1;
+            found = 1;
+        }
+        for (; slow; slow &= slow - 1) {
+            const unsigned j = (unsigned)__builtin_ctz(slow);
+            if (block_lane(p, tmin, blk, m, j, s + j, hit)) {
+                if (any) return 1;
+                found = 1;
+            }
+        }
+#else
+        for (uint32_t j = 0; j < m; j++)
+            if (block_lane(p, tmin, blk, m, j, s + j, hit)) {
+                if (any) return 1;
+                found = 1;
+            }
+#endif
+    }
+    return found;
+}
 
 #endif

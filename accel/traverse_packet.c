@@ -1152,23 +1152,6 @@ static void wide_leaf(pctx *c, const float *tris, const wpentry *en)
     }
 }
 
-/* A pushed child's node or triangle blocks, fetched while its nearer
- * siblings are traced (the blocks are 36 bytes a triangle, mostly not in
- * any cache when a packet first reaches them). */
-static inline void wide_prefetch(const rtp_wide *w, uint32_t ref, uint32_t cnt)
-{
-    if (!cnt) {
-        const char *p = (const char *)&w->fnodes[ref];
-        for (int l = 0; l < 4; l++) _mm_prefetch(p + 64 * l, _MM_HINT_T0);
-        return;
-    }
-    /* Addresses as integers: rounding down to the line, or stepping past
-     * the end, would be out-of-object pointer arithmetic. */
-    const uintptr_t e = (uintptr_t)(w->tris + (size_t)(ref + cnt) * 9);
-    for (uintptr_t a = (uintptr_t)(w->tris + (size_t)ref * 9) & ~(uintptr_t)63; a < e; a += 64)
-        _mm_prefetch((const char *)a, _MM_HINT_T0);
-}
-
 /* An inner node reached by groups [g, e): its children's boxes decoded
  * once, culled at once by the frustum, then each survivor's first and last
  * group (first_group / last_group inside [g, e)); the survivors go on the
