@@ -109,10 +109,20 @@ typedef struct rtp_hit {
 /* Rejects NaN/Inf components and a zero direction (returns 0). */
 int rtp_ray_valid(const rtp_ray *r);
 
-/* Closest hit on a BVH. Returns 1 on hit. */
+/* Closest hit on a BVH. Returns 1 on hit. A hit is a triangle whose
+ * watertight test (rtp_intersect_triangle's) gives tmin <= t <= tmax: both
+ * ends of the interval are closed. */
 int rtp_bvh_intersect1(const rtp_bvh_node *nodes, const float *positions,
                        const uint32_t *indices, const rtp_ray *ray, rtp_hit *hit);
-/* Any hit within [tmin, tmax]: returns 1 if occluded. */
+
+/* Any hit (occlusion). Every any-hit function of accel/ (single rays and
+ * packets, BVH2, BVH8 and skd) keeps one convention: a ray is occluded iff
+ * some triangle's watertight test gives a t with tmin <= t <= tmax, the
+ * same closed interval, and the same t, as the closest-hit functions, so
+ * occluded1(ray) == intersect1(ray) on the same structure for every ray; a
+ * ray refused by rtp_ray_valid is not occluded. The first hit found ends
+ * the ray: children are visited in no particular order and no distance is
+ * kept. Returns 1 if occluded. */
 int rtp_bvh_occluded1(const rtp_bvh_node *nodes, const float *positions,
                       const uint32_t *indices, const rtp_ray *ray);
 
@@ -213,6 +223,23 @@ uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positi
 uint32_t rtp_skd_intersect_packet(const rtp_skd_node *nodes, const float bmin[3], const float bmax[3],
                                   const float *positions, const uint32_t *indices, const rtp_ray_packet *pk,
                                   rtp_packet_hits *hits, rtp_packet_stats *stats);
+
+/* Any hit of every active ray of a packet (the any-hit convention above):
+ * bit i of occluded (RTP_PACKET_MAX / 32 words, every word written) is set
+ * iff ray i is active, valid and occluded; returns the number set. The
+ * packet needs no coherence: AO, shadow and bounce rays with different
+ * origins and directions are what it is for. Sizes 1..4 (2x2) run the 2x2
+ * kernel, larger ones groups of 8 lanes (two groups, 16 rays, are one
+ * 16-lane group on the AVX-512 kernel when rtp_packet_simd says "avx512")
+ * with the closest-hit packet kernels' traversal: each lane has its own
+ * termination bit, leaves the traversal at the end of the first leaf that
+ * hits it, and the packet stops when every lane has. Packets of 64 or 256
+ * rays with a common origin also get the frustum culling. Reentrant and
+ * read-only on the tree (stats: one per thread); the packet and occluded
+ * may be in any memory. The scalar build traces single rays. */
+uint32_t rtp_bvh_occluded_packet(const rtp_bvh_node *nodes, const float *positions, const uint32_t *indices,
+                                 const rtp_ray_packet *pk, uint32_t occluded[RTP_PACKET_MAX / 32],
+                                 rtp_packet_stats *stats);
 
 #ifdef __cplusplus
 }

@@ -28,8 +28,10 @@ typedef struct pctx {
     _Alignas(64) float tmin[RTP_PACKET_MAX];    /* the triangle tests' */
     _Alignas(64) float tbox[RTP_PACKET_MAX];    /* the box tests': tmin * RTP_TMIN_SCALE */
     int8_t perm[MAXG][3]; /* kx, ky, kz when uniform over the group's active lanes; perm[g][0] = -1 otherwise */
-    uint8_t act[MAXG];
+    uint8_t act[MAXG];   /* lanes still traced; any-hit kernels clear a lane once it is occluded */
     uint32_t G;
+    int any;       /* any hit: a lane retires at the end of the first leaf that hits it */
+    uint32_t live; /* active lanes not retired; a traversal stops at 0 */
     int neg[3]; /* traversal order: the sign of the first active ray */
     int frustum;
     int shared; /* common origin so[] and the direction signs neg[] on every active lane */

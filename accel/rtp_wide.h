@@ -151,6 +151,32 @@ int rtp_wide_occluded1(const rtp_wide *w, const rtp_ray *ray);
 uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, const uint32_t *indices,
                                    const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats);
 
+/* Secondary (incoherent) packets on the wide tree: rays with no common
+ * origin or direction (ambient occlusion, shadows, diffuse bounces), in
+ * runs of up to RTP_SECONDARY_MAX consecutive rays of the packet (a 2x2,
+ * 4x2 or 4x4 block of pixels' secondary rays, or one pixel's samples).
+ * Each node a run reaches is fetched once and tested by each ray of the
+ * run that reached it, one child per lane (the single-ray node test), and
+ * leaves are tested ray by ray with the single-ray block test, so a ray
+ * pays only for the nodes it reaches itself, not for its neighbours' lanes
+ * as in a group kernel.
+ *  - rtp_wide_intersect_secondary: closest hits, as rtp_wide_intersect_packet
+ *    (the same answers bit for bit, inactive or refused rays RTP_NO_HIT at
+ *    their tmax, lanes past size untouched; hits 32-byte aligned).
+ *  - rtp_wide_occluded_packet: any hit (rtp_accel.h's convention; the
+ *    answers of rtp_wide_occluded1): bit i of occluded (RTP_PACKET_MAX / 32
+ *    words, every word written) set iff ray i is active, valid and
+ *    occluded; returns the number set. A ray is dropped from the run as
+ *    soon as it is occluded, and the run ends when all its rays are.
+ * Packets of up to RTP_PACKET_MAX rays; the rays in active; the packet may
+ * live in any memory. Reentrant and read-only on the tree (stats: one per
+ * thread). The scalar build traces single rays. */
+#define RTP_SECONDARY_MAX 16
+uint32_t rtp_wide_intersect_secondary(const rtp_wide *w, const rtp_ray_packet *pk, rtp_packet_hits *hits,
+                                      rtp_packet_stats *stats);
+uint32_t rtp_wide_occluded_packet(const rtp_wide *w, const rtp_ray_packet *pk, uint32_t occluded[RTP_PACKET_MAX / 32],
+                                  rtp_packet_stats *stats);
+
 /* Checks a wide tree: child indices greater than the parent's and in
  * range, leaf children covering every triangle exactly once, every leaf
  * child's decoded box containing its triangles' vertices and its blocks

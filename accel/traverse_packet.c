@@ -44,6 +44,16 @@
  *    on 16-lane groups (traverse_packet_avx512.c, its own translation unit
  *    compiled for AVX-512, picked at the first call by rtp_packet_simd;
  *    RTPACK_SIMD=avx2 in the environment keeps the AVX2 kernel).
+ *  - secondary (incoherent) packets on the BVH8, closest and any hit
+ *    (wide_multi_closest / wide_multi_any, rtp_wide_intersect_secondary
+ *    and rtp_wide_occluded_packet): runs of up to 16 rays, each node tested
+ *    ray by ray with the single-ray node test, so a ray pays only for the
+ *    nodes it reaches (comment at the kernels).
+ *  - any hit on the BVH2 (rtp_bvh_occluded_packet): the 2x2, group and
+ *    AVX-512 kernels above with c->any set: a lane whose hit mask gets a
+ *    hit in a leaf is cleared from its group's active mask at the end of
+ *    that leaf (retire), so it is not tested again, and the traversal stops
+ *    once no lane is left (c->live).
  *  When all active rays of a large packet share their origin and direction
  *  signs (primary rays, c->shared), box - origin is one float for the whole
  *  packet: taken once per node, the lanes only multiply by their
@@ -189,6 +199,49 @@ uint32_t rtp_skd_intersect_packet(const rtp_skd_node *nodes, const float bmin[3]
     const single_ctx x = {nodes, bmin, bmax, positions, indices};
     return single_rays(pk, hits, stats, one_skd, &x);
 }
+
+uint32_t rtp_wide_intersect_secondary(const rtp_wide *w, const rtp_ray_packet *pk, rtp_packet_hits *hits,
+                                      rtp_packet_stats *stats)
+{
+    const single_ctx x = {w, NULL, NULL, NULL, NULL};
+    return single_rays(pk, hits, stats, one_wide, &x);
+}
+
+/* Any hit, ray by ray through `one`. */
+static uint32_t single_occluded(const rtp_ray_packet *pk, uint32_t *occluded, rtp_packet_stats *stats,
+                                int (*one)(const single_ctx *, const rtp_ray *), const single_ctx *x)
+{
+    uint32_t n = 0;
+    memset(occluded, 0, RTP_PACKET_MAX / 8);
+    stats_add_packet(stats);
+    if (pk->size > RTP_PACKET_MAX) return 0; /* as the SIMD build */
+    for (uint32_t i = 0; i < pk->size; i++) {
+        if (!is_active(pk, i)) continue;
+        rtp_ray r;
+        get_ray(pk, i, &r);
+        if (!rtp_ray_valid(&r) && stats) stats->invalid_rays++;
+        if (one(x, &r)) occluded[i >> 5] |= 1u << (i & 31), n++;
+    }
+    return n;
+}
+
+static int occ_bvh(const single_ctx *x, const rtp_ray *r) { return rtp_bvh_occluded1(x->nodes, x->positions, x->indices, r); }
+static int occ_wide(const single_ctx *x, const rtp_ray *r) { return rtp_wide_occluded1(x->nodes, r); }
+
+uint32_t rtp_bvh_occluded_packet(const rtp_bvh_node *nodes, const float *positions, const uint32_t *indices,
+                                 const rtp_ray_packet *pk, uint32_t occluded[RTP_PACKET_MAX / 32],
+                                 rtp_packet_stats *stats)
+{
+    const single_ctx x = {nodes, NULL, NULL, positions, indices};
+    return single_occluded(pk, occluded, stats, occ_bvh, &x);
+}
+
+uint32_t rtp_wide_occluded_packet(const rtp_wide *w, const rtp_ray_packet *pk, uint32_t occluded[RTP_PACKET_MAX / 32],
+                                  rtp_packet_stats *stats)
+{
+    const single_ctx x = {w, NULL, NULL, NULL, NULL};
+    return single_occluded(pk, occluded, stats, occ_wide, &x);
+}
 #else
 
 static inline __m256 L(const float *a, uint32_t g) { return _mm256_load_ps(a + 8 * g); }
@@ -246,6 +299,8 @@ static int setup(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask, rtp_pa
     c->h = hits;
     c->st = st;
     c->frustum = c->shared = c->uperm = 0; /* packet_begin sets them for more than one group */
+    c->any = 0;
+    c->live = 0;
     int first = -1;
     const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f), inf = _mm256_set1_ps(INFINITY);
     for (uint32_t g = 0; g < c->G; g++) {
@@ -268,6 +323,7 @@ static int setup(pctx *c, const rtp_ray_packet *pk, const uint32_t *mask, rtp_pa
         if (st) st->invalid_rays += (uint64_t)__builtin_popcount(on & ~valid);
         on &= valid;
         c->act[g] = (uint8_t)on;
+        c->live += (uint32_t)__builtin_popcount(on);
         /* Lanes not traced get a harmless ray: origin 0, direction +x. */
         _Alignas(32) static const uint32_t bits[8] = {1, 2, 4, 8, 16, 32, 64, 128};
         const __m256i bv = _mm256_load_si256((const __m256i *)bits);
@@ -564,6 +620,17 @@ static inline void tri8(pctx *c, uint32_t g, unsigned m, const float *p0, const 
     tri8s(c, g, m, p0, p1, p2, 1, prim);
 }
 
+/* Any hit: the lanes of group g that have a hit (every hit the kernels
+ * keep has tmin <= t <= tmax) are occluded and leave the traversal. */
+static inline void retire(pctx *c, uint32_t g)
+{
+    const __m256i prim = _mm256_load_si256((const __m256i *)(c->h->prim + 8 * g));
+    const unsigned hit = ~(unsigned)_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpeq_epi32(prim, _mm256_set1_epi32(-1)))) &
+                         c->act[g];
+    c->act[g] &= (uint8_t)~hit;
+    c->live -= (uint32_t)__builtin_popcount(hit);
+}
+
 static inline void leaf(pctx *c, uint32_t g0, uint32_t e, unsigned m0, const float bmin[3], const float bmax[3],
                         const float *pos, const uint32_t *idx, uint32_t first, uint32_t count, int ifc)
 {
@@ -589,6 +656,7 @@ static inline void leaf(pctx *c, uint32_t g0, uint32_t e, unsigned m0, const flo
             const uint32_t *t = idx + (size_t)(first + i) * 3;
             tri8(c, g, m, pos + (size_t)t[0] * 3, pos + (size_t)t[1] * 3, pos + (size_t)t[2] * 3, first + i);
         }
+        if (c->any) retire(c, g);
     }
 }
 
@@ -656,7 +724,7 @@ static void bvh_packet(pctx *c, const rtp_bvh_node *nodes, const float *pos, con
             continue;
         }
     pop:
-        if (sp == 0) return;
+        if (sp == 0 || !c->live) return; /* live: 0 once every lane is occluded (any hit) */
         --sp;
         n = stack[sp].node;
         g = stack[sp].g;
@@ -706,6 +774,7 @@ static void bvh_quad(pctx *c, const rtp_bvh_node *nodes, const float *pos, const
                 const uint32_t *t = idx + (size_t)i * 3;
                 tri8(c, 0, m, pos + (size_t)t[0] * 3, pos + (size_t)t[1] * 3, pos + (size_t)t[2] * 3, i);
             }
+            if (c->any) retire(c, 0);
             goto pop;
         }
         {
@@ -759,10 +828,11 @@ static void bvh_quad(pctx *c, const rtp_bvh_node *nodes, const float *pos, const
         }
     pop:
         for (;;) {
-            if (sp == 0) return;
+            if (sp == 0 || !c->live) return;
             const qentry *e = &stack[--sp];
             const __m128 tc = _mm_mul_ps(_mm_load_ps(c->h->t), _mm_set1_ps(RTP_CULL_SCALE));
-            m = e->m & (unsigned)_mm_movemask_ps(_mm_cmp_ps(_mm_load_ps(e->tn), tc, _CMP_LE_OQ));
+            /* act: an any-hit packet's rays that are not occluded yet */
+            m = e->m & c->act[0] & (unsigned)_mm_movemask_ps(_mm_cmp_ps(_mm_load_ps(e->tn), tc, _CMP_LE_OQ));
             if (m) {
                 n = e->node;
                 break;
@@ -1261,6 +1331,259 @@ uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, co
     mean_dir(&c, pk, dir);
     wide_packet(&c, w, dir);
     return packet_end(&c, pk, hits);
+}
+
+/* ------------------------------------------- secondary packets, BVH8
+ *
+ * Up to RTP_SECONDARY_MAX incoherent rays (ambient occlusion, shadows,
+ * bounces: no common origin, directions anywhere). A popped node is tested
+ * by each ray that reached it, on eight lanes, one child per lane: the
+ * single-ray node test (node_test), ray after ray. The rays share the
+ * node's fetch and their tests are independent work for the core, while a
+ * ray pays only for the nodes it reaches itself (a group test, one ray per
+ * lane, pays for every lane at every node, and incoherent rays leave most
+ * lanes idle below the top levels). What each ray reached is gathered into
+ * per-child ray masks: byte j of cm[0] / cm[1] holds the rays 0..7 / 8..15
+ * that reached child j (_pdep_u64 spreads a ray's eight child bits one per
+ * byte). Leaves are tested ray by ray with the single-ray leaf test
+ * (leaf_test), so every ray gets rtp_wide_intersect1's or
+ * rtp_wide_occluded1's answer bit for bit. */
+
+/* A ray's single-ray constants, made from the packet's working set (the
+ * same bits as rtp_ray_prepare). */
+typedef struct mray {
+    wray wr;
+    rtp_ray_pre p;
+    float tmin, tbox, tcull;
+} mray;
+
+static void multi_rays(const pctx *c, uint32_t b0, uint32_t act, mray *R)
+{
+    for (uint32_t a = act; a; a &= a - 1) {
+        const uint32_t l = (uint32_t)__builtin_ctz(a);
+        lane_pre(c, b0 + l, &R[l].p);
+        wray_init(&R[l].p, &R[l].wr);
+        R[l].tmin = c->tmin[b0 + l], R[l].tbox = c->tbox[b0 + l];
+        R[l].tcull = c->h->t[b0 + l] * RTP_CULL_SCALE; /* any hit: the ray's tmax, never lowered */
+    }
+}
+
+/* The rays that reached child j (cm: the per-child masks above). */
+static inline uint32_t child_rays(const uint64_t cm[2], unsigned j)
+{
+    return (uint32_t)((cm[0] >> (8 * j)) & 0xFFu) | (uint32_t)((cm[1] >> (8 * j)) & 0xFFu) << 8;
+}
+
+/* Any hit for the lanes act (bit i: lane b0 + i) of up to 16; returns the
+ * occluded ones. No order and no distances: a node's leaf children are
+ * tested at once by the rays that reach them (each may end its ray), its
+ * inner children are prefetched and pushed with their rays, and a ray that
+ * is occluded leaves every mask from then on; the packet ends when all are. */
+typedef struct maentry {
+    uint32_t ref, m;
+} maentry;
+
+static uint32_t wide_multi_any(const pctx *c, const rtp_wide *w, uint32_t b0, uint32_t act)
+{
+    mray R[RTP_SECONDARY_MAX];
+    multi_rays(c, b0, act, R);
+    const rtp_wide_fnode *nodes = w->fnodes;
+    const float *tris = w->tris;
+    maentry stack[RTP_WIDE_STACK_SIZE];
+    int sp = 0;
+    uint32_t ref = 0, m = act, done = 0;
+    for (;;) {
+        const rtp_wide_fnode *nd = &nodes[ref];
+        uint64_t cm[2] = {0, 0};
+        unsigned reached = 0, inner = 0;
+        for (uint32_t r = m; r; r &= r - 1) {
+            const unsigned l = (unsigned)__builtin_ctz(r);
+            float tn[8];
+            const unsigned bits = node_test(nd, &R[l].p, &R[l].wr, R[l].tbox, R[l].tcull, tn);
+            reached |= bits;
+            cm[l >> 3] |= _pdep_u64(bits, 0x0101010101010101ull) << (l & 7);
+        }
+        for (unsigned b = reached; b; b &= b - 1) {
+            const unsigned j = (unsigned)__builtin_ctz(b);
+            if (!nd->count[j]) inner |= 1u << j, wide_prefetch(w, nd->child[j], 0);
+        }
+        for (unsigned b = reached & ~inner; b; b &= b - 1) {
+            const unsigned j = (unsigned)__builtin_ctz(b);
+            for (uint32_t r = child_rays(cm, j) & ~done; r; r &= r - 1) {
+                const unsigned l = (unsigned)__builtin_ctz(r);
+                rtp_hit h = {c->h->t[b0 + l], 0, 0, RTP_NO_HIT};
+                if (leaf_test(tris, nd->child[j], nd->count[j], &R[l].p, &R[l].wr, R[l].tmin, &h, 1)) done |= 1u << l;
+            }
+            if (done == act) return done;
+        }
+        if (sp + RTP_WIDE_WIDTH <= RTP_WIDE_STACK_SIZE) /* else: refused trees only */
+            for (unsigned b = inner; b; b &= b - 1) {
+                const unsigned j = (unsigned)__builtin_ctz(b);
+                const uint32_t rm = child_rays(cm, j) & ~done;
+                if (rm) stack[sp++] = (maentry){nd->child[j], rm};
+            }
+        for (;;) {
+            if (sp == 0) return done;
+            --sp;
+            m = stack[sp].m & ~done;
+            if (m) break;
+        }
+        ref = stack[sp].ref;
+    }
+}
+
+/* Closest hits for the lanes act (bit i: lane b0 + i) into the working
+ * set's hits. Children go on the stack sorted by the least entry distance
+ * of their rays (nearest on top), with each ray's own entry distance; a pop
+ * keeps the rays that still enter before their closest hit, ray by ray
+ * what rtp_wide_intersect1 does. */
+typedef struct mcentry {
+    uint32_t ref, cnt, m; /* cnt 0: inner node ref; else triangles [ref, ref + cnt) */
+    float key;
+    float tn[RTP_SECONDARY_MAX];
+} mcentry;
+
+static void wide_multi_closest(pctx *c, const rtp_wide *w, uint32_t b0, uint32_t act)
+{
+    mray R[RTP_SECONDARY_MAX];
+    multi_rays(c, b0, act, R);
+    rtp_packet_hits *H = c->h;
+    const rtp_wide_fnode *nodes = w->fnodes;
+    const float *tris = w->tris;
+    mcentry stack[RTP_WIDE_STACK_SIZE];
+    int sp = 0;
+    uint32_t ref = 0, cnt = 0, m = act;
+    _Alignas(32) float tn[RTP_SECONDARY_MAX][8];
+    for (;;) {
+        if (!cnt) {
+            const rtp_wide_fnode *nd = &nodes[ref];
+            uint64_t cm[2] = {0, 0};
+            unsigned reached = 0;
+            for (uint32_t r = m; r; r &= r - 1) {
+                const unsigned l = (unsigned)__builtin_ctz(r);
+                const unsigned bits =
+                    node_test(nd, &R[l].p, &R[l].wr, R[l].tbox, H->t[b0 + l] * RTP_CULL_SCALE, tn[l]);
+                reached |= bits;
+                cm[l >> 3] |= _pdep_u64(bits, 0x0101010101010101ull) << (l & 7);
+            }
+            if (reached && sp + RTP_WIDE_WIDTH <= RTP_WIDE_STACK_SIZE) { /* else: refused trees only */
+                const int base = sp;
+                for (unsigned b = reached; b; b &= b - 1) {
+                    const unsigned j = (unsigned)__builtin_ctz(b);
+                    mcentry e;
+                    e.ref = nd->child[j], e.cnt = nd->count[j], e.m = child_rays(cm, j), e.key = INFINITY;
+                    for (uint32_t r = e.m; r; r &= r - 1) {
+                        const unsigned l = (unsigned)__builtin_ctz(r);
+                        e.tn[l] = tn[l][j];
+                        e.key = tn[l][j] < e.key ? tn[l][j] : e.key;
+                    }
+                    int i = sp++; /* insertion into [base, sp), descending key: the nearest ends on top */
+                    while (i > base && stack[i - 1].key < e.key) {
+                        stack[i] = stack[i - 1];
+                        i--;
+                    }
+                    stack[i] = e;
+                }
+            }
+        } else {
+            for (uint32_t r = m; r; r &= r - 1) {
+                const unsigned l = (unsigned)__builtin_ctz(r), i = b0 + l;
+                rtp_hit h = {H->t[i], H->u[i], H->v[i], H->prim[i]};
+                if (leaf_test(tris, ref, cnt, &R[l].p, &R[l].wr, R[l].tmin, &h, 0))
+                    H->t[i] = h.t, H->u[i] = h.u, H->v[i] = h.v, H->prim[i] = h.prim;
+            }
+        }
+        for (;;) {
+            if (sp == 0) return;
+            const mcentry *e = &stack[--sp];
+            m = 0;
+            for (uint32_t r = e->m; r; r &= r - 1) {
+                const unsigned l = (unsigned)__builtin_ctz(r);
+                if (e->tn[l] <= H->t[b0 + l] * RTP_CULL_SCALE) m |= 1u << l;
+            }
+            if (m) {
+                ref = e->ref, cnt = e->cnt;
+                break;
+            }
+        }
+    }
+}
+
+/* Lanes [b0, b0 + 16) of the working set as a mask. */
+static inline uint32_t lanes16(const pctx *c, uint32_t b0)
+{
+    const uint32_t g = b0 / 8;
+    return c->act[g] | (g + 1 < c->G ? (uint32_t)c->act[g + 1] << 8 : 0);
+}
+
+uint32_t rtp_wide_intersect_secondary(const rtp_wide *w, const rtp_ray_packet *pk, rtp_packet_hits *hits,
+                                      rtp_packet_stats *stats)
+{
+    stats_add_packet(stats);
+    if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
+    pctx c;
+    rtp_packet_hits pad;
+    rtp_packet_hits *h = pk->size % 8 ? &pad : hits;
+    if (!setup(&c, pk, pk->active, h, stats) || !w || !w->fnodes || !w->tris) {
+        for (uint32_t i = 0; i < pk->size; i++) hits->prim[i] = RTP_NO_HIT, hits->t[i] = pk->tmax[i], hits->u[i] = hits->v[i] = 0;
+        return 0;
+    }
+    for (uint32_t b0 = 0; b0 < pk->size; b0 += RTP_SECONDARY_MAX) {
+        const uint32_t act = lanes16(&c, b0);
+        if (act) wide_multi_closest(&c, w, b0, act);
+    }
+    return packet_end(&c, pk, hits);
+}
+
+/* Occlusion bits out of a working set's hits (any-hit group kernels). */
+static uint32_t occluded_bits(const rtp_ray_packet *pk, const rtp_packet_hits *h, uint32_t *occluded)
+{
+    uint32_t n = 0;
+    for (uint32_t i = 0; i < pk->size; i++)
+        if (h->prim[i] != RTP_NO_HIT) occluded[i >> 5] |= 1u << (i & 31), n++;
+    return n;
+}
+
+uint32_t rtp_wide_occluded_packet(const rtp_wide *w, const rtp_ray_packet *pk, uint32_t occluded[RTP_PACKET_MAX / 32],
+                                  rtp_packet_stats *stats)
+{
+    stats_add_packet(stats);
+    memset(occluded, 0, RTP_PACKET_MAX / 8);
+    if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
+    pctx c;
+    rtp_packet_hits h;
+    if (!setup(&c, pk, pk->active, &h, stats) || !w || !w->fnodes || !w->tris) return 0;
+    uint32_t n = 0;
+    for (uint32_t b0 = 0; b0 < pk->size; b0 += RTP_SECONDARY_MAX) {
+        const uint32_t act = lanes16(&c, b0);
+        if (!act) continue;
+        const uint32_t occ = wide_multi_any(&c, w, b0, act);
+        occluded[b0 >> 5] |= occ << (b0 & 31);
+        n += (uint32_t)__builtin_popcount(occ);
+    }
+    return n;
+}
+
+/* Any hit on the BVH2: the closest-hit kernels with c.any set, so a lane
+ * leaves the traversal (retire) at the end of the first leaf that hits it
+ * and a packet stops once every lane has. */
+uint32_t rtp_bvh_occluded_packet(const rtp_bvh_node *nodes, const float *positions, const uint32_t *indices,
+                                 const rtp_ray_packet *pk, uint32_t occluded[RTP_PACKET_MAX / 32],
+                                 rtp_packet_stats *stats)
+{
+    stats_add_packet(stats);
+    memset(occluded, 0, RTP_PACKET_MAX / 8);
+    if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
+    pctx c;
+    rtp_packet_hits h;
+    if (!packet_begin(&c, pk, &h, &h, nodes != NULL, stats)) return 0;
+    c.any = 1;
+    if (pk->size <= 4) bvh_quad(&c, nodes, positions, indices);
+#ifdef RTPACK_AVX512
+    else if (c.G > 1 && simd() == 2) rtp_bvh_packet_avx512(&c, nodes, positions, indices);
+#endif
+    else bvh_packet(&c, nodes, positions, indices);
+    return occluded_bits(pk, &h, occluded);
 }
 
 static void merge(const rtp_ray_packet *pk, const uint32_t *mask, const rtp_packet_hits *from, rtp_packet_hits *to)

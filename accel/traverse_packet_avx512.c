@@ -147,7 +147,17 @@ static inline void tri16(const q16 *q, uint32_t g, __mmask16 m, const float *p0,
     }
 }
 
-static inline void leaf16(const q16 *q, uint32_t g0, uint32_t e, __mmask16 m0, const float bmin[3],
+/* Any hit: group g's lanes with a hit are occluded and leave (retire in
+ * traverse_packet.c, on 16 lanes). */
+static inline void retire16(q16 *q, uint32_t g)
+{
+    const __mmask16 hit =
+        _mm512_cmpneq_epi32_mask(_mm512_loadu_si512(q->c->h->prim + 16 * g), _mm512_set1_epi32(-1)) & q->act[g];
+    q->act[g] &= (__mmask16)~hit;
+    q->c->live -= (uint32_t)__builtin_popcount(hit);
+}
+
+static inline void leaf16(q16 *q, uint32_t g0, uint32_t e, __mmask16 m0, const float bmin[3],
                           const float bmax[3], const float *pos, const uint32_t *idx, uint32_t first, uint32_t count)
 {
     const sbox sb = q->c->shared ? shared_box(q->c, bmin, bmax) : (sbox){{0, 0, 0}, {0, 0, 0}};
@@ -158,6 +168,7 @@ static inline void leaf16(const q16 *q, uint32_t g0, uint32_t e, __mmask16 m0, c
             const uint32_t *t = idx + (size_t)(first + i) * 3;
             tri16(q, g, m, pos + (size_t)t[0] * 3, pos + (size_t)t[1] * 3, pos + (size_t)t[2] * 3, first + i);
         }
+        if (q->c->any) retire16(q, g);
     }
 }
 
@@ -225,7 +236,7 @@ void rtp_bvh_packet_avx512(pctx *c, const rtp_bvh_node *nodes, const float *pos,
             continue;
         }
     pop:
-        if (sp == 0) return;
+        if (sp == 0 || !c->live) return; /* live: 0 once every lane is occluded (any hit) */
         --sp;
         n = stack[sp].node;
         g = stack[sp].g;

@@ -18,10 +18,12 @@ endforeach()
 # Decodes the PNGs it writes with libspng, independently of render/.
 target_link_libraries(test_render_image PRIVATE PkgConfig::SPNG)
 add_dependencies(test_render_image rtpack_oiio)
-# The packet kernels again with the AVX-512 dispatch turned off, so an
-# AVX-512 machine tests both paths.
+# The packet kernels (closest and any hit) again with the AVX-512 dispatch
+# turned off, so an AVX-512 machine tests both paths.
 add_test(NAME test_traverse_avx2 COMMAND test_traverse WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
 set_tests_properties(test_traverse_avx2 PROPERTIES TIMEOUT 600 ENVIRONMENT "RTPACK_BIN_DIR=${PROJECT_BINARY_DIR};RTPACK_SIMD=avx2")
+add_test(NAME test_occluded_avx2 COMMAND test_occluded WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+set_tests_properties(test_occluded_avx2 PROPERTIES TIMEOUT 600 ENVIRONMENT "RTPACK_BIN_DIR=${PROJECT_BINARY_DIR};RTPACK_SIMD=avx2")
 file(GLOB TEST_SH CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/cli_*.sh)
 foreach(sh ${TEST_SH})
   get_filename_component(name ${sh} NAME_WE)
