@@ -181,12 +181,21 @@ static int bvh2_occ(const rtp_geometry *g, const rtp_ray *r)
 {
     return rtp_bvh_occluded1(g->nodes, g->positions, g->triangles, r);
 }
+static uint32_t bvh2_occ_pk(const rtp_geometry *g, const rtp_ray_packet *pk, uint32_t *occ, rtp_packet_stats *st)
+{
+    return rtp_bvh_occluded_packet(g->nodes, g->positions, g->triangles, pk, occ, st);
+}
 static uint32_t bvh2_pk(const rtp_geometry *g, const rtp_ray_packet *pk, rtp_packet_hits *h, rtp_packet_stats *st)
 {
     return rtp_bvh_intersect_packet(g->nodes, g->positions, g->triangles, pk, h, st);
 }
 static int bvh8_1(const rtp_geometry *g, const rtp_ray *r, rtp_hit *h) { return rtp_wide_intersect1(g->wide, r, h); }
 static int bvh8_occ(const rtp_geometry *g, const rtp_ray *r) { return rtp_wide_occluded1(g->wide, r); }
+static uint32_t bvh8_occ_pk(const rtp_geometry *g, const rtp_ray_packet *pk, uint32_t *occ, rtp_packet_stats *st)
+{
+    /* runs of 16 rays on the secondary kernel */
+    return rtp_wide_occluded_packet(g->wide, pk, occ, st);
+}
 static uint32_t bvh8_pk(const rtp_geometry *g, const rtp_ray_packet *pk, rtp_packet_hits *h, rtp_packet_stats *st)
 {
     /* 2x2: one node fetch per packet; 8x8 / 16x16: the BVH8 group kernel */
@@ -227,8 +236,11 @@ rtp_tracer rtp_tracer_select(rtp_trace_kind kind, uint32_t packet, int precise)
     t.tile = size == 3 ? 16 : size == 2 ? 8 : size == 1 ? 2 : 1;
     if (kind > RTP_TRACE_SKD) kind = RTP_TRACE_NONE;
     switch (kind) {
-    case RTP_TRACE_BVH2: t.intersect1 = precise ? bvh2_precise_1 : bvh2_1, t.occluded1 = bvh2_occ, t.packet = bvh2_pk; break;
-    case RTP_TRACE_BVH8: t.intersect1 = bvh8_1, t.occluded1 = bvh8_occ, t.packet = bvh8_pk; break;
+    case RTP_TRACE_BVH2:
+        t.intersect1 = precise ? bvh2_precise_1 : bvh2_1, t.occluded1 = bvh2_occ, t.packet = bvh2_pk;
+        t.occluded_packet = bvh2_occ_pk;
+        break;
+    case RTP_TRACE_BVH8: t.intersect1 = bvh8_1, t.occluded1 = bvh8_occ, t.packet = bvh8_pk, t.occluded_packet = bvh8_occ_pk; break;
     case RTP_TRACE_SKD: t.intersect1 = skd_1, t.occluded1 = skd_occ, t.packet = skd_pk; break;
     default: t.intersect1 = none_1, t.occluded1 = none_occ; break;
     }
@@ -288,12 +300,78 @@ static int trace(const frame_ctx *c, const rtp_ray *r, rtp_hit *hit, const rtp_g
     return got;
 }
 
-static int occluded(const frame_ctx *c, const rtp_ray *r)
+/* A tile's secondary rays (AO, shadows): gathered while its pixels are
+ * shaded, traced as any-hit packets of incoherent rays
+ * (rtp_tracer.occluded_packet; the BVH8's secondary kernel takes runs of 16
+ * rays: two pixels' eight AO samples, one origin each) once a packet is
+ * full and when the tile is done. The pixels they shade wait in pend, and
+ * sec_finish writes their colour from the count of rays that reached
+ * nothing: the same answers as one occluded1 call per ray (the packets
+ * answer ray by ray what occluded1 does), so the same images. */
+typedef struct sec_pixel {
+    float *col;
+    float lit;     /* shadow: n.l, the light's weight when its ray is open */
+    uint32_t open; /* rays that reached nothing */
+    int ao;        /* 1: AO (colour from open / ao_n), 0: shadow */
+} sec_pixel;
+
+typedef struct sec_batch {
+    rtp_ray_packet pk;
+    uint16_t owner[RTP_PACKET_MAX]; /* the pend index of each ray */
+    sec_pixel pend[RTP_MAX_TILE * RTP_MAX_TILE];
+    uint32_t np;
+} sec_batch;
+
+static const float base_rgb[3] = {0.80f, 0.74f, 0.62f};
+
+/* Traces the gathered rays through the geometry list: a ray is occluded
+ * when any geometry occludes it, and one occluded leaves the packet before
+ * the next geometry. */
+static void sec_trace(const frame_ctx *c, sec_batch *b)
 {
+    rtp_ray_packet *pk = &b->pk;
+    const uint32_t n = pk->size;
+    if (!n) return;
+    uint32_t occ[RTP_PACKET_MAX / 32] = {0};
     uint32_t i = 0;
-    for (const rtp_geometry *x = c->g; x; x = x->next, i++)
-        if (c->tr[i].occluded1(x, r)) return 1;
-    return 0;
+    for (const rtp_geometry *x = c->g; x && i < c->geom_count; x = x->next, i++) {
+        uint32_t o[RTP_PACKET_MAX / 32] = {0};
+        if (c->tr[i].occluded_packet) {
+            c->tr[i].occluded_packet(x, pk, o, NULL);
+        } else {
+            for (uint32_t k = 0; k < n; k++) {
+                if (!(pk->active[k >> 5] >> (k & 31) & 1u)) continue;
+                const rtp_ray r = {{pk->ox[k], pk->oy[k], pk->oz[k]}, pk->tmin[k], {pk->dx[k], pk->dy[k], pk->dz[k]}, pk->tmax[k]};
+                if (c->tr[i].occluded1(x, &r)) o[k >> 5] |= 1u << (k & 31);
+            }
+        }
+        uint32_t left = 0;
+        for (uint32_t w = 0; w < RTP_PACKET_MAX / 32; w++) occ[w] |= o[w], pk->active[w] &= ~o[w], left |= pk->active[w];
+        if (!left) break;
+    }
+    for (uint32_t k = 0; k < n; k++)
+        if (!(occ[k >> 5] >> (k & 31) & 1u)) b->pend[b->owner[k]].open++;
+    pk->size = 0;
+    memset(pk->active, 0, sizeof pk->active);
+}
+
+static void sec_add(const frame_ctx *c, sec_batch *b, const rtp_ray *r, uint32_t owner)
+{
+    if (b->pk.size == RTP_PACKET_MAX) sec_trace(c, b);
+    b->owner[b->pk.size] = (uint16_t)owner;
+    rtp_packet_set(&b->pk, b->pk.size++, r);
+}
+
+/* The rest of the tile's rays, then the waiting pixels' colours. */
+static void sec_finish(const frame_ctx *c, sec_batch *b)
+{
+    sec_trace(c, b);
+    for (uint32_t i = 0; i < b->np; i++) {
+        const sec_pixel *p = &b->pend[i];
+        const float k = p->ao ? 0.1f + 0.9f * ((float)p->open / c->ao_n) : 0.15f + 0.85f * (p->open ? p->lit : 0);
+        for (int q = 0; q < 3; q++) p->col[q] = srgb(base_rgb[q] * k);
+    }
+    b->np = 0;
 }
 
 static inline void background(uint32_t y, uint32_t h, float col[3])
@@ -302,9 +380,10 @@ static inline void background(uint32_t y, uint32_t h, float col[3])
     col[0] = srgb(b), col[1] = srgb(b), col[2] = srgb(b * 1.2f);
 }
 
-/* Shades pixel (x, y) from its primary ray and hit; returns secondary rays. */
+/* Shades pixel (x, y) from its primary ray and hit; returns secondary rays
+ * (AO and shadow pixels are finished by sec_finish, their rays in sb). */
 static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray *r, const rtp_hit *hit, int got,
-                      const rtp_geometry *hg, uint32_t prim_base)
+                      const rtp_geometry *hg, uint32_t prim_base, sec_batch *sb)
 {
     const rtp_geometry *g = hg;
     const rtp_render_options *opt = c->opt;
@@ -352,7 +431,7 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
     }
     float dirn[3] = {r->dir[0] / dl, r->dir[1] / dl, r->dir[2] / dl};
     float lam = fabsf(dot3(n, dirn));
-    static const float base[3] = {0.80f, 0.74f, 0.62f};
+    const float *base = base_rgb;
     float hp[3], org[3];
     for (int k = 0; k < 3; k++) hp[k] = r->org[k] + r->dir[k] * hit->t;
     if (opt->shade == RTP_SHADE_NORMAL) {
@@ -366,7 +445,8 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
         float sgn = n[2] >= 0 ? 1.0f : -1.0f, a = -1.0f / (sgn + n[2]), b = n[0] * n[1] * a;
         float tx[3] = {1 + sgn * n[0] * n[0] * a, sgn * b, -sgn * n[0]};
         float ty[3] = {b, sgn + n[1] * n[1] * a, -n[1]};
-        uint32_t open = 0;
+        const uint32_t me = sb->np++;
+        sb->pend[me] = (sec_pixel){col, 0, 0, 1};
         for (uint32_t sidx = 0; sidx < c->ao_n; sidx++) {
             uint32_t hsh = hash32((uint32_t)px * 9781u + sidx * 6271u + opt->seed * 31337u);
             float u1 = (hsh & 0xFFFF) / 65536.0f, u2 = (hsh >> 16) / 65536.0f;
@@ -378,24 +458,24 @@ static uint32_t shade(const frame_ctx *c, uint32_t x, uint32_t y, const rtp_ray 
             sr.tmin = 0;
             sr.tmax = 0.25f * c->diag;
             if (dot3(sr.dir, ng) <= 0) continue; /* below the geometric surface: occluded */
-            open += !occluded(c, &sr);
+            sec_add(c, sb, &sr, me);
         }
         secondary += c->ao_n;
-        float k = (float)open / c->ao_n;
-        for (int q = 0; q < 3; q++) col[q] = srgb(base[q] * (0.1f + 0.9f * k));
     } else if (opt->shade == RTP_SHADE_SHADOW) {
         float nl = dot3(n, c->light);
-        float lit = 0;
         if (nl > 0 && dot3(ng, c->light) > 0) {
             rtp_ray sr;
             rtp_offset_ray_origin(hp, ng, sr.org);
             memcpy(sr.dir, c->light, 12);
             sr.tmin = 0;
             sr.tmax = INFINITY;
-            lit = occluded(c, &sr) ? 0 : nl;
+            const uint32_t me = sb->np++;
+            sb->pend[me] = (sec_pixel){col, nl, 0, 0};
+            sec_add(c, sb, &sr, me);
             secondary++;
+        } else {
+            for (int q = 0; q < 3; q++) col[q] = srgb(base[q] * 0.15f);
         }
-        for (int q = 0; q < 3; q++) col[q] = srgb(base[q] * (0.15f + 0.85f * lit));
     } else {
         float k = 0.12f + 0.88f * lam;
         for (int q = 0; q < 3; q++) col[q] = srgb(base[q] * k);
@@ -466,11 +546,15 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
     {
         rtp_packet_stats local;
         memset(&local, 0, sizeof local);
-        /* Per thread, on its stack (20 KB): the tile's rays, hits and what
-         * the shading passes gather. */
+        /* Per thread, on its stack (36 KB): the tile's rays, hits and what
+         * the shading passes gather, and its secondary rays. */
         rtp_ray_packet pkb;
         rtp_packet_hits phb;
         tile_hits thb;
+        sec_batch sbb;
+        sbb.np = 0;
+        sbb.pk.size = 0;
+        memset(sbb.pk.active, 0, sizeof sbb.pk.active);
         rtp_ray_packet *pk = &pkb;
         rtp_packet_hits *ph = &phb;
         tile_hits *th = &thb;
@@ -557,8 +641,9 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                     const rtp_ray r = {{pk->ox[i], pk->oy[i], pk->oz[i]}, pk->tmin[i],
                                        {pk->dx[i], pk->dy[i], pk->dz[i]}, pk->tmax[i]};
                     hits += got;
-                    secondary += shade(&c, x, y, &r, &th->hit[k], got, th->geom[k], th->base[k]);
+                    secondary += shade(&c, x, y, &r, &th->hit[k], got, th->geom[k], th->base[k], &sbb);
                 }
+                sec_finish(&c, &sbb);
             }
         }
 #pragma omp critical

@@ -91,6 +91,12 @@ typedef struct rtp_tracer {
     const char *name; /* "bvh8 16x16", "skd single"... */
     int (*intersect1)(const rtp_geometry *g, const rtp_ray *r, rtp_hit *hit);
     int (*occluded1)(const rtp_geometry *g, const rtp_ray *r);
+    /* Any hit of a packet of incoherent rays (rtp_bvh_occluded_packet,
+     * rtp_wide_occluded_packet): what AO and shadow rays go through,
+     * whatever the primary packet size; NULL where the structure has none
+     * (skd: occluded1 ray by ray). */
+    uint32_t (*occluded_packet)(const rtp_geometry *g, const rtp_ray_packet *pk, uint32_t *occluded,
+                                rtp_packet_stats *st);
     /* NULL for single rays */
     uint32_t (*packet)(const rtp_geometry *g, const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *st);
     uint32_t tile; /* packet side: 1, 2, 8 or 16 */

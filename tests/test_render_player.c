@@ -150,7 +150,9 @@ static void test_frames_in_order_and_equal_to_direct(void **state)
 }
 
 /* Every structure x packet size the selector offers renders the frame the
- * BVH2's single rays render (closest hits agree exactly, so do the pixels). */
+ * BVH2's single rays render (closest hits agree exactly, so do the pixels),
+ * with eye-light shading and with the AO and shadow rays, which go through
+ * the any-hit packets of each structure (their answers agree exactly too). */
 static void test_every_tracer_same_image(void **state)
 {
     (void)state;
@@ -160,33 +162,37 @@ static void test_every_tracer_same_image(void **state)
     rtp_pack *p;
     rtp_error err = {0};
     assert_int_equal(rtp_pack_open(path, &p, &err), RTP_OK);
-    snprintf(ref, sizeof ref, "%s/ref.pfm", dir);
-    rtp_player_options o = options(ref, rtp_pack_meta(p), 3, 3);
-    o.output_plain = 1;
-    rtp_player_summary sum;
-    assert_int_equal(rtp_player_run(p, &o, NULL, NULL, &sum, &err), RTP_OK);
-    size_t nr;
-    char *want = slurp(ref, &nr);
-    assert_non_null(want);
-    static const uint32_t packets[] = {1, 4, 64, 256};
-    static const char *const names[2][4] = {{"bvh2 single", "bvh2 2x2", "bvh2 8x8", "bvh2 16x16"},
-                                            {"bvh8 single", "bvh8 2x2", "bvh8 8x8", "bvh8 16x16"}};
-    for (int wide = 0; wide < 2; wide++)
-        for (int k = 0; k < 4; k++) {
-            snprintf(out, sizeof out, "%s/t%d_%u.pfm", dir, wide, packets[k]);
-            o.output = out;
-            o.wide = wide;
-            o.render.packet = packets[k];
-            assert_int_equal(rtp_player_run(p, &o, NULL, NULL, &sum, &err), RTP_OK);
-            assert_string_equal(sum.tracer, names[wide][k]);
-            size_t n;
-            char *got = slurp(out, &n);
-            assert_non_null(got);
-            assert_int_equal(n, nr);
-            assert_memory_equal(got, want, n);
-            free(got);
-        }
-    free(want);
+    static const rtp_shade shades[] = {RTP_SHADE_EYELIGHT, RTP_SHADE_AO, RTP_SHADE_SHADOW};
+    for (int sh = 0; sh < 3; sh++) {
+        snprintf(ref, sizeof ref, "%s/ref%d.pfm", dir, sh);
+        rtp_player_options o = options(ref, rtp_pack_meta(p), 3, 3);
+        o.output_plain = 1;
+        o.render.shade = shades[sh];
+        rtp_player_summary sum;
+        assert_int_equal(rtp_player_run(p, &o, NULL, NULL, &sum, &err), RTP_OK);
+        size_t nr;
+        char *want = slurp(ref, &nr);
+        assert_non_null(want);
+        static const uint32_t packets[] = {1, 4, 64, 256};
+        static const char *const names[2][4] = {{"bvh2 single", "bvh2 2x2", "bvh2 8x8", "bvh2 16x16"},
+                                                {"bvh8 single", "bvh8 2x2", "bvh8 8x8", "bvh8 16x16"}};
+        for (int wide = 0; wide < 2; wide++)
+            for (int k = 0; k < 4; k++) {
+                snprintf(out, sizeof out, "%s/t%d_%d_%u.pfm", dir, sh, wide, packets[k]);
+                o.output = out;
+                o.wide = wide;
+                o.render.packet = packets[k];
+                assert_int_equal(rtp_player_run(p, &o, NULL, NULL, &sum, &err), RTP_OK);
+                assert_string_equal(sum.tracer, names[wide][k]);
+                size_t n;
+                char *got = slurp(out, &n);
+                assert_non_null(got);
+                assert_int_equal(n, nr);
+                assert_memory_equal(got, want, n);
+                free(got);
+            }
+        free(want);
+    }
     rtp_pack_close(p);
 }
 
