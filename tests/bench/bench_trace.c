@@ -1,30 +1,42 @@
 /* bench_trace.c - traversal throughput (measured, never asserted).
  *
  * Per mesh (the cloth sample's first frame, the 1M grid of
- * ../shared/BENCH-SCENES.md with its grazing camera, the PLY scans of <shared>/static): primary rays at WxH (default
- * 1024x1024) from a camera framing the mesh, traced
- *   single ray on BVH2, wide BVH8 and skd; 2x2, 8x8 and 16x16 packets on
- *   BVH2 and skd; 2x2, 8x8 and 16x16 packets on the BVH8 (modes 13, 14, 15,
- *   listed last so older mode numbers stay valid);
- * then one cosine-distributed ambient-occlusion ray per primary hit (origin
- * moved off the surface with rtp_offset_ray_origin), traced as any-hit
- * single rays and as closest-hit packets. Every mode's answer is compared
- * ray by ray with the BVH2 single-ray reference (same primitive after
- * mapping leaf order to the input order, t within 1e-6 relative); a
- * mismatch count is printed per mode. With RTPACK_WITH_EMBREE also Embree 3
- * (default scene flags, MEDIUM build) rtcIntersect1 / 4 (2x2) / 8 (4x2) /
- * 16 (4x4) and rtcOccluded1 on the same rays and threads, the ratios
- * rtpack/Embree (best large: the fastest 8x8 / 16x16 mode of the three
- * structures; then wide8 8x8 and 16x16 each against rtcIntersect16, and
- * wide8 16x16 against bvh2 16x16) and Embree's hit agreement (fraction of
- * rays whose hit primitive, or miss, matches the reference). Ratios use
- * the CPU-time estimate (cpu-est).
+ * ../shared/BENCH-SCENES.md with its grazing camera, the PLY scans of
+ * <shared>/static): three passes over the same tile order.
+ *  1. primary rays at WxH (default 1024x1024) from a camera framing the
+ *     mesh: single ray on BVH2, wide BVH8 and skd; 2x2, 8x8 and 16x16
+ *     packets on BVH2 and skd; 2x2, 8x8 and 16x16 packets on the BVH8
+ *     (modes 13, 14, 15); then (modes 16-20, listed last so older mode
+ *     numbers stay valid) BVH2 packets of 4x2 and 4x4 rays, and the BVH8
+ *     secondary packets (rtp_wide_intersect_secondary) of 2x2, 4x2, 4x4.
+ *  2. ambient occlusion: one cosine-distributed ray per primary hit about
+ *     the geometric normal, from the hit point moved off the surface with
+ *     rtp_offset_ray_origin, tmax infinite, traced with any hit by every
+ *     mode but the skd packets (closest hit there): single rays
+ *     (occluded1), BVH2 packets (rtp_bvh_occluded_packet), BVH8 packets of
+ *     every size (rtp_wide_occluded_packet, runs of 16 rays), Embree
+ *     rtcOccluded1/4/8/16 (incoherent context).
+ *  3. diffuse bounces: the same kind of rays with other directions,
+ *     closest hit, every mode, Embree rtcIntersect1/4/8/16 (incoherent).
+ * Every mode's answer is compared ray by ray with the BVH2 single-ray
+ * reference (same primitive after mapping leaf order to the input order, t
+ * within 1e-6 relative; occlusion bit for any hit); a mismatch count is
+ * printed per mode. With RTPACK_WITH_EMBREE Embree 3 (default scene flags,
+ * MEDIUM build) runs on the same rays and threads; the ratios rtpack/Embree
+ * (primary: best large = the fastest 8x8 / 16x16 mode of the three
+ * structures; secondary passes: the best single ray of ours against the
+ * single-ray call, the best of all our modes against it and against
+ * Embree's best packet call, and pairs of equal sizes) and Embree's hit
+ * agreement. Ratios use the CPU-time estimate (cpu-est).
  *
  * Mrays/s = rays / wall time of the best of --reps passes over the image
  * (OpenMP, 16x16 tiles, dynamic schedule, --threads threads).
  *
  *   bench_trace [--threads N] [--size W] [--reps R] [--data DIR]
- *               [--meshes cloth,grid1m,bunny,horse] [--modes i,j,..] [--no-wide] [--no-ao]
+ *               [--meshes cloth,grid1m,bunny,horse] [--modes i,j,..]
+ *               [--passes primary,ao,bounce] [--no-wide] [--no-ao]
+ * (--passes without primary still traces its reference mode, unprinted:
+ * the secondary rays start from its hits; --no-ao: primary only.)
  */
 #include "rtp_accel.h"
 #include "rtp_import.h"
@@ -207,13 +219,23 @@ static inline void primary(const scene *s, uint32_t x, uint32_t y, rtp_ray *r)
 
 enum {
     M_BVH1, M_WIDE1, M_SKD1, M_BVH4, M_BVH64, M_BVH256, M_SKD4, M_SKD64, M_SKD256,
-    M_E1, M_E4, M_E8, M_E16, M_WIDE4, M_WIDE64, M_WIDE256, M_COUNT
+    M_E1, M_E4, M_E8, M_E16, M_WIDE4, M_WIDE64, M_WIDE256,
+    M_BVH8G, M_BVH16G, M_WIDE4S, M_WIDE8S, M_WIDE16S, M_COUNT
 };
 static const char *mode_name[M_COUNT] = {"bvh2 single", "wide8 single", "skd single", "bvh2 2x2", "bvh2 8x8",
                                          "bvh2 16x16", "skd 2x2", "skd 8x8", "skd 16x16", "embree rtcIntersect1",
                                          "embree rtcIntersect4 2x2", "embree rtcIntersect8 4x2",
                                          "embree rtcIntersect16 4x4", "wide8 2x2",
-                                         "wide8 8x8", "wide8 16x16"};
+                                         "wide8 8x8", "wide8 16x16", "bvh2 4x2", "bvh2 4x4",
+                                         "wide8 2x2 secondary", "wide8 4x2 secondary", "wide8 4x4 secondary"};
+/* Which modes trace with any hit in the occlusion pass (the others, skd
+ * packets, trace closest hits there, as before the any-hit packets). */
+static int occ_capable(int m) { return !(m == M_SKD4 || m == M_SKD64 || m == M_SKD256); }
+static int is_bvh2_packet(int m) { return m == M_BVH4 || m == M_BVH64 || m == M_BVH256 || m == M_BVH8G || m == M_BVH16G; }
+static int is_wide_packet(int m)
+{
+    return m == M_WIDE4 || m == M_WIDE64 || m == M_WIDE256 || m == M_WIDE4S || m == M_WIDE8S || m == M_WIDE16S;
+}
 
 typedef struct rays {
     /* Ray list in tile order: ray k belongs to pixel px[k]; packets take
@@ -244,7 +266,11 @@ static void sub_block(uint32_t tile_k0, uint32_t bs, uint32_t b, uint32_t *k_out
         for (uint32_t i = 0; i < bs; i++) k_out[j * bs + i] = tile_k0 + (by * bs + j) * 16 + bx * bs + i;
 }
 
-static void trace_packet(const scene *s, int mode, const rays *R, const uint32_t *ks, uint32_t n, result *out,
+/* occ: any hit (rtp_bvh_occluded_packet / rtp_wide_occluded_packet) into
+ * out->occ. The secondary modes (M_WIDE4S/8S/16S) trace closest hits with
+ * rtp_wide_intersect_secondary; with occ they are rtp_wide_occluded_packet
+ * like the other BVH8 modes. */
+static void trace_packet(const scene *s, int mode, int occ, const rays *R, const uint32_t *ks, uint32_t n, result *out,
                          rtp_ray_packet *pk, rtp_packet_hits *ph, rtp_packet_stats *st)
 {
     pk->size = n;
@@ -259,14 +285,23 @@ static void trace_packet(const scene *s, int mode, const rays *R, const uint32_t
         }
         rtp_packet_set(pk, i, &R->r[k]);
     }
-    const int wide = mode == M_WIDE4 || mode == M_WIDE64 || mode == M_WIDE256;
-    if (wide)
+    const int wide = is_wide_packet(mode), secondary = mode == M_WIDE4S || mode == M_WIDE8S || mode == M_WIDE16S;
+    if (occ && occ_capable(mode)) {
+        uint32_t bits[RTP_PACKET_MAX / 32];
+        if (wide) rtp_wide_occluded_packet(&s->wide, pk, bits, st);
+        else rtp_bvh_occluded_packet(s->bvh.nodes, s->m.pos, s->bidx, pk, bits, st);
+        for (uint32_t i = 0; i < n; i++) out->occ[ks[i]] = (uint8_t)(bits[i >> 5] >> (i & 31) & 1u);
+        return;
+    }
+    if (secondary)
+        rtp_wide_intersect_secondary(&s->wide, pk, ph, st);
+    else if (wide)
         rtp_wide_intersect_packet(&s->wide, s->m.pos, s->bidx, pk, ph, st);
-    else if (mode <= M_BVH256)
+    else if (is_bvh2_packet(mode))
         rtp_bvh_intersect_packet(s->bvh.nodes, s->m.pos, s->bidx, pk, ph, st);
     else
         rtp_skd_intersect_packet(s->skd.nodes, s->skd.bmin, s->skd.bmax, s->m.pos, s->sidx, pk, ph, st);
-    const uint32_t *order = mode <= M_BVH256 || wide ? s->bvh.prim_order : s->skd.prim_order;
+    const uint32_t *order = wide || is_bvh2_packet(mode) ? s->bvh.prim_order : s->skd.prim_order;
     for (uint32_t i = 0; i < n; i++) {
         uint32_t k = ks[i];
         out->prim[k] = to_input(order, ph->prim[i]);
@@ -275,11 +310,13 @@ static void trace_packet(const scene *s, int mode, const rays *R, const uint32_t
 }
 
 #ifdef RTPACK_WITH_EMBREE
-static void embree_packet(const scene *s, int w, const rays *R, const uint32_t *ks, result *out)
+/* coherent: primary rays (Embree's coherent context flag); occ:
+ * rtcOccluded4/8/16 into out->occ. */
+static void embree_packet(const scene *s, int w, int coherent, int occ, const rays *R, const uint32_t *ks, result *out)
 {
     struct RTCIntersectContext ctx;
     rtcInitIntersectContext(&ctx);
-    ctx.flags = RTC_INTERSECT_CONTEXT_FLAG_COHERENT;
+    ctx.flags = coherent ? RTC_INTERSECT_CONTEXT_FLAG_COHERENT : RTC_INTERSECT_CONTEXT_FLAG_INCOHERENT;
     _Alignas(64) int valid[16];
     _Alignas(64) struct RTCRayHit16 rh;
     for (int i = 0; i < w; i++) {
@@ -293,6 +330,30 @@ static void embree_packet(const scene *s, int w, const rays *R, const uint32_t *
         rh.hit.geomID[i] = RTC_INVALID_GEOMETRY_ID;
     }
     /* The RTCRayHitN layouts are arrays of N per field: repack for N < 16. */
+    if (occ) { /* an RTCRayN is the ray part of an RTCRayHitN */
+        if (w == 16) {
+            rtcOccluded16(valid, s->esc, &ctx, &rh.ray);
+            for (int i = 0; i < 16; i++) out->occ[ks[i]] = valid[i] && rh.ray.tfar[i] < 0;
+            return;
+        }
+        _Alignas(32) struct RTCRay8 r8;
+        _Alignas(16) struct RTCRay4 r4;
+#define CP(d, f) memcpy(d.f, rh.ray.f, (size_t)w * sizeof d.f[0])
+#define CPALL(d) CP(d, org_x); CP(d, org_y); CP(d, org_z); CP(d, dir_x); CP(d, dir_y); CP(d, dir_z); \
+                 CP(d, tnear); CP(d, tfar); CP(d, mask); CP(d, time); CP(d, flags); CP(d, id)
+        if (w == 8) {
+            CPALL(r8);
+            rtcOccluded8(valid, s->esc, &ctx, &r8);
+            for (int i = 0; i < 8; i++) out->occ[ks[i]] = valid[i] && r8.tfar[i] < 0;
+        } else {
+            CPALL(r4);
+            rtcOccluded4(valid, s->esc, &ctx, &r4);
+            for (int i = 0; i < 4; i++) out->occ[ks[i]] = valid[i] && r4.tfar[i] < 0;
+        }
+#undef CPALL
+#undef CP
+        return;
+    }
     if (w == 16) {
         rtcIntersect16(valid, s->esc, &ctx, &rh);
         for (int i = 0; i < 16; i++) {
@@ -327,9 +388,10 @@ static void embree_packet(const scene *s, int w, const rays *R, const uint32_t *
 }
 #endif
 
-/* Traces every ray of R in mode; occ: any-hit instead of closest (single
- * modes and Embree 1 only). Returns seconds. */
-static double run(const scene *s, int mode, int occ, const rays *R, result *out, int threads,
+/* Traces every ray of R in mode; occ: any hit instead of closest (every
+ * mode but the skd packets). coherent: R are primary rays (Embree's
+ * packet context flag). Returns seconds. */
+static double run(const scene *s, int mode, int occ, int coherent, const rays *R, result *out, int threads,
                   rtp_packet_stats *stats_out)
 {
     const uint32_t tiles = R->n / 256;
@@ -400,9 +462,25 @@ static double run(const scene *s, int mode, int occ, const rays *R, result *out,
             case M_BVH4:
             case M_SKD4:
             case M_WIDE4:
+            case M_WIDE4S:
                 for (uint32_t b = 0; b < 64; b++) {
                     sub_block(k0, 2, b, ks);
-                    trace_packet(s, mode, R, ks, 4, out, pk, ph, &st);
+                    trace_packet(s, mode, occ, R, ks, 4, out, pk, ph, &st);
+                }
+                break;
+            case M_BVH8G: /* 4x2 blocks: two halves of each 4x4, as rtcIntersect8 gets them */
+            case M_WIDE8S:
+                for (uint32_t b = 0; b < 16; b++) {
+                    sub_block(k0, 4, b, ks);
+                    trace_packet(s, mode, occ, R, ks, 8, out, pk, ph, &st);
+                    trace_packet(s, mode, occ, R, ks + 8, 8, out, pk, ph, &st);
+                }
+                break;
+            case M_BVH16G:
+            case M_WIDE16S:
+                for (uint32_t b = 0; b < 16; b++) {
+                    sub_block(k0, 4, b, ks);
+                    trace_packet(s, mode, occ, R, ks, 16, out, pk, ph, &st);
                 }
                 break;
             case M_BVH64:
@@ -410,34 +488,34 @@ static double run(const scene *s, int mode, int occ, const rays *R, result *out,
             case M_WIDE64:
                 for (uint32_t b = 0; b < 4; b++) {
                     sub_block(k0, 8, b, ks);
-                    trace_packet(s, mode, R, ks, 64, out, pk, ph, &st);
+                    trace_packet(s, mode, occ, R, ks, 64, out, pk, ph, &st);
                 }
                 break;
             case M_BVH256:
             case M_SKD256:
             case M_WIDE256:
                 sub_block(k0, 16, 0, ks);
-                trace_packet(s, mode, R, ks, 256, out, pk, ph, &st);
+                trace_packet(s, mode, occ, R, ks, 256, out, pk, ph, &st);
                 break;
 #ifdef RTPACK_WITH_EMBREE
             case M_E4:
                 for (uint32_t b = 0; b < 64; b++) {
                     sub_block(k0, 2, b, ks);
-                    embree_packet(s, 4, R, ks, out);
+                    embree_packet(s, 4, coherent, occ, R, ks, out);
                 }
                 break;
             case M_E8: /* 4x2 blocks: two 2x2 halves of each 4x4 */
                 for (uint32_t b = 0; b < 16; b++) {
                     uint32_t k16[16];
                     sub_block(k0, 4, b, k16);
-                    embree_packet(s, 8, R, k16, out);
-                    embree_packet(s, 8, R, k16 + 8, out);
+                    embree_packet(s, 8, coherent, occ, R, k16, out);
+                    embree_packet(s, 8, coherent, occ, R, k16 + 8, out);
                 }
                 break;
             case M_E16:
                 for (uint32_t b = 0; b < 16; b++) {
                     sub_block(k0, 4, b, ks);
-                    embree_packet(s, 16, R, ks, out);
+                    embree_packet(s, 16, coherent, occ, R, ks, out);
                 }
                 break;
 #endif
@@ -467,9 +545,11 @@ static uint32_t hash32(uint32_t x)
     return x;
 }
 
-/* One cosine-distributed ray per primary hit, from the hit point moved off
- * the surface, in the same tile order. */
-static void make_ao(const scene *s, const rays *P, const result *ref, rays *A)
+/* One cosine-distributed ray per primary hit (about the geometric normal
+ * facing the eye: ambient-occlusion and diffuse-bounce rays alike), from
+ * the hit point moved off the surface, in the same tile order; seed picks
+ * the directions (0: the ambient-occlusion rays of earlier versions). */
+static void make_secondary(const scene *s, const rays *P, const result *ref, uint32_t seed, rays *A)
 {
     A->n = P->n;
     A->r = malloc(sizeof(rtp_ray) * P->n);
@@ -489,7 +569,8 @@ static void make_ao(const scene *s, const rays *P, const result *ref, rays *A)
         for (int i = 0; i < 3; i++) p[i] = r->org[i] + ref->t[k] * r->dir[i];
         rtp_offset_ray_origin(p, n, o);
         /* Cosine hemisphere around n. */
-        float u1 = (hash32(k * 2 + 1) >> 8) * (1.0f / 16777216.0f), u2 = (hash32(k * 2 + 2) >> 8) * (1.0f / 16777216.0f);
+        float u1 = (hash32((k * 2 + 1) ^ seed) >> 8) * (1.0f / 16777216.0f),
+              u2 = (hash32((k * 2 + 2) ^ seed) >> 8) * (1.0f / 16777216.0f);
         float rr = sqrtf(u1), phi = 6.2831853f * u2, lx = rr * cosf(phi), ly = rr * sinf(phi), lz = sqrtf(1 - u1);
         float tx[3], ty[3], h[3] = {fabsf(n[0]) > 0.9f ? 0.0f : 1.0f, fabsf(n[0]) > 0.9f ? 1.0f : 0.0f, 0};
         cross3(n, h, tx);
@@ -557,7 +638,19 @@ static void compare(const result *ref, const result *got, uint32_t n, const uint
     *mismatch = m;
 }
 
-static int g_no_ao; /* --no-ao: primary rays only */
+static int g_no_ao;          /* --no-ao: primary rays only */
+static const char *g_passes; /* --passes: primary,ao,bounce (all when NULL) */
+static int pass_on(int pass)
+{
+    static const char *names[3] = {"primary", "ao", "bounce"};
+    if (g_no_ao) return pass == 0;
+    if (!g_passes) return 1;
+    char buf[256];
+    snprintf(buf, sizeof buf, ",%s,", g_passes);
+    char key[16];
+    snprintf(key, sizeof key, ",%s,", names[pass]);
+    return strstr(buf, key) != NULL;
+}
 static const char *g_modes; /* --modes: comma-separated mode indices to run (all when NULL) */
 static int mode_on(int m)
 {
@@ -620,40 +713,58 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
     result res[M_COUNT];
     double secs[M_COUNT];
     for (int m = 0; m < M_COUNT; m++) result_alloc(&res[m], P.n);
-    for (int pass = 0; pass < (g_no_ao ? 1 : 2); pass++) {
-        const int occ = pass == 1;
+    result prim_ref;
+    result_alloc(&prim_ref, P.n);
+    /* Pass 0 primary rays, 1 ambient occlusion (any hit), 2 diffuse bounces
+     * (closest hit); the secondary rays start from pass 0's reference hits,
+     * so its reference mode always runs. */
+    static const char *pass_name[3] = {"primary", "ambient-occlusion (1 per hit, any hit)",
+                                       "diffuse bounce (1 per hit, closest hit)"};
+    for (int pass = 0; pass < 3; pass++) {
+        const int occ = pass == 1, shown = pass_on(pass);
+        if (!shown && pass) continue;
         for (int m = 0; m < M_COUNT; m++) secs[m] = 0; /* this pass's times only */
         rays A;
         const rays *R = &P;
-        if (occ) {
-            make_ao(s, &P, &res[M_BVH1], &A);
+        if (pass) {
+            make_secondary(s, &P, &prim_ref, pass == 1 ? 0 : 0x9E3779B9u, &A);
             R = &A;
         }
         uint64_t nrays = 0;
         for (uint32_t k = 0; k < R->n; k++) nrays += !R->valid || R->valid[k];
-        printf("-- %s rays: %llu\n", occ ? "ambient-occlusion (1 per hit)" : "primary", (unsigned long long)nrays);
-        printf("   %-30s %9s %9s %8s %10s %12s\n", "mode", "Mrays/s", "cpu-est", "ms", "mismatch", "agree(prim)");
+        if (shown) {
+            printf("-- %s rays: %llu\n", pass_name[pass], (unsigned long long)nrays);
+            printf("   %-30s %9s %9s %8s %10s %12s\n", "mode", "Mrays/s", "cpu-est", "ms", "mismatch", "agree(prim)");
+        }
         for (int m = 0; m < M_COUNT; m++) {
 #ifndef RTPACK_WITH_EMBREE
-            if (m >= M_E1) continue;
+            if (m >= M_E1 && m <= M_E16) continue;
 #endif
-            if ((m == M_WIDE1 || m >= M_WIDE4) && skip_wide) continue;
-            if (m != M_BVH1 && !mode_on(m)) continue;
-            if (occ && (m == M_E4 || m == M_E8 || m == M_E16)) continue;
+            if ((m == M_WIDE1 || is_wide_packet(m)) && skip_wide) continue;
+            if (m != M_BVH1 && (!mode_on(m) || !shown)) continue;
+            if (occ && m == M_WIDE4S) continue; /* the same kernel as wide8 2x2 there */
+            const int occ_mode = occ && occ_capable(m);
             rtp_packet_stats st;
             double best = 1e30, best_cpu = 1e30;
             for (int r = 0; r < reps; r++) {
-                double dt = run(s, m, occ && (m <= M_SKD1 || m == M_E1), R, &res[m], threads, &st);
+                double dt = run(s, m, occ_mode, pass == 0, R, &res[m], threads, &st);
                 best = dt < best ? dt : best;
                 best_cpu = g_last_cpu < best_cpu ? g_last_cpu : best_cpu;
             }
             secs[m] = best_cpu / threads; /* ratios use the CPU-time estimate */
+            if (pass == 0 && m == M_BVH1) { /* the secondary rays start from these hits */
+                memcpy(prim_ref.prim, res[m].prim, (size_t)P.n * 4);
+                memcpy(prim_ref.t, res[m].t, (size_t)P.n * 4);
+            }
+            if (!shown) continue;
             double agree = 1;
             uint64_t mism = 0;
-            int occ_mode = occ && (m <= M_SKD1 || m == M_E1);
             if (m != M_BVH1) compare(&res[M_BVH1], &res[m], R->n, R->valid, occ_mode, &agree, &mism);
             char label[64];
-            snprintf(label, sizeof label, "%s%s", mode_name[m], occ_mode ? " (occluded)" : "");
+            if (occ && m >= M_E1 && m <= M_E16) /* rtcIntersectN -> rtcOccludedN */
+                snprintf(label, sizeof label, "embree rtcOccluded%s", mode_name[m] + strlen("embree rtcIntersect"));
+            else
+                snprintf(label, sizeof label, "%s%s", mode_name[m], occ_mode ? " (occluded)" : occ ? " (closest)" : "");
             printf("   %-30s %9.2f %9.2f %8.1f %10llu %12.6f", label, nrays / best * 1e-6, nrays / secs[m] * 1e-6, best * 1e3,
                    (unsigned long long)mism, agree);
             if ((m >= M_BVH4 && m <= M_SKD256) || m >= M_WIDE4)
@@ -664,19 +775,32 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
                        (unsigned long long)st.frustum_culled);
             printf("\n");
             if (occ && m == M_BVH1) {
-                /* the occlusion pass of the reference also needs closest hits for packet comparisons */
-                run(s, m, 0, R, &res[m], threads, NULL);
+                uint64_t o = 0;
+                for (uint32_t k = 0; k < R->n; k++) o += R->valid[k] && res[m].occ[k];
+                printf("   (%.1f%% of these rays are occluded)\n", nrays ? 100.0 * (double)o / (double)nrays : 0.0);
+                /* the skd packets trace closest hits here: the reference's too */
+                run(s, m, 0, 0, R, &res[m], threads, NULL);
             }
         }
+        if (!shown) continue;
 #ifdef RTPACK_WITH_EMBREE
         /* Ratios of CPU-time estimates; "n/a" where a side did not run
-         * (secs 0: skipped by --modes, --no-wide or the occlusion pass). */
+         * (secs 0: skipped by --modes or --no-wide). */
         char rb[8][16];
 #define RATIO(i, num, den) ratio_str(rb[i], secs[num], (den))
         printf("   ratios rtpack/embree:");
         const int single[] = {M_BVH1, M_WIDE1};
         const double best_single = fastest(secs, single, 2);
-        if (!occ) {
+        /* Every mode of ours that answers this pass's question. */
+        const int ours[] = {M_BVH1, M_WIDE1, M_BVH4, M_BVH8G, M_BVH16G, M_BVH64, M_BVH256,
+                            M_WIDE4, M_WIDE4S, M_WIDE8S, M_WIDE16S, M_WIDE64, M_WIDE256};
+        int best_m = -1;
+        for (size_t i = 0; i < sizeof ours / sizeof ours[0]; i++)
+            if (secs[ours[i]] > 0 && (best_m < 0 || secs[ours[i]] < secs[best_m])) best_m = ours[i];
+        const double best_ours = best_m >= 0 ? secs[best_m] : 0;
+        const int epk[] = {M_E4, M_E8, M_E16};
+        const double best_epk = fastest(secs, epk, 3);
+        if (pass == 0) {
             const int large[] = {M_BVH64, M_BVH256, M_SKD64, M_SKD256, M_WIDE64, M_WIDE256};
             const double best_large = fastest(secs, large, 6);
             printf(" single(best of bvh2/wide8)/rtcIntersect1 %s  bvh2 2x2/rtcIntersect4 %s  skd 2x2/rtcIntersect4 %s"
@@ -686,17 +810,27 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
             printf("   wide8 8x8/rtcIntersect16 %s  wide8 16x16/rtcIntersect16 %s  wide8 16x16/bvh2 16x16 %s\n",
                    RATIO(0, M_E16, secs[M_WIDE64]), RATIO(1, M_E16, secs[M_WIDE256]), RATIO(2, M_BVH256, secs[M_WIDE256]));
         } else {
-            printf(" occluded single(best of bvh2/wide8)/rtcOccluded1 %s  skd/rtcOccluded1 %s\n",
-                   RATIO(0, M_E1, best_single), RATIO(1, M_E1, secs[M_SKD1]));
+            const char *what = occ ? "rtcOccluded" : "rtcIntersect";
+            printf(" %s single(best of bvh2/wide8)/%s1 %s  best of ours (%s)/%s1 %s  best of ours/best %s4|8|16 %s"
+                   "  skd single/%s1 %s\n",
+                   occ ? "occluded" : "closest", what, RATIO(0, M_E1, best_single), best_m >= 0 ? mode_name[best_m] : "-",
+                   what, RATIO(1, M_E1, best_ours), what, ratio_str(rb[2], best_epk, best_ours), what,
+                   RATIO(3, M_E1, secs[M_SKD1]));
+            printf("   wide8 single/%s1 %s  wide8 2x2/%s4 %s  wide8 4x2 secondary/%s8 %s  wide8 4x4 secondary/%s16 %s"
+                   "  bvh2 4x4/%s16 %s\n",
+                   what, RATIO(0, M_E1, secs[M_WIDE1]), what, RATIO(1, M_E4, secs[M_WIDE4]), what,
+                   RATIO(2, M_E8, secs[M_WIDE8S]), what, RATIO(3, M_E16, secs[M_WIDE16S]), what,
+                   RATIO(4, M_E16, secs[M_BVH16G]));
         }
 #undef RATIO
 #endif
-        if (occ) {
+        if (pass) {
             free(A.r);
             free(A.valid);
         }
     }
     for (int m = 0; m < M_COUNT; m++) result_free(&res[m]);
+    result_free(&prim_ref);
     free(P.r);
     free(P.px);
 #ifdef RTPACK_WITH_EMBREE
@@ -723,9 +857,10 @@ int main(int argc, char **argv)
         else if (!strcmp(argv[i], "--meshes") && i + 1 < argc) meshes = argv[++i];
         else if (!strcmp(argv[i], "--no-wide")) skip_wide = 1;
         else if (!strcmp(argv[i], "--no-ao")) g_no_ao = 1;
+        else if (!strcmp(argv[i], "--passes") && i + 1 < argc) g_passes = argv[++i];
         else if (!strcmp(argv[i], "--modes") && i + 1 < argc) g_modes = argv[++i];
         else {
-            fprintf(stderr, "usage: bench_trace [--threads N] [--size W] [--reps R] [--data DIR] [--meshes a,b] [--modes i,j] [--no-wide] [--no-ao]\n");
+            fprintf(stderr, "usage: bench_trace [--threads N] [--size W] [--reps R] [--data DIR] [--meshes a,b] [--modes i,j] [--passes primary,ao,bounce] [--no-wide] [--no-ao]\n");
             return 1;
         }
     }
