@@ -79,8 +79,10 @@ RTP_STATIC_ASSERT(offsetof(rtp_wide_node, nchild) == 112, "layout");
  * bytes, four cache lines, 64-byte aligned), fnodes[i] for nodes[i]: rows
  * lo[k] / hi[k] hold slot j's bounds in lane j, each the decoding
  * expression above bit for bit; unused slots hold the empty box lo = +inf,
- * hi = -inf and zero child and count, and nchild is the quantized node's
- * (traversals still mask hits with it: rtp_wide_used). Every traversal (single rays and
+ * hi = -inf and zero child and count, nchild is the quantized node's
+ * (traversals still mask hits with it: rtp_wide_used), and leaves has bit
+ * j set for every leaf slot (a traversal sorts the slots a test hits into
+ * leaves and inner nodes with one AND, no branch per slot). Every traversal (single rays and
  * packets) reads these: no widening, conversion or FMA per row, and one
  * node is four adjacent lines where the quantized node's two lines plus
  * decoding cost more on the cloth (12%) and no less on grid1m; 256 bytes
@@ -98,7 +100,8 @@ typedef struct rtp_wide_fnode {
     uint32_t child[RTP_WIDE_WIDTH];
     uint8_t count[RTP_WIDE_WIDTH];
     uint8_t nchild;
-    uint8_t reserved[23];
+    uint8_t leaves; /* bit j: slot j is a leaf child (count[j] > 0) */
+    uint8_t reserved[22];
 } rtp_wide_fnode;
 
 RTP_STATIC_ASSERT(sizeof(rtp_wide_fnode) == 256, "float wide node is 256 bytes");

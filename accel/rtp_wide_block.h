@@ -70,6 +70,7 @@ typedef struct wray {
 #endif
     int k[3];
     int near[3], far[3];
+    float invf[3]; /* inv * RTP_FAR_SCALE: the far planes' reciprocal (node_test) */
 } wray;
 
 static inline void wray_init(const rtp_ray_pre *p, wray *r)
@@ -78,6 +79,7 @@ static inline void wray_init(const rtp_ray_pre *p, wray *r)
     for (int k = 0; k < 3; k++) {
         r->near[k] = p->neg[k] ? 3 + k : k;
         r->far[k] = p->neg[k] ? k : 3 + k;
+        r->invf[k] = p->inv[k] * RTP_FAR_SCALE;
     }
 #ifdef WIDE_AVX2
     r->s[0] = _mm256_set1_ps(p->sx), r->s[1] = _mm256_set1_ps(p->sy), r->s[2] = _mm256_set1_ps(p->sz);
@@ -178,8 +180,17 @@ static inline int block_test(const float *blk, uint32_t m, uint32_t s, const wra
 #endif
 
 /* Slab tests of one node's children; returns the hit mask of the used
- * slots (rtp_wide_used: why), entry distances in tn (8 floats).
- * The rows read are the ray's near and far planes (wray). */
+ * slots (rtp_wide_used: why), entry distances in tn (8 floats; NULL: not
+ * wanted). The rows read are the ray's near and far planes (wray).
+ * rtp_slab's test but for the far distance's margin, taken into the
+ * reciprocal once per ray: (b - o) * (inv * (1 + 2 gamma(3))) instead of
+ * ((b - o) * inv) * (1 + 2 gamma(3)), three multiplies fewer per node.
+ * Still conservative: four roundings of relative error u each leave at
+ * least (1 - u)^4 (1 + 6u) > 1 times the true distance (the sign of b - o
+ * is exact, so the scale only ever widens), and an inv of +-inf stays one
+ * (0 * inf is NaN: the accumulator is kept, as in rtp_slab). The nodes a
+ * ray visits may differ from rtp_slab's in the last ulp; the answers do
+ * not (every test is conservative, every hit goes through rtp_hit_better). */
 static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p, const wray *r, float tmin, float tmax,
                                  float *tn)
 {
@@ -190,12 +201,11 @@ static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p,
     for (int k = 0; k < 3; k++) {
         const __m256 ro = _mm256_set1_ps(p->org[k]), ri = _mm256_set1_ps(p->inv[k]);
         const __m256 tnk = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(rows + 8 * near[k]), ro), ri);
-        const __m256 tfk = _mm256_mul_ps(_mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(rows + 8 * far[k]), ro), ri),
-                                         _mm256_set1_ps(RTP_FAR_SCALE));
+        const __m256 tfk = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(rows + 8 * far[k]), ro), _mm256_set1_ps(r->invf[k]));
         t0 = _mm256_max_ps(tnk, t0); /* NaN in tnk: returns t0 */
         t1 = _mm256_min_ps(tfk, t1);
     }
-    _mm256_storeu_ps(tn, t0);
+    if (tn) _mm256_storeu_ps(tn, t0);
     return (unsigned)_mm256_movemask_ps(_mm256_cmp_ps(t0, t1, _CMP_LE_OQ)) & rtp_wide_used(nd);
 #else
     unsigned bits = 0;
@@ -203,11 +213,11 @@ static inline unsigned node_test(const rtp_wide_fnode *nd, const rtp_ray_pre *p,
         float t0 = tmin, t1 = tmax;
         for (int k = 0; k < 3; k++) {
             const float tnk = (rows[8 * near[k] + i] - p->org[k]) * p->inv[k];
-            const float tfk = (rows[8 * far[k] + i] - p->org[k]) * p->inv[k] * RTP_FAR_SCALE;
+            const float tfk = (rows[8 * far[k] + i] - p->org[k]) * r->invf[k];
             t0 = tnk > t0 ? tnk : t0;
             t1 = tfk < t1 ? tfk : t1;
         }
-        tn[i] = t0;
+        if (tn) tn[i] = t0;
         if (t0 <= t1) bits |= 1u << i;
     }
     return bits & rtp_wide_used(nd);

@@ -1368,10 +1368,39 @@ static void multi_rays(const pctx *c, uint32_t b0, uint32_t act, mray *R)
     }
 }
 
-/* The rays that reached child j (cm: the per-child masks above). */
-static inline uint32_t child_rays(const uint64_t cm[2], unsigned j)
+/* The rays that reached child j (cm0, cm1: the per-child masks above). */
+static inline uint32_t child_rays(uint64_t cm0, uint64_t cm1, unsigned j)
 {
-    return (uint32_t)((cm[0] >> (8 * j)) & 0xFFu) | (uint32_t)((cm[1] >> (8 * j)) & 0xFFu) << 8;
+    return (uint32_t)((cm0 >> (8 * j)) & 0xFFu) | (uint32_t)((cm1 >> (8 * j)) & 0xFFu) << 8;
+}
+
+/* Each ray of m against node nd's children (node_test, from the ray's
+ * tbox to its tcull, or with ht to its current hit t ht[ray] times
+ * RTP_CULL_SCALE; the entry distances into tn[ray] when tn is not NULL);
+ * returns the children any ray reached and the per-child ray masks in
+ * *cm0, *cm1 (rays 0..7 and 8..15 in two loops, so each mask stays in a
+ * register). */
+static inline unsigned multi_node(const rtp_wide_fnode *nd, const mray *R, uint32_t m, const float *ht,
+                                  float (*tn)[8], uint64_t *cm0, uint64_t *cm1)
+{
+    unsigned reached = 0;
+    uint64_t c0 = 0, c1 = 0;
+    for (uint32_t r = m & 0xFFu; r; r &= r - 1) {
+        const unsigned l = (unsigned)__builtin_ctz(r);
+        const unsigned bits =
+            node_test(nd, &R[l].p, &R[l].wr, R[l].tbox, ht ? ht[l] * RTP_CULL_SCALE : R[l].tcull, tn ? tn[l] : NULL);
+        reached |= bits;
+        c0 |= _pdep_u64(bits, 0x0101010101010101ull) << l;
+    }
+    for (uint32_t r = m >> 8; r; r &= r - 1) {
+        const unsigned l = (unsigned)__builtin_ctz(r) + 8;
+        const unsigned bits =
+            node_test(nd, &R[l].p, &R[l].wr, R[l].tbox, ht ? ht[l] * RTP_CULL_SCALE : R[l].tcull, tn ? tn[l] : NULL);
+        reached |= bits;
+        c1 |= _pdep_u64(bits, 0x0101010101010101ull) << (l - 8);
+    }
+    *cm0 = c0, *cm1 = c1;
+    return reached;
 }
 
 /* Any hit for the lanes act (bit i: lane b0 + i) of up to 16; returns the
@@ -1394,22 +1423,13 @@ static uint32_t wide_multi_any(const pctx *c, const rtp_wide *w, uint32_t b0, ui
     uint32_t ref = 0, m = act, done = 0;
     for (;;) {
         const rtp_wide_fnode *nd = &nodes[ref];
-        uint64_t cm[2] = {0, 0};
-        unsigned reached = 0, inner = 0;
-        for (uint32_t r = m; r; r &= r - 1) {
-            const unsigned l = (unsigned)__builtin_ctz(r);
-            float tn[8];
-            const unsigned bits = node_test(nd, &R[l].p, &R[l].wr, R[l].tbox, R[l].tcull, tn);
-            reached |= bits;
-            cm[l >> 3] |= _pdep_u64(bits, 0x0101010101010101ull) << (l & 7);
-        }
-        for (unsigned b = reached; b; b &= b - 1) {
+        uint64_t cm0, cm1;
+        const unsigned reached = multi_node(nd, R, m, NULL, NULL, &cm0, &cm1);
+        const unsigned leaves = reached & nd->leaves, inner = reached & ~leaves;
+        for (unsigned b = inner; b; b &= b - 1) wide_prefetch(w, nd->child[__builtin_ctz(b)], 0);
+        for (unsigned b = leaves; b; b &= b - 1) {
             const unsigned j = (unsigned)__builtin_ctz(b);
-            if (!nd->count[j]) inner |= 1u << j, wide_prefetch(w, nd->child[j], 0);
-        }
-        for (unsigned b = reached & ~inner; b; b &= b - 1) {
-            const unsigned j = (unsigned)__builtin_ctz(b);
-            for (uint32_t r = child_rays(cm, j) & ~done; r; r &= r - 1) {
+            for (uint32_t r = child_rays(cm0, cm1, j) & ~done; r; r &= r - 1) {
                 const unsigned l = (unsigned)__builtin_ctz(r);
                 rtp_hit h = {c->h->t[b0 + l], 0, 0, RTP_NO_HIT};
                 if (leaf_test(tris, nd->child[j], nd->count[j], &R[l].p, &R[l].wr, R[l].tmin, &h, 1)) done |= 1u << l;
@@ -1419,7 +1439,7 @@ static uint32_t wide_multi_any(const pctx *c, const rtp_wide *w, uint32_t b0, ui
         if (sp + RTP_WIDE_WIDTH <= RTP_WIDE_STACK_SIZE) /* else: refused trees only */
             for (unsigned b = inner; b; b &= b - 1) {
                 const unsigned j = (unsigned)__builtin_ctz(b);
-                const uint32_t rm = child_rays(cm, j) & ~done;
+                const uint32_t rm = child_rays(cm0, cm1, j) & ~done;
                 if (rm) stack[sp++] = (maentry){nd->child[j], rm};
             }
         for (;;) {
@@ -1457,21 +1477,14 @@ static void wide_multi_closest(pctx *c, const rtp_wide *w, uint32_t b0, uint32_t
     for (;;) {
         if (!cnt) {
             const rtp_wide_fnode *nd = &nodes[ref];
-            uint64_t cm[2] = {0, 0};
-            unsigned reached = 0;
-            for (uint32_t r = m; r; r &= r - 1) {
-                const unsigned l = (unsigned)__builtin_ctz(r);
-                const unsigned bits =
-                    node_test(nd, &R[l].p, &R[l].wr, R[l].tbox, H->t[b0 + l] * RTP_CULL_SCALE, tn[l]);
-                reached |= bits;
-                cm[l >> 3] |= _pdep_u64(bits, 0x0101010101010101ull) << (l & 7);
-            }
+            uint64_t cm0, cm1;
+            const unsigned reached = multi_node(nd, R, m, H->t + b0, tn, &cm0, &cm1);
             if (reached && sp + RTP_WIDE_WIDTH <= RTP_WIDE_STACK_SIZE) { /* else: refused trees only */
                 const int base = sp;
                 for (unsigned b = reached; b; b &= b - 1) {
                     const unsigned j = (unsigned)__builtin_ctz(b);
                     mcentry e;
-                    e.ref = nd->child[j], e.cnt = nd->count[j], e.m = child_rays(cm, j), e.key = INFINITY;
+                    e.ref = nd->child[j], e.cnt = nd->count[j], e.m = child_rays(cm0, cm1, j), e.key = INFINITY;
                     for (uint32_t r = e.m; r; r &= r - 1) {
                         const unsigned l = (unsigned)__builtin_ctz(r);
                         e.tn[l] = tn[l][j];

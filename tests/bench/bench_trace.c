@@ -736,22 +736,34 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
             printf("-- %s rays: %llu\n", pass_name[pass], (unsigned long long)nrays);
             printf("   %-30s %9s %9s %8s %10s %12s\n", "mode", "Mrays/s", "cpu-est", "ms", "mismatch", "agree(prim)");
         }
+        /* The modes of this pass, each run --reps times, round by round
+         * (every mode once, then again): with a load that drifts, each mode
+         * gets samples from the whole span instead of a stretch of its own,
+         * and best-of compares like with like. */
+        int on[M_COUNT];
+        double best[M_COUNT], best_cpu[M_COUNT];
+        rtp_packet_stats st[M_COUNT];
         for (int m = 0; m < M_COUNT; m++) {
+            on[m] = 1;
 #ifndef RTPACK_WITH_EMBREE
-            if (m >= M_E1 && m <= M_E16) continue;
+            if (m >= M_E1 && m <= M_E16) on[m] = 0;
 #endif
-            if ((m == M_WIDE1 || is_wide_packet(m)) && skip_wide) continue;
-            if (m != M_BVH1 && (!mode_on(m) || !shown)) continue;
-            if (occ && m == M_WIDE4S) continue; /* the same kernel as wide8 2x2 there */
-            const int occ_mode = occ && occ_capable(m);
-            rtp_packet_stats st;
-            double best = 1e30, best_cpu = 1e30;
-            for (int r = 0; r < reps; r++) {
-                double dt = run(s, m, occ_mode, pass == 0, R, &res[m], threads, &st);
-                best = dt < best ? dt : best;
-                best_cpu = g_last_cpu < best_cpu ? g_last_cpu : best_cpu;
+            if ((m == M_WIDE1 || is_wide_packet(m)) && skip_wide) on[m] = 0;
+            if (m != M_BVH1 && (!mode_on(m) || !shown)) on[m] = 0;
+            if (occ && m == M_WIDE4S) on[m] = 0; /* the same kernel as wide8 2x2 there */
+            best[m] = best_cpu[m] = 1e30;
+        }
+        for (int r = 0; r < reps; r++)
+            for (int m = 0; m < M_COUNT; m++) {
+                if (!on[m]) continue;
+                double dt = run(s, m, occ && occ_capable(m), pass == 0, R, &res[m], threads, &st[m]);
+                best[m] = dt < best[m] ? dt : best[m];
+                best_cpu[m] = g_last_cpu < best_cpu[m] ? g_last_cpu : best_cpu[m];
             }
-            secs[m] = best_cpu / threads; /* ratios use the CPU-time estimate */
+        for (int m = 0; m < M_COUNT; m++) {
+            if (!on[m]) continue;
+            const int occ_mode = occ && occ_capable(m);
+            secs[m] = best_cpu[m] / threads; /* ratios use the CPU-time estimate */
             if (pass == 0 && m == M_BVH1) { /* the secondary rays start from these hits */
                 memcpy(prim_ref.prim, res[m].prim, (size_t)P.n * 4);
                 memcpy(prim_ref.t, res[m].t, (size_t)P.n * 4);
@@ -765,14 +777,14 @@ static void bench_mesh(scene *s, int threads, int reps, int skip_wide)
                 snprintf(label, sizeof label, "embree rtcOccluded%s", mode_name[m] + strlen("embree rtcIntersect"));
             else
                 snprintf(label, sizeof label, "%s%s", mode_name[m], occ_mode ? " (occluded)" : occ ? " (closest)" : "");
-            printf("   %-30s %9.2f %9.2f %8.1f %10llu %12.6f", label, nrays / best * 1e-6, nrays / secs[m] * 1e-6, best * 1e3,
-                   (unsigned long long)mism, agree);
+            printf("   %-30s %9.2f %9.2f %8.1f %10llu %12.6f", label, nrays / best[m] * 1e-6, nrays / secs[m] * 1e-6,
+                   best[m] * 1e3, (unsigned long long)mism, agree);
             if ((m >= M_BVH4 && m <= M_SKD256) || m >= M_WIDE4)
                 printf("  [packets %llu frustum %llu no_frustum %llu octant_split %llu->%llu small_fallback %llu culled %llu]",
-                       (unsigned long long)st.packets, (unsigned long long)st.frustum,
-                       (unsigned long long)st.no_frustum, (unsigned long long)st.octant_split,
-                       (unsigned long long)st.octant_parts, (unsigned long long)st.small_fallback,
-                       (unsigned long long)st.frustum_culled);
+                       (unsigned long long)st[m].packets, (unsigned long long)st[m].frustum,
+                       (unsigned long long)st[m].no_frustum, (unsigned long long)st[m].octant_split,
+                       (unsigned long long)st[m].octant_parts, (unsigned long long)st[m].small_fallback,
+                       (unsigned long long)st[m].frustum_culled);
             printf("\n");
             if (occ && m == M_BVH1) {
                 uint64_t o = 0;
