@@ -122,7 +122,12 @@ int rtp_bvh_intersect1(const rtp_bvh_node *nodes, const float *positions,
  * occluded1(ray) == intersect1(ray) on the same structure for every ray; a
  * ray refused by rtp_ray_valid is not occluded. The first hit found ends
  * the ray: children are visited in no particular order and no distance is
- * kept. Returns 1 if occluded. */
+ * kept. Returns 1 if occluded. Boxes are culled with relative margins at
+ * both ends of the interval (tmin * (1 - 2^-16), tmax * (1 + 2^-16)), so a
+ * hit is found whenever its computed t and its box's computed distances
+ * differ by less than that; tests/test_occluded.c checks the answers
+ * against a brute-force loop over every triangle, intervals ending exactly
+ * at a hit included. */
 int rtp_bvh_occluded1(const rtp_bvh_node *nodes, const float *positions,
                       const uint32_t *indices, const rtp_ray *ray);
 
