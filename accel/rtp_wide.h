@@ -79,8 +79,10 @@ RTP_STATIC_ASSERT(offsetof(rtp_wide_node, nchild) == 112, "layout");
  * bytes, four cache lines, 64-byte aligned), fnodes[i] for nodes[i]: rows
  * lo[k] / hi[k] hold slot j's bounds in lane j, each the decoding
  * expression above bit for bit; unused slots hold the empty box lo = +inf,
- * hi = -inf and zero child and count, and nchild is the quantized node's
- * (traversals still mask hits with it: rtp_wide_used). Every traversal (single rays and
+ * hi = -inf and zero child and count, nchild is the quantized node's
+ * (traversals still mask hits with it: rtp_wide_used), and leaves has bit
+ * j set for every leaf slot (a traversal sorts the slots a test hits into
+ * leaves and inner nodes with one AND, no branch per slot). Every traversal (single rays and
  * packets) reads these: no widening, conversion or FMA per row, and one
  * node is four adjacent lines where the quantized node's two lines plus
  * decoding cost more on the cloth (12%) and no less on grid1m; 256 bytes
@@ -98,7 +100,8 @@ typedef struct rtp_wide_fnode {
     uint32_t child[RTP_WIDE_WIDTH];
     uint8_t count[RTP_WIDE_WIDTH];
     uint8_t nchild;
-    uint8_t reserved[23];
+    uint8_t leaves; /* bit j: slot j is a leaf child (count[j] > 0) */
+    uint8_t reserved[22];
 } rtp_wide_fnode;
 
 RTP_STATIC_ASSERT(sizeof(rtp_wide_fnode) == 256, "float wide node is 256 bytes");
@@ -150,6 +153,32 @@ int rtp_wide_occluded1(const rtp_wide *w, const rtp_ray *ray);
  * the kernels). The scalar build traces single rays. */
 uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, const uint32_t *indices,
                                    const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp_packet_stats *stats);
+
+/* Secondary (incoherent) packets on the wide tree: rays with no common
+ * origin or direction (ambient occlusion, shadows, diffuse bounces), in
+ * runs of up to RTP_SECONDARY_MAX consecutive rays of the packet (a 2x2,
+ * 4x2 or 4x4 block of pixels' secondary rays, or one pixel's samples).
+ * Each node a run reaches is fetched once and tested by each ray of the
+ * run that reached it, one child per lane (the single-ray node test), and
+ * leaves are tested ray by ray with the single-ray block test, so a ray
+ * pays only for the nodes it reaches itself, not for its neighbours' lanes
+ * as in a group kernel.
+ *  - rtp_wide_intersect_secondary: closest hits, as rtp_wide_intersect_packet
+ *    (the same answers bit for bit, inactive or refused rays RTP_NO_HIT at
+ *    their tmax, lanes past size untouched; hits 32-byte aligned).
+ *  - rtp_wide_occluded_packet: any hit (rtp_accel.h's convention; the
+ *    answers of rtp_wide_occluded1): bit i of occluded (RTP_PACKET_MAX / 32
+ *    words, every word written) set iff ray i is active, valid and
+ *    occluded; returns the number set. A ray is dropped from the run as
+ *    soon as it is occluded, and the run ends when all its rays are.
+ * Packets of up to RTP_PACKET_MAX rays; the rays in active; the packet may
+ * live in any memory. Reentrant and read-only on the tree (stats: one per
+ * thread). The scalar build traces single rays. */
+#define RTP_SECONDARY_MAX 16
+uint32_t rtp_wide_intersect_secondary(const rtp_wide *w, const rtp_ray_packet *pk, rtp_packet_hits *hits,
+                                      rtp_packet_stats *stats);
+uint32_t rtp_wide_occluded_packet(const rtp_wide *w, const rtp_ray_packet *pk, uint32_t occluded[RTP_PACKET_MAX / 32],
+                                  rtp_packet_stats *stats);
 
 /* Checks a wide tree: child indices greater than the parent's and in
  * range, leaf children covering every triangle exactly once, every leaf
