@@ -1136,7 +1136,7 @@ static void test_wide_leaf_counts(void **state)
 static void test_wide_non_finite_boxes(void **state)
 {
     (void)state;
-    mesh m = closed_sphere(96, 64, 1.0, (double[3]){0, 0, 0});
+    mesh m = tm_closed_sphere(96, 64, 1.0, (double[3]){0, 0, 0});
     const float bad[3] = {NAN, INFINITY, -INFINITY};
     for (int b = 0; b < 3; b++)
         for (int node = 1; node < 3; node++) {
