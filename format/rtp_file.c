@@ -7,6 +7,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <sys/stat.h>
 #include <unistd.h>
 
@@ -46,23 +47,14 @@ rtp_status rtp_check_regular(const char *path, rtp_error *err)
     return st;
 }
 
-rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_error *err)
+/* Reads len bytes of fd into a malloc'd buffer with a NUL after them. */
+static rtp_status read_fd(int fd, uint64_t len, const char *path, uint8_t **data, rtp_error *err)
 {
     *data = NULL;
-    *size = 0;
-    int fd;
-    uint64_t len;
-    rtp_status st = rtp_open_regular(path, &fd, &len, err);
-    if (st) return st;
-    if (len > (uint64_t)PTRDIFF_MAX - 1) {
-        close(fd);
+    if (len > (uint64_t)PTRDIFF_MAX - 1)
         return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory reading %llu bytes", path, (unsigned long long)len);
-    }
     uint8_t *buf = malloc((size_t)len + 1);
-    if (!buf) {
-        close(fd);
-        return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory reading %llu bytes", path, (unsigned long long)len);
-    }
+    if (!buf) return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory reading %llu bytes", path, (unsigned long long)len);
     /* Read what fstat announced; a file that shrinks meanwhile is a read
      * error, one that grows is read up to the announced size. */
     size_t got = 0;
@@ -71,18 +63,82 @@ rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_err
         if (r < 0 && errno == EINTR) continue;
         if (r <= 0) {
             int e = r < 0 ? errno : 0;
-            close(fd);
             free(buf);
             return rtp_fail(err, RTP_ERR_IO, "%s: read error at byte %zu: %s", path, got,
                             e ? strerror(e) : "file shrank while being read");
         }
         got += (size_t)r;
     }
-    close(fd);
     buf[len] = 0;
     *data = buf;
-    *size = (size_t)len;
     return RTP_OK;
+}
+
+rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_error *err)
+{
+    *data = NULL;
+    *size = 0;
+    int fd;
+    uint64_t len;
+    rtp_status st = rtp_open_regular(path, &fd, &len, err);
+    if (st) return st;
+    st = read_fd(fd, len, path, data, err);
+    close(fd);
+    if (st == RTP_OK) *size = (size_t)len;
+    return st;
+}
+
+rtp_status rtp_map_file(const char *path, rtp_file_map *m, rtp_error *err)
+{
+    memset(m, 0, sizeof *m);
+    int fd;
+    uint64_t len;
+    rtp_status st = rtp_open_regular(path, &fd, &len, err);
+    if (st) return st;
+#if defined(__linux__) && defined(MAP_POPULATE)
+    const long page = sysconf(_SC_PAGESIZE);
+    if (len >= RTP_MAP_MIN && page > 0 && len <= (uint64_t)PTRDIFF_MAX - 2 * (uint64_t)page) {
+        /* Reserve the file's pages plus one more, anonymous and zero, then
+         * map the file over the front: the byte after the file is a zero
+         * either way (the rest of a partial last page is zero-filled by the
+         * kernel, a full one is followed by the anonymous page), so text
+         * readers get their NUL terminator without a copy. */
+        const size_t flen = ((size_t)len + (size_t)page - 1) & ~((size_t)page - 1);
+        const size_t total = flen + (size_t)page;
+        void *base = mmap(NULL, total, PROT_READ, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+        if (base != MAP_FAILED) {
+            void *f = mmap(base, (size_t)len, PROT_READ, MAP_PRIVATE | MAP_FIXED | MAP_POPULATE, fd, 0);
+            if (f == base) {
+                close(fd);
+                m->data = base;
+                m->size = (size_t)len;
+                m->map_base = base;
+                m->map_len = total;
+                return RTP_OK;
+            }
+            munmap(base, total);
+        }
+        /* No mapping (an address-space limit, a file system without mmap):
+         * read it instead. */
+    }
+#endif
+    uint8_t *buf;
+    st = read_fd(fd, len, path, &buf, err);
+    close(fd);
+    if (st) return st;
+    m->data = buf;
+    m->size = (size_t)len;
+    m->heap = buf;
+    return RTP_OK;
+}
+
+void rtp_unmap_file(rtp_file_map *m)
+{
+#if defined(__linux__) && defined(MAP_POPULATE)
+    if (m->map_base) munmap(m->map_base, m->map_len);
+#endif
+    free(m->heap);
+    memset(m, 0, sizeof *m);
 }
 
 void rtp_temp_path_for(const char *path, char *out, size_t out_size)

@@ -21,6 +21,25 @@ rtp_status rtp_check_regular(const char *path, rtp_error *err);
  * counted). */
 rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_error *err);
 
+/* A whole regular file, read-only, with a NUL byte after its last byte (not
+ * counted in size). Files of at least RTP_MAP_MIN bytes are memory-mapped
+ * with MAP_POPULATE on Linux (no copy: the 42 MB OBJ of the 1M grid maps in
+ * ~2 ms where read() into fresh memory takes ~18 ms here), smaller ones,
+ * and any the system will not map, are read into a malloc'd buffer. A mapped
+ * file that another process truncates meanwhile raises SIGBUS on the next
+ * access to a lost page, as the .rtpack reader's mapping does (the CLI
+ * reports it, cli_on_sigbus). Release with rtp_unmap_file. */
+#define RTP_MAP_MIN ((size_t)1 << 20)
+typedef struct rtp_file_map {
+    const uint8_t *data;
+    size_t size;
+    void *map_base; /* the mapping, or NULL */
+    size_t map_len;
+    uint8_t *heap;  /* the malloc'd copy, or NULL */
+} rtp_file_map;
+rtp_status rtp_map_file(const char *path, rtp_file_map *m, rtp_error *err);
+void rtp_unmap_file(rtp_file_map *m);
+
 /* Atomic output: rtp_atomic_open creates "<path>.tmp.<pid>" next to path;
  * rtp_atomic_commit flushes, fsyncs, closes and renames it into place;
  * rtp_atomic_abort closes and removes it. Never leaves a partial `path`.
