@@ -66,7 +66,8 @@ add_library(rtpack_import STATIC ${IMPORT_SRC})
 target_include_directories(rtpack_import PUBLIC format/import)
 # tinygltf is used header-only (its implementation is compiled in gltf.cc);
 # Debian's libtinygltf.so is built without Draco and is not linked.
-target_link_libraries(rtpack_import PUBLIC rtpack_format PRIVATE draco::draco nlohmann_json::nlohmann_json)
+# OpenMP: OBJ files and sequences are parsed on every thread (obj.c).
+target_link_libraries(rtpack_import PUBLIC rtpack_format OpenMP::OpenMP_C PRIVATE draco::draco nlohmann_json::nlohmann_json)
 get_target_property(TINYGLTF_INCLUDE TinyGLTF::TinyGLTF INTERFACE_INCLUDE_DIRECTORIES)
 target_include_directories(rtpack_import PRIVATE ${TINYGLTF_INCLUDE})
 

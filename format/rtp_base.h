@@ -49,6 +49,23 @@ rtp_status rtp_fail(rtp_error *err, rtp_status code, const char *fmt, ...)
     ;
 rtp_status rtp_failv(rtp_error *err, rtp_status code, const char *fmt, va_list ap);
 
+/* Progress of a long operation, for a caller that shows it (the CLI's
+ * progress line: the library never prints). fn is called with a stage name
+ * ("import", "classify", "encode", "hierarchies", "write"), the units done
+ * and the total, only on the thread that called into the library, never
+ * from worker threads; within a stage done never decreases and the stage's
+ * last call has done == total. A zeroed rtp_progress_cb reports nothing. */
+typedef void (*rtp_progress_fn)(void *user, const char *stage, uint64_t done, uint64_t total);
+typedef struct rtp_progress_cb {
+    rtp_progress_fn fn;
+    void *user;
+} rtp_progress_cb;
+
+static inline void rtp_progress(const rtp_progress_cb *cb, const char *stage, uint64_t done, uint64_t total)
+{
+    if (cb && cb->fn) cb->fn(cb->user, stage, done, total);
+}
+
 /* Checked arithmetic on counts that come from files. Return 0 on overflow. */
 static inline int rtp_mul_ok(uint64_t a, uint64_t b, uint64_t *out)
 {

@@ -86,6 +86,7 @@ typedef struct rtp_import_options {
     const char *animation;    /* name or decimal index; NULL = the first */
     int scene_index;          /* glTF scene; -1 = the default scene */
     int allow_outside_uris;   /* glTF: follow buffer URIs outside the file's folder (0 = refuse) */
+    rtp_progress_cb progress; /* "import": frames read of the sequence (OBJ); zeroed = none */
 } rtp_import_options;
 
 void rtp_scene_init(rtp_scene *s);

@@ -15,6 +15,8 @@ foreach(src ${TEST_SRC})
   add_test(NAME ${name} COMMAND ${name} WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   set_tests_properties(${name} PROPERTIES TIMEOUT 600 ENVIRONMENT "RTPACK_BIN_DIR=${PROJECT_BINARY_DIR}")
 endforeach()
+# The previous OBJ importer, the reference the parallel one is compared with.
+target_sources(test_obj PRIVATE obj_reference.c)
 # Decodes the PNGs it writes with libspng, independently of render/.
 target_link_libraries(test_render_image PRIVATE PkgConfig::SPNG)
 add_dependencies(test_render_image rtpack_oiio)

@@ -11,4 +11,10 @@
 rtp_status rtp_import_begin_single_frame(const char *path, const rtp_import_options *opt, const rtp_scene *scene,
                                          double *fps, uint8_t **data, size_t *size, rtp_error *err);
 
+/* rtp_import_obj_sequence with files cut into chunks of about chunk_bytes
+ * (0 = the default, 4 MB) for the parallel parse: tests cut small files
+ * into many chunks to check that the result does not depend on them. */
+rtp_status rtp_import_obj_chunked_(const char *const *paths, uint32_t count, const rtp_import_options *opt,
+                                   size_t chunk_bytes, rtp_scene *scene, rtp_error *err);
+
 #endif
