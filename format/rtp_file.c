@@ -47,13 +47,14 @@ rtp_status rtp_check_regular(const char *path, rtp_error *err)
     return st;
 }
 
-/* Reads len bytes of fd into a malloc'd buffer with a NUL after them. */
-static rtp_status read_fd(int fd, uint64_t len, const char *path, uint8_t **data, rtp_error *err)
+/* Reads len bytes of fd into a malloc'd buffer with pad zero bytes after
+ * them. */
+static rtp_status read_fd(int fd, uint64_t len, size_t pad, const char *path, uint8_t **data, rtp_error *err)
 {
     *data = NULL;
-    if (len > (uint64_t)PTRDIFF_MAX - 1)
+    if (len > (uint64_t)PTRDIFF_MAX - pad)
         return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory reading %llu bytes", path, (unsigned long long)len);
-    uint8_t *buf = malloc((size_t)len + 1);
+    uint8_t *buf = malloc((size_t)len + pad);
     if (!buf) return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory reading %llu bytes", path, (unsigned long long)len);
     /* Read what fstat announced; a file that shrinks meanwhile is a read
      * error, one that grows is read up to the announced size. */
@@ -69,7 +70,7 @@ static rtp_status read_fd(int fd, uint64_t len, const char *path, uint8_t **data
         }
         got += (size_t)r;
     }
-    buf[len] = 0;
+    memset(buf + len, 0, pad);
     *data = buf;
     return RTP_OK;
 }
@@ -82,7 +83,7 @@ rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_err
     uint64_t len;
     rtp_status st = rtp_open_regular(path, &fd, &len, err);
     if (st) return st;
-    st = read_fd(fd, len, path, data, err);
+    st = read_fd(fd, len, 1, path, data, err);
     close(fd);
     if (st == RTP_OK) *size = (size_t)len;
     return st;
@@ -99,10 +100,11 @@ rtp_status rtp_map_file(const char *path, rtp_file_map *m, rtp_error *err)
     const long page = sysconf(_SC_PAGESIZE);
     if (len >= RTP_MAP_MIN && page > 0 && len <= (uint64_t)PTRDIFF_MAX - 2 * (uint64_t)page) {
         /* Reserve the file's pages plus one more, anonymous and zero, then
-         * map the file over the front: the byte after the file is a zero
+         * map the file over the front: the bytes after the file are zeros
          * either way (the rest of a partial last page is zero-filled by the
-         * kernel, a full one is followed by the anonymous page), so text
-         * readers get their NUL terminator without a copy. */
+         * kernel, a full one is followed by the anonymous page), at least a
+         * page of them, so text readers get their NUL terminator and
+         * padding without a copy. */
         const size_t flen = ((size_t)len + (size_t)page - 1) & ~((size_t)page - 1);
         const size_t total = flen + (size_t)page;
         void *base = mmap(NULL, total, PROT_READ, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
@@ -123,7 +125,7 @@ rtp_status rtp_map_file(const char *path, rtp_file_map *m, rtp_error *err)
     }
 #endif
     uint8_t *buf;
-    st = read_fd(fd, len, path, &buf, err);
+    st = read_fd(fd, len, RTP_MAP_PAD, path, &buf, err);
     close(fd);
     if (st) return st;
     m->data = buf;

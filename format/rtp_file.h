@@ -21,8 +21,9 @@ rtp_status rtp_check_regular(const char *path, rtp_error *err);
  * counted). */
 rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_error *err);
 
-/* A whole regular file, read-only, with a NUL byte after its last byte (not
- * counted in size). Files of at least RTP_MAP_MIN bytes are memory-mapped
+/* A whole regular file, read-only, followed by at least RTP_MAP_PAD zero
+ * bytes (not counted in size: a NUL terminator, and room for readers that
+ * load 8 bytes at a time). Files of at least RTP_MAP_MIN bytes are memory-mapped
  * with MAP_POPULATE on Linux (no copy: the 42 MB OBJ of the 1M grid maps in
  * ~2 ms where read() into fresh memory takes ~18 ms here), smaller ones,
  * and any the system will not map, are read into a malloc'd buffer. A mapped
@@ -30,6 +31,7 @@ rtp_status rtp_read_file(const char *path, uint8_t **data, size_t *size, rtp_err
  * access to a lost page, as the .rtpack reader's mapping does (the CLI
  * reports it, cli_on_sigbus). Release with rtp_unmap_file. */
 #define RTP_MAP_MIN ((size_t)1 << 20)
+#define RTP_MAP_PAD 16
 typedef struct rtp_file_map {
     const uint8_t *data;
     size_t size;

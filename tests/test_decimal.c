@@ -2,7 +2,8 @@
  * OBJ reader's number parser: wherever it gives a value it must be strtof's
  * value, bit for bit, and end where strtof ends; it may only decline. Edge
  * cases (float ties, the double-rounding trap, signed zeros, limits of the
- * fast path, malformed text) and a million random decimal strings. */
+ * fast path, malformed text) and a million random decimal strings, a
+ * quarter of them printed just off float ties. */
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdint.h>
@@ -25,9 +26,19 @@ static uint32_t f2u(float f)
 
 /* 1 when the fast path took s (value and end checked against strtof), 0
  * when it declined. A difference fails the test naming the string. */
-static int check(const char *s)
+/* The parser may read 8 bytes past the number: a padded copy. */
+static const char *padded(const char *text)
+{
+    static char buf[256];
+    memset(buf, 0, sizeof buf);
+    snprintf(buf, sizeof buf - 16, "%s", text);
+    return buf;
+}
+
+static int check(const char *text)
 {
     float got = 0;
+    const char *s = padded(text);
     const char *end = rtp_decimal_to_float(s, &got);
     if (!end) return 0;
     char *se;
@@ -49,6 +60,8 @@ static void test_decimal_edge_cases(void **state)
         "9007199254740991", "1e22", "1e-22", "4503599627370497e-22", "34028234e22", "117549435e-22",
         "0.1", "0.2", "0.3", "3.14159265358979", "2.71828182845904",
         "16777216", "16777218", "33554436", /* floats */
+        "1e23", "1e-23", "1.5e-22", "3.4028234e38", "1e38", "1e-37", "5.70352543e-21", "-2.27740352e-20",
+        "9007199254740993", "1234567890123456789", "1.234567890123456789e-25", /* past the exact fast path */
         "1 2", "1\n", "1#c", "1\\\n", "1\r\n", "7x", "1.5.3", "1e5e5", "00x1", "1e", "1e+", "1e-", "1E", "2.5e+x", /* ends early: strtof's end too */
     };
     for (size_t i = 0; i < sizeof taken / sizeof taken[0]; i++) {
@@ -62,16 +75,24 @@ static void test_decimal_edge_cases(void **state)
         "x", " 1", /* no leading blanks: the caller skips them */
         "16777217",                  /* 2^24 + 1: exactly between two floats */
         "16777219", "33554434",       /* more ties */
-        "9007199254740993",          /* beyond 2^53 */
         "12345678901234567890",      /* 20 significant digits */
         "1.0000000000000000000001",  /* 23 */
-        "1e23", "1e-23", "1.5e-22", "3.4028234e38", "1.17549435e-38", "1e400", "1e-400", "123e99999999999999999999",
+        "1e39", "3.5e38", "1e-39", "1.17549435e-38", "1e-45", /* not a normal float */
+        "1e45", "1e-45", "1e400", "1e-400", "123e99999999999999999999", /* scale beyond 10^+-44 */
     };
     for (size_t i = 0; i < sizeof declined / sizeof declined[0]; i++) {
         float f;
-        if (rtp_decimal_to_float(declined[i], &f)) print_error("took '%s'\n", declined[i]);
-        assert_null(rtp_decimal_to_float(declined[i], &f));
+        if (rtp_decimal_to_float(padded(declined[i]), &f)) print_error("took '%s'\n", declined[i]);
+        assert_null(rtp_decimal_to_float(padded(declined[i]), &f));
     }
+    /* Eight digits at a time, in every position. */
+    assert_true(check("12345678"));
+    assert_true(check("1234567890123456789"));
+    assert_true(check("0.1234567812345678"));
+    assert_true(check("-98765432.1234567"));
+    assert_true(check("12345678.e3"));
+    assert_true(check("1234567a"));
+    assert_true(check("123456789 1"));
     /* Leading zeros are not significant digits. */
     assert_true(check("0000000000000000000000000001.5"));
     assert_true(check("0.000000000000000012345"));

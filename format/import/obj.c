@@ -318,7 +318,10 @@ static inline int parse_coord(obj_chunk *c, const char **pp, const char *end, fl
 }
 
 /* Signed decimal integer; magnitudes beyond 2^40 are refused (no file has
- * that many vertices, and it keeps the arithmetic far from overflow). */
+ * that many vertices, and it keeps the arithmetic far from overflow).
+ * Up to 7 digits (every index below ten million) in one step: 8 bytes
+ * loaded (the buffer has 16 to spare at its end, rtp_map_file), the digits
+ * counted from the first byte that is not one, and converted together. */
 static inline int parse_int(const char **pp, int64_t *out)
 {
     const char *p = *pp;
@@ -326,6 +329,23 @@ static inline int parse_int(const char **pp, int64_t *out)
     if (*p == '-' || *p == '+') neg = *p++ == '-';
     if (*p < '0' || *p > '9') return 0;
     int64_t v = 0;
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    uint64_t x;
+    memcpy(&x, p, 8);
+    /* high bit set in each byte that is not a digit; carries and borrows
+     * only run upwards, so the lowest flagged byte is the first non-digit */
+    const uint64_t nd = ((x + 0x4646464646464646ull) | (x - 0x3030303030303030ull)) & 0x8080808080808080ull;
+    if (nd) {
+        const unsigned len = (unsigned)__builtin_ctzll(nd) >> 3; /* 1..7: *p is a digit */
+        uint64_t t = (x - 0x3030303030303030ull) << (64 - 8 * len); /* the digits on top, zeros below */
+        t = (t * 10) + (t >> 8);
+        t = (((t & 0x000000ff000000ffull) * 0x000f424000000064ull) +
+             (((t >> 16) & 0x000000ff000000ffull) * 0x0000271000000001ull)) >> 32;
+        *out = neg ? -(int64_t)(uint32_t)t : (int64_t)(uint32_t)t;
+        *pp = p + len;
+        return 1;
+    }
+#endif
     while (*p >= '0' && *p <= '9') {
         v = v * 10 + (*p++ - '0');
         if (v > ((int64_t)1 << 40)) return 0;
@@ -748,10 +768,13 @@ static inline const float *element(const obj_file *f, int kind, uint64_t i, uint
 static rtp_status build_meshes(obj_file *f)
 {
     obj_frame *out = &f->out;
-    size_t live = 0;
-    for (size_t g = 0; g < f->ngroups; g++) live += f->groups[g].end > f->groups[g].begin;
+    size_t live = 0, last_live = 0;
+    for (size_t g = 0; g < f->ngroups; g++)
+        if (f->groups[g].end > f->groups[g].begin) live++, last_live = g;
     out->m = calloc(live ? live : 1, sizeof *out->m);
     if (!out->m) return ferr_at(f, f->last_line, RTP_ERR_NOMEM, "out of memory");
+    int any_cn = 0; /* normal indices anywhere: else no object has normals */
+    for (uint32_t k = 0; k < f->nchunks; k++) any_cn |= f->chunks[k].cn != NULL;
     uint32_t *remap = malloc((f->npos ? f->npos : 1) * sizeof *remap);
     uint32_t *used = NULL, *nof = NULL;
     if (!remap) return ferr_at(f, f->last_line, RTP_ERR_NOMEM, "out of memory");
@@ -772,19 +795,23 @@ static rtp_status build_meshes(obj_file *f)
         gr->name = NULL; /* ownership moves to the mesh */
         m->nt = (uint32_t)(nc / 3);
         m->idx = malloc(nc * sizeof *m->idx);
-        /* At most min(nc, npos) distinct vertices. */
-        size_t maxv = nc < f->npos ? nc : f->npos;
-        free(used);
-        free(nof);
-        used = malloc(maxv * sizeof *used);
-        nof = malloc(maxv * sizeof *nof);
-        if (!m->idx || !used || !nof) {
+        /* At most min(nc, npos) distinct vertices; positions are copied as
+         * each is first used, the array trimmed after. `used` (to reset
+         * remap) only when another object follows, `nof` only when there
+         * are normals to keep. */
+        const size_t maxv = nc < f->npos ? nc : f->npos;
+        const int more = g < last_live;
+        m->pos = malloc((maxv * 3 + 1) * sizeof(float));
+        if (!used && more) used = malloc((f->npos ? f->npos : 1) * sizeof *used);
+        if (!nof && any_cn) nof = malloc((f->npos ? f->npos : 1) * sizeof *nof);
+        if (!m->idx || !m->pos || (more && !used) || (any_cn && !nof)) {
             st = ferr_at(f, f->last_line, RTP_ERR_NOMEM, "out of memory");
             break;
         }
-        uint32_t nv = 0;
-        int normals_ok = 1;
+        uint32_t nv = 0, hint = 0;
+        int normals_ok = any_cn;
         uint32_t *idx = m->idx;
+        float *mp = m->pos;
         /* The group's corners, chunk by chunk. */
         size_t i = gr->begin;
         while (k + 1 < f->nchunks && f->corner_base[k + 1] <= i) k++;
@@ -793,54 +820,38 @@ static rtp_status build_meshes(obj_file *f)
             const uint32_t *cv = f->chunks[k].cv + (i - cb);
             const uint32_t *cn = f->chunks[k].cn ? f->chunks[k].cn + (i - cb) : NULL;
             const size_t n = ce - i;
-            if (!cn) {
-                /* no normal indices in this stretch: no normals for the object */
-                if (n) normals_ok = 0;
-                for (size_t j = 0; j < n; j++) {
-                    const uint32_t v = cv[j];
-                    uint32_t l = remap[v];
-                    if (l == UINT32_MAX) {
-                        l = remap[v] = nv;
-                        used[nv] = v;
-                        nof[nv] = NO_NORMAL;
-                        nv++;
-                    }
-                    idx[j] = l;
+            if (!cn && n) normals_ok = 0; /* a stretch without normal indices */
+            for (size_t j = 0; j < n; j++) {
+                const uint32_t v = cv[j];
+                uint32_t l = remap[v];
+                if (l == UINT32_MAX) {
+                    l = remap[v] = nv;
+                    memcpy(mp + (size_t)nv * 3, element(f, 0, v, &hint), 12);
+                    if (more) used[nv] = v;
+                    if (nof) nof[nv] = cn ? cn[j] : NO_NORMAL;
+                    nv++;
                 }
-            } else {
-                for (size_t j = 0; j < n; j++) {
-                    const uint32_t v = cv[j];
-                    uint32_t l = remap[v];
-                    if (l == UINT32_MAX) {
-                        l = remap[v] = nv;
-                        used[nv] = v;
-                        nof[nv] = cn[j];
-                        nv++;
-                    }
-                    normals_ok &= cn[j] != NO_NORMAL && nof[l] == cn[j];
-                    idx[j] = l;
-                }
+                if (cn) normals_ok &= cn[j] != NO_NORMAL && nof[l] == cn[j];
+                idx[j] = l;
             }
             idx += n;
             i = ce;
             if (i == f->corner_base[k + 1]) k++;
         }
         m->nv = nv;
-        m->pos = malloc(((size_t)nv * 3 + 1) * sizeof(float));
-        if (!m->pos) {
-            st = ferr_at(f, f->last_line, RTP_ERR_NOMEM, "out of memory");
-        } else {
-            uint32_t hint = 0;
-            for (uint32_t q = 0; q < nv; q++) memcpy(m->pos + (size_t)q * 3, element(f, 0, used[q], &hint), 12);
-            if (normals_ok) {
-                m->nrm = malloc(((size_t)nv * 3 + 1) * sizeof(float));
-                if (!m->nrm) st = ferr_at(f, f->last_line, RTP_ERR_NOMEM, "out of memory");
-                hint = 0;
-                for (uint32_t q = 0; q < nv && m->nrm; q++)
-                    memcpy(m->nrm + (size_t)q * 3, element(f, 1, nof[q], &hint), 12);
-            }
+        if (nv < maxv) {
+            float *t = realloc(m->pos, ((size_t)nv * 3 + 1) * sizeof(float));
+            if (t) m->pos = t;
         }
-        for (uint32_t q = 0; q < nv; q++) remap[used[q]] = UINT32_MAX;
+        if (normals_ok) {
+            m->nrm = malloc(((size_t)nv * 3 + 1) * sizeof(float));
+            if (!m->nrm) st = ferr_at(f, f->last_line, RTP_ERR_NOMEM, "out of memory");
+            hint = 0;
+            for (uint32_t q = 0; q < nv && m->nrm; q++)
+                memcpy(m->nrm + (size_t)q * 3, element(f, 1, nof[q], &hint), 12);
+        }
+        if (more)
+            for (uint32_t q = 0; q < nv; q++) remap[used[q]] = UINT32_MAX;
     }
     free(remap);
     free(used);
