@@ -978,6 +978,110 @@ static void test_ply_truncation_sweep(void **state)
     }
 }
 
+
+/* The binary fast paths (bulk vertices, triangle-only faces, on every
+ * thread above 262,144 elements) against the ASCII encoding of the same
+ * mesh, which the general loop reads: the same scene. Layouts: xyz only
+ * (copied), xyz with normals and other properties (gathered), big-endian;
+ * then an element the fast path stops at deep inside (a quad, an index out
+ * of range, a non-finite coordinate), where the general loop takes over
+ * with its own message. */
+enum { BULK_NV = 300000, BULK_NT = 290000 };
+
+static void bulk_ply(bbuf *b, int fmt, int layout, uint32_t quad_at, uint32_t bad_index_at, uint32_t bad_vertex_at,
+                     size_t *vstart, size_t *fstart)
+{
+    char h[1024];
+    snprintf(h, sizeof h,
+             "ply\nformat %s 1.0\nelement vertex %d\n%s"
+             "element face %d\nproperty list uchar %s vertex_indices\nend_header\n",
+             fmt_name(fmt), BULK_NV,
+             layout == 0 ? "property float x\nproperty float y\nproperty float z\n"
+                         : "property float nx\nproperty float x\nproperty uchar q\nproperty float y\n"
+                           "property float z\nproperty float ny\nproperty float nz\n",
+             BULK_NT, layout == 0 ? "int" : "uint");
+    bb_str(b, h);
+    *vstart = b->n;
+    for (uint32_t i = 0; i < BULK_NV; i++) {
+        const double x = (double)(i % 709) * 0.001 - 0.3, y = (double)(i / 709) * 0.002, z = sin(i * 0.01);
+        const double xx = i == bad_vertex_at ? INFINITY : x;
+        if (layout == 0) {
+            emit(b, fmt, "float", xx), emit(b, fmt, "float", y), emit(b, fmt, "float", z);
+        } else {
+            emit(b, fmt, "float", 0.5), emit(b, fmt, "float", xx), emit(b, fmt, "uchar", i % 200);
+            emit(b, fmt, "float", y), emit(b, fmt, "float", z), emit(b, fmt, "float", -0.25), emit(b, fmt, "float", 1);
+        }
+        eol(b, fmt);
+    }
+    *fstart = b->n;
+    for (uint32_t t = 0; t < BULK_NT; t++) {
+        const uint32_t a = (t * 7919u) % BULK_NV, c = (a + 1) % BULK_NV, d = (a + 709) % BULK_NV;
+        const int k = t == quad_at ? 4 : 3;
+        emit(b, fmt, "uchar", k);
+        emit(b, fmt, layout == 0 ? "int" : "uint", a);
+        emit(b, fmt, layout == 0 ? "int" : "uint", c);
+        emit(b, fmt, layout == 0 ? "int" : "uint", t == bad_index_at ? BULK_NV : d);
+        if (k == 4) emit(b, fmt, layout == 0 ? "int" : "uint", (d + 1) % BULK_NV);
+        eol(b, fmt);
+    }
+}
+
+static void test_ply_binary_bulk(void **state)
+{
+    (void)state;
+    for (int layout = 0; layout < 2; layout++)
+        for (int quad = 0; quad < 2; quad++) {
+            rtp_scene want;
+            rtp_error e;
+            size_t vs, fs;
+            bbuf a = {0};
+            bulk_ply(&a, PA, layout, quad ? 280001 : UINT32_MAX, UINT32_MAX, UINT32_MAX, &vs, &fs);
+            assert_int_equal(import_ply_bytes("bulk_a.ply", &a, &want, &e), RTP_OK);
+            free(a.d);
+            for (int fmt = PLE; fmt <= PBE; fmt++) {
+                bbuf b = {0};
+                bulk_ply(&b, fmt, layout, quad ? 280001 : UINT32_MAX, UINT32_MAX, UINT32_MAX, &vs, &fs);
+                rtp_scene s;
+                assert_int_equal(import_ply_bytes("bulk_b.ply", &b, &s, &e), RTP_OK);
+                free(b.d);
+                const rtp_object *x = &s.objects[0], *y = &want.objects[0];
+                assert_int_equal(x->vertex_count, y->vertex_count);
+                assert_int_equal(x->triangle_count, y->triangle_count);
+                assert_int_equal(x->triangle_count, BULK_NT + quad);
+                assert_memory_equal(x->positions, y->positions, (size_t)BULK_NV * 12);
+                assert_memory_equal(x->indices, y->indices, (size_t)x->triangle_count * 12);
+                assert_int_equal(x->normals != NULL, layout == 1);
+                if (layout == 1) assert_memory_equal(x->normals, y->normals, (size_t)BULK_NV * 12);
+                rtp_scene_free(&s);
+            }
+            rtp_scene_free(&want);
+        }
+    /* Errors deep inside, after the blocks read in parallel. */
+    char want[160];
+    for (int layout = 0; layout < 2; layout++)
+        for (int fmt = PLE; fmt <= PBE; fmt++) {
+            bbuf b = {0};
+            size_t vs, fs;
+            rtp_scene s;
+            rtp_error e;
+            bulk_ply(&b, fmt, layout, UINT32_MAX, 270000, UINT32_MAX, &vs, &fs);
+            expect_fail(import_ply_bytes("bulk_i.ply", &b, &s, &e), &e, RTP_ERR_INVALID, "bulk_i.ply", NULL);
+            snprintf(want, sizeof want, "byte %zu: face 270000: index %d out of range (%d vertices)", fs + 270000 * 13,
+                     BULK_NV, BULK_NV);
+            expect_fail(RTP_ERR_INVALID, &e, RTP_ERR_INVALID, want, NULL);
+            rtp_scene_free(&s);
+            free(b.d);
+            b = (bbuf){0};
+            bulk_ply(&b, fmt, layout, UINT32_MAX, UINT32_MAX, 299999, &vs, &fs);
+            expect_fail(import_ply_bytes("bulk_v.ply", &b, &s, &e), &e, RTP_ERR_INVALID, "bulk_v.ply", NULL);
+            snprintf(want, sizeof want, "byte %zu: vertex 299999: property 'x': non-finite coordinate",
+                     vs + (size_t)299999 * (layout ? 25 : 12));
+            expect_fail(RTP_ERR_INVALID, &e, RTP_ERR_INVALID, want, NULL);
+            rtp_scene_free(&s);
+            free(b.d);
+        }
+}
+
 static void load_shared_ply(const char *rel, uint32_t nv, uint32_t nt, int normals)
 {
     const char *p = rtp_test_shared_file(rel);
@@ -1211,6 +1315,76 @@ static void test_pointcache_mismatch(void **state)
     free(b.d);
 }
 
+/* Large caches go through the bulk copy on every thread (stretches of 1M
+ * floats): every value lands where the loop over objects, frames and values
+ * put it, and the non-finite value named is the first in that order (object
+ * 0's frame 2 before object 1's frame 0, although it comes later in the
+ * file), in PC2 and MDD. */
+static void bulk_base(rtp_scene *s, const uint32_t *nv, uint32_t n)
+{
+    rtp_scene_init(s);
+    s->frame_count = 1;
+    s->seconds_per_frame = 1.0 / 30;
+    for (uint32_t i = 0; i < n; i++) {
+        rtp_object *o = rtp_scene_add_object(s, i ? "B" : "A");
+        assert_non_null(o);
+        o->vertex_count = nv[i];
+        o->positions = calloc((size_t)nv[i] * 3 + 1, sizeof(float));
+        o->indices = malloc(4);
+        assert_true(o->positions && o->indices);
+    }
+}
+
+static void test_pointcache_bulk(void **state)
+{
+    (void)state;
+    static const uint32_t nv[2] = {400000, 300001};
+    const uint32_t points = nv[0] + nv[1], frames = 3;
+    static const float times[3] = {0, 0.5f, 1};
+    for (int kind = 0; kind < 2; kind++) {
+        bbuf b = {0};
+        if (kind == 0) build_pc2(&b, (int32_t)points, (int32_t)frames, 1.0f);
+        else build_mdd(&b, (int32_t)frames, (int32_t)points, times);
+        const size_t data = kind == 0 ? 32 : 8 + 4 * frames;
+        const char *cache = tpath(kind == 0 ? "bulk.pc2" : "bulk.mdd");
+        assert_int_equal(rtp_test_write(cache, b.d, b.n), 0);
+        rtp_scene s;
+        rtp_error e = {0};
+        bulk_base(&s, nv, 2);
+        assert_int_equal(rtp_import_pointcache(cache, NULL, &s, &e), RTP_OK);
+        for (uint32_t f = 0; f < frames; f++) {
+            uint32_t base = 0;
+            for (uint32_t i = 0; i < 2; i++) {
+                const float *p = rtp_object_frame(&s, &s.objects[i], f);
+                for (uint32_t v = 0; v < nv[i]; v += 997)
+                    for (int k = 0; k < 3; k++) assert_true(p[v * 3 + k] == cache_value(f, base + v, k));
+                assert_true(p[(nv[i] - 1) * 3 + 2] == cache_value(f, base + nv[i] - 1, 2));
+                base += nv[i];
+            }
+        }
+        rtp_scene_free(&s);
+        /* object 1 (point 400010), frame 0, z: a NaN; object 0 (point
+         * 399999), frame 2, x: an infinity */
+        const size_t nan_at = data + ((size_t)0 * points + 400010) * 12 + 8;
+        const size_t inf_at = data + ((size_t)2 * points + 399999) * 12;
+        memcpy(b.d + nan_at, kind == 0 ? "\x00\x00\xc0\x7f" : "\x7f\xc0\x00\x00", 4);
+        assert_int_equal(rtp_test_write(cache, b.d, b.n), 0);
+        bulk_base(&s, nv, 2);
+        char want[160];
+        snprintf(want, sizeof want, "byte %zu: frame 0: point 400010: non-finite", nan_at);
+        expect_fail(rtp_import_pointcache(cache, NULL, &s, &e), &e, RTP_ERR_INVALID, want, NULL);
+        rtp_scene_free(&s);
+        memcpy(b.d + inf_at, kind == 0 ? "\x00\x00\x80\x7f" : "\x7f\x80\x00\x00", 4);
+        assert_int_equal(rtp_test_write(cache, b.d, b.n), 0);
+        bulk_base(&s, nv, 2);
+        memset(&e, 0, sizeof e);
+        snprintf(want, sizeof want, "byte %zu: frame 2: point 399999: non-finite", inf_at);
+        expect_fail(rtp_import_pointcache(cache, NULL, &s, &e), &e, RTP_ERR_INVALID, want, NULL);
+        rtp_scene_free(&s);
+        free(b.d);
+    }
+}
+
 /* Every proper prefix of a valid PC2 and MDD fails cleanly and leaves the
  * base scene untouched. */
 static void test_pointcache_truncation_sweep(void **state)
@@ -1433,12 +1607,14 @@ int main(void)
         cmocka_unit_test(test_ply_ascii_crlf_vertex_index),
         cmocka_unit_test(test_ply_errors),
         cmocka_unit_test(test_ply_truncation_sweep),
+        cmocka_unit_test(test_ply_binary_bulk),
         cmocka_unit_test(test_ply_shared_bunny),
         cmocka_unit_test(test_ply_shared_horse),
         cmocka_unit_test(test_pc2_roundtrip),
         cmocka_unit_test(test_mdd_roundtrip),
         cmocka_unit_test(test_pointcache_mismatch),
         cmocka_unit_test(test_pointcache_truncation_sweep),
+        cmocka_unit_test(test_pointcache_bulk),
         cmocka_unit_test(test_patch_sweep),
         cmocka_unit_test(test_obj_hostile_sweep),
         cmocka_unit_test(test_ply_many_properties),

@@ -102,12 +102,12 @@ rtp_status rtp_import_files(const char *const *inputs, uint32_t input_count, con
 }
 
 rtp_status rtp_import_begin_single_frame(const char *path, const rtp_import_options *opt, const rtp_scene *scene,
-                                         double *fps, uint8_t **data, size_t *size, rtp_error *err)
+                                         double *fps, rtp_file_map *map, rtp_error *err)
 {
     *fps = opt && opt->fps != 0 ? opt->fps : 30.0;
     if (!(*fps > 0) || !isfinite(*fps)) return rtp_fail(err, RTP_ERR_USAGE, "fps must be positive (got %g)", *fps);
     if (scene->object_count > 0 && scene->frame_count != 1)
         return rtp_fail(err, RTP_ERR_USAGE, "%s: cannot add a single-frame mesh to a scene of %u frames", path,
                         scene->frame_count);
-    return rtp_read_file(path, data, size, err);
+    return rtp_map_file(path, map, err);
 }

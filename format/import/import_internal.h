@@ -7,9 +7,10 @@
 
 /* The common start of a single-frame mesh reader (PLY, JS mesh modules):
  * checks opt->fps (default 30) and that the scene can take a one-frame
- * object, then reads the whole file (free *data). */
+ * object, then maps the whole file (rtp_map_file: NUL after the last byte;
+ * release with rtp_unmap_file). */
 rtp_status rtp_import_begin_single_frame(const char *path, const rtp_import_options *opt, const rtp_scene *scene,
-                                         double *fps, uint8_t **data, size_t *size, rtp_error *err);
+                                         double *fps, rtp_file_map *map, rtp_error *err);
 
 /* rtp_import_obj_sequence with files cut into chunks of about chunk_bytes
  * (0 = the default, 4 MB) for the parallel parse: tests cut small files

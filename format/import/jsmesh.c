@@ -463,10 +463,11 @@ static void mesh_free(js_mesh *m)
 rtp_status rtp_import_jsmesh(const char *path, const rtp_import_options *opt, rtp_scene *scene, rtp_error *err)
 {
     double fps;
-    uint8_t *data;
-    size_t size;
-    rtp_status st = rtp_import_begin_single_frame(path, opt, scene, &fps, &data, &size, err);
+    rtp_file_map map;
+    rtp_status st = rtp_import_begin_single_frame(path, opt, scene, &fps, &map, err);
     if (st) return st;
+    const uint8_t *data = map.data;
+    const size_t size = map.size;
     js_parser ps;
     memset(&ps, 0, sizeof ps);
     ps.path = path;
@@ -528,6 +529,6 @@ rtp_status rtp_import_jsmesh(const char *path, const rtp_import_options *opt, rt
     }
     free(name);
     mesh_free(&m);
-    free(data);
+    rtp_unmap_file(&map);
     return st;
 }

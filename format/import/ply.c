@@ -494,6 +494,126 @@ static rtp_status check_count(ply_file *pf, const ply_elem *el)
     return RTP_OK;
 }
 
+/* ---- binary fast paths --------------------------------------------------
+ * The layouts nearly every binary file has, read in bulk on every thread:
+ * all-scalar vertices with float32 coordinates (and normals), and faces that
+ * are a uchar-counted int/uint list alone. Each returns how many elements it
+ * read, stopping at the first it cannot take as is (a face that is not a
+ * triangle, an index out of range, a non-finite coordinate): the general
+ * loop reads on from there, so warnings and error messages are its own. */
+
+#define PLY_BLOCK 65536 /* elements per task */
+#define PLY_PARALLEL_MIN 262144 /* fewer elements stay on the calling thread */
+
+static inline uint32_t load32(const uint8_t *b, int be)
+{
+    uint32_t u;
+    memcpy(&u, b, 4);
+    return be ? __builtin_bswap32(u) : u;
+}
+
+static inline int finite_bits(uint32_t u) { return (u & 0x7f800000u) != 0x7f800000u; }
+
+static uint64_t fast_vertices(ply_file *pf, const ply_elem *el, ply_out *out)
+{
+    if (el->has_list) return 0;
+    int64_t off[6] = {-1, -1, -1, -1, -1, -1};
+    uint64_t o = 0;
+    for (uint32_t k = 0; k < el->nprops; k++) {
+        const ply_prop *pr = &el->props[k];
+        if (pr->role >= R_X && pr->role <= R_NZ) {
+            if (pr->type != T_F32) return 0;
+            off[pr->role] = (int64_t)o;
+        }
+        o += type_size[pr->type];
+    }
+    const int has_n = out->nrm != NULL;
+    const size_t stride = (size_t)el->fixed_size, n = (size_t)el->count; /* in range: check_count */
+    const int be = pf->format == FMT_BE;
+    const uint8_t *base = pf->data + pf->pos;
+    uint64_t first_bad = n;
+    const size_t blocks = (n + PLY_BLOCK - 1) / PLY_BLOCK;
+#pragma omp parallel for schedule(static) reduction(min : first_bad) if (n >= PLY_PARALLEL_MIN)
+    for (size_t b = 0; b < blocks; b++) {
+        const size_t lo = b * PLY_BLOCK, hi = lo + PLY_BLOCK < n ? lo + PLY_BLOCK : n;
+        uint32_t *dp = (uint32_t *)out->pos + lo * 3, *dn = has_n ? (uint32_t *)out->nrm + lo * 3 : NULL;
+        if (!be && stride == 12 && off[0] == 0 && off[1] == 4 && off[2] == 8) {
+            /* xyz and nothing else: a copy, then the check */
+            memcpy(dp, base + lo * 12, (hi - lo) * 12);
+            uint32_t all = 0;
+            for (size_t k = 0; k < (hi - lo) * 3; k++) all |= (uint32_t)!finite_bits(dp[k]);
+            if (all)
+                for (size_t k = 0; k < (hi - lo) * 3; k++)
+                    if (!finite_bits(dp[k])) {
+                        first_bad = lo + k / 3;
+                        break;
+                    }
+            continue;
+        }
+        for (size_t i = lo; i < hi; i++) {
+            const uint8_t *r = base + i * stride;
+            uint32_t x = load32(r + off[0], be), y = load32(r + off[1], be), z = load32(r + off[2], be);
+            if (!(finite_bits(x) & finite_bits(y) & finite_bits(z))) {
+                first_bad = i;
+                break;
+            }
+            dp[0] = x, dp[1] = y, dp[2] = z, dp += 3;
+            if (dn) {
+                x = load32(r + off[3], be), y = load32(r + off[4], be), z = load32(r + off[5], be);
+                if (!(finite_bits(x) & finite_bits(y) & finite_bits(z))) {
+                    first_bad = i;
+                    break;
+                }
+                dn[0] = x, dn[1] = y, dn[2] = z, dn += 3;
+            }
+        }
+    }
+    pf->pos += first_bad * stride;
+    return first_bad;
+}
+
+static uint64_t fast_faces(ply_file *pf, const ply_elem *el, ply_out *out)
+{
+    const ply_prop *pr = &el->props[0];
+    if (el->nprops != 1 || pr->role != R_INDICES || pr->count_type != T_U8 || (pr->type != T_I32 && pr->type != T_U32))
+        return 0;
+    /* Triangles only: 13 bytes each, so face i starts at 13 i and the faces
+     * can be read on every thread, each checking its own. */
+    const uint64_t n = el->count, left = pf->size - pf->pos;
+    if (n == 0 || n > left / 13 || n > (uint64_t)UINT32_MAX - out->nidx / 3) return 0;
+    const size_t need = out->nidx + (size_t)n * 3;
+    if (out->cap_idx < need) {
+        uint32_t *g = realloc(out->idx, need * sizeof *g);
+        if (!g) return 0; /* the general loop reports it */
+        out->idx = g;
+        out->cap_idx = need;
+    }
+    const int be = pf->format == FMT_BE;
+    /* int32 indices: a negative one reads as 2^31 or more */
+    uint64_t vmax = out->vcount_header;
+    if (pr->type == T_I32 && vmax > ((uint64_t)1 << 31)) vmax = (uint64_t)1 << 31;
+    const uint8_t *base = pf->data + pf->pos;
+    uint32_t *idx = out->idx + out->nidx;
+    uint64_t first_bad = n;
+    const size_t blocks = ((size_t)n + PLY_BLOCK - 1) / PLY_BLOCK;
+#pragma omp parallel for schedule(static) reduction(min : first_bad) if (n >= PLY_PARALLEL_MIN)
+    for (size_t b = 0; b < blocks; b++) {
+        const size_t lo = b * PLY_BLOCK, hi = lo + PLY_BLOCK < (size_t)n ? lo + PLY_BLOCK : (size_t)n;
+        for (size_t i = lo; i < hi; i++) {
+            const uint8_t *r = base + i * 13;
+            const uint32_t a = load32(r + 1, be), c = load32(r + 5, be), d = load32(r + 9, be);
+            if (r[0] != 3 || a >= vmax || c >= vmax || d >= vmax) {
+                first_bad = i;
+                break;
+            }
+            idx[i * 3] = a, idx[i * 3 + 1] = c, idx[i * 3 + 2] = d;
+        }
+    }
+    out->nidx += (size_t)first_bad * 3;
+    pf->pos += (size_t)first_bad * 13;
+    return first_bad;
+}
+
 static rtp_status read_element(ply_file *pf, ply_elem *el, ply_out *out)
 {
     rtp_status st = check_count(pf, el);
@@ -521,7 +641,10 @@ static rtp_status read_element(ply_file *pf, ply_elem *el, ply_out *out)
         for (uint32_t k = 0; k < el->nprops; k++) has_n |= el->props[k].role == R_NX;
         if (has_n && !(out->nrm = malloc(n * sizeof(float)))) return nomem(pf);
     }
-    for (uint64_t i = 0; i < el->count; i++) {
+    uint64_t done = 0;
+    if (pf->format != FMT_ASCII && is_vertex) done = fast_vertices(pf, el, out);
+    if (pf->format != FMT_ASCII && is_face) done = fast_faces(pf, el, out);
+    for (uint64_t i = done; i < el->count; i++) {
         if (pf->format == FMT_ASCII) skip_ascii_space(pf); /* so start_line is the element's own line */
         size_t start = pf->pos;
         uint64_t start_line = pf->line;
@@ -614,16 +737,15 @@ static char *stem_of(const char *path)
 rtp_status rtp_import_ply(const char *path, const rtp_import_options *opt, rtp_scene *scene, rtp_error *err)
 {
     double fps;
-    uint8_t *data;
-    size_t size;
-    rtp_status st = rtp_import_begin_single_frame(path, opt, scene, &fps, &data, &size, err);
+    rtp_file_map map;
+    rtp_status st = rtp_import_begin_single_frame(path, opt, scene, &fps, &map, err);
     if (st) return st;
     ply_file pf;
     memset(&pf, 0, sizeof pf);
     pf.path = path;
     pf.err = err;
-    pf.data = data;
-    pf.size = size;
+    pf.data = map.data;
+    pf.size = map.size;
     ply_out out;
     memset(&out, 0, sizeof out);
     ply_elem *vertex = NULL;
@@ -659,6 +781,6 @@ rtp_status rtp_import_ply(const char *path, const rtp_import_options *opt, rtp_s
     free(out.nrm);
     free(out.idx);
     free_file(&pf);
-    free(data);
+    rtp_unmap_file(&map);
     return st;
 }

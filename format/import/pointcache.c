@@ -151,6 +151,98 @@ static rtp_status parse_mdd(const char *path, const uint8_t *d, size_t size, dou
     return RTP_OK;
 }
 
+/* Copies every object's stretch of every frame into fresh (object-major,
+ * as in the file within a frame) at memory-copy speed: stretches of up to
+ * 1M floats on every thread, each a copy (a byte swap for MDD) and a check
+ * that all are finite. The error named is the first non-finite value in
+ * file order within object order, as a loop over objects, frames and values
+ * would find it. */
+#define CACHE_TASK_FLOATS ((size_t)1 << 20)
+#define CACHE_PARALLEL_BYTES ((uint64_t)1 << 20)
+
+typedef struct cache_task {
+    const uint8_t *src;
+    float *dst;
+    size_t n;        /* floats */
+    size_t bad;      /* first non-finite float, or n */
+    uint32_t object, frame;
+    size_t first;    /* of the object's floats in the frame */
+} cache_task;
+
+static void copy_floats(cache_task *t, int big_endian)
+{
+#if defined(__BYTE_ORDER__) && __BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__
+    const int swap = big_endian;
+#else
+    const int swap = !big_endian;
+#endif
+    uint32_t *dst = (uint32_t *)t->dst;
+    if (swap)
+        for (size_t k = 0; k < t->n; k++) {
+            uint32_t u;
+            memcpy(&u, t->src + 4 * k, 4);
+            dst[k] = __builtin_bswap32(u);
+        }
+    else
+        memcpy(dst, t->src, t->n * 4);
+    /* One vectorizable pass; the position only when something is wrong. */
+    uint32_t bad = 0;
+    for (size_t k = 0; k < t->n; k++) bad |= (uint32_t)((dst[k] & 0x7f800000u) == 0x7f800000u);
+    t->bad = t->n;
+    if (bad)
+        for (size_t k = 0; k < t->n; k++)
+            if ((dst[k] & 0x7f800000u) == 0x7f800000u) {
+                t->bad = k;
+                break;
+            }
+}
+
+static rtp_status decode_frames(const char *path, const uint8_t *d, const cache_desc *c, const rtp_scene *scene,
+                                float **fresh, rtp_error *err)
+{
+    size_t ntasks = 0;
+    for (uint32_t i = 0; i < scene->object_count; i++) {
+        const size_t per = (size_t)scene->objects[i].vertex_count * 3;
+        ntasks += (size_t)c->frames * ((per + CACHE_TASK_FLOATS - 1) / CACHE_TASK_FLOATS);
+    }
+    cache_task *tasks = malloc((ntasks ? ntasks : 1) * sizeof *tasks);
+    if (!tasks) return rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory", path);
+    size_t t = 0;
+    uint64_t base = 0;
+    for (uint32_t i = 0; i < scene->object_count; i++) {
+        const size_t per = (size_t)scene->objects[i].vertex_count * 3;
+        for (uint32_t f = 0; f < c->frames; f++)
+            for (size_t k = 0; k < per; k += CACHE_TASK_FLOATS) {
+                cache_task *q = &tasks[t++];
+                q->src = d + c->data_offset + ((size_t)f * (size_t)c->points + (size_t)base) * 12 + k * 4;
+                q->dst = fresh[i] + (size_t)f * per + k;
+                q->n = per - k < CACHE_TASK_FLOATS ? per - k : CACHE_TASK_FLOATS;
+                q->object = i;
+                q->frame = f;
+                q->first = k;
+            }
+        base += scene->objects[i].vertex_count;
+    }
+    const uint64_t bytes = (uint64_t)c->frames * c->points * 12;
+#pragma omp parallel for schedule(dynamic, 1) if (ntasks > 1 && bytes >= CACHE_PARALLEL_BYTES)
+    for (size_t k = 0; k < ntasks; k++) copy_floats(&tasks[k], c->big_endian);
+    rtp_status st = RTP_OK;
+    base = 0;
+    uint32_t obj = 0;
+    for (size_t k = 0; k < ntasks; k++) {
+        const cache_task *q = &tasks[k];
+        while (obj < q->object) base += scene->objects[obj++].vertex_count;
+        if (q->bad == q->n) continue;
+        const size_t at = q->first + q->bad; /* float of the object in the frame */
+        const uint64_t off = (uint64_t)(q->src - d) + 4 * (uint64_t)q->bad;
+        st = rtp_fail(err, RTP_ERR_INVALID, "%s: byte %llu: frame %u: point %llu: non-finite coordinate", path,
+                      (unsigned long long)off, q->frame, (unsigned long long)(base + at / 3));
+        break;
+    }
+    free(tasks);
+    return st;
+}
+
 rtp_status rtp_import_pointcache(const char *path, const rtp_import_options *opt, rtp_scene *scene, rtp_error *err)
 {
     double fps = opt && opt->fps != 0 ? opt->fps : 30.0;
@@ -166,10 +258,11 @@ rtp_status rtp_import_pointcache(const char *path, const rtp_import_options *opt
         total += o->vertex_count;
     }
 
-    uint8_t *d;
-    size_t size;
-    rtp_status st = rtp_read_file(path, &d, &size, err);
+    rtp_file_map map;
+    rtp_status st = rtp_map_file(path, &map, err);
     if (st) return st;
+    const uint8_t *d = map.data;
+    const size_t size = map.size;
     cache_desc c;
     memset(&c, 0, sizeof c);
     const char *kind;
@@ -194,32 +287,12 @@ rtp_status rtp_import_pointcache(const char *path, const rtp_import_options *opt
         fresh = calloc(scene->object_count, sizeof *fresh);
         if (!fresh) st = rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory", path);
     }
-    uint64_t base = 0;
     for (uint32_t i = 0; i < scene->object_count && st == RTP_OK; i++) {
         const rtp_object *o = &scene->objects[i];
-        size_t per = (size_t)o->vertex_count * 3;
-        fresh[i] = malloc(((size_t)c.frames * per + 1) * sizeof(float));
-        if (!fresh[i]) {
-            st = rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory for object '%s'", path, o->name);
-            break;
-        }
-        for (uint32_t f = 0; f < c.frames && st == RTP_OK; f++) {
-            size_t off = c.data_offset + ((size_t)f * (size_t)c.points + (size_t)base) * 12;
-            const uint8_t *src = d + off;
-            float *dst = fresh[i] + (size_t)f * per;
-            for (size_t k = 0; k < per; k++) {
-                float v = bits_f32(c.big_endian ? be32(src + 4 * k) : le32(src + 4 * k));
-                if (!isfinite(v)) {
-                    st = rtp_fail(err, RTP_ERR_INVALID, "%s: byte %llu: frame %u: point %llu: non-finite coordinate",
-                                  path, (unsigned long long)(off + 4 * k), f,
-                                  (unsigned long long)(base + k / 3));
-                    break;
-                }
-                dst[k] = v;
-            }
-        }
-        base += o->vertex_count;
+        fresh[i] = malloc(((size_t)c.frames * o->vertex_count * 3 + 1) * sizeof(float));
+        if (!fresh[i]) st = rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory for object '%s'", path, o->name);
     }
+    if (st == RTP_OK) st = decode_frames(path, d, &c, scene, fresh, err);
     if (st == RTP_OK) {
         for (uint32_t i = 0; i < scene->object_count; i++) {
             rtp_object *o = &scene->objects[i];
@@ -238,6 +311,6 @@ rtp_status rtp_import_pointcache(const char *path, const rtp_import_options *opt
         for (uint32_t i = 0; i < scene->object_count; i++) free(fresh[i]);
     }
     free(fresh);
-    free(d);
+    rtp_unmap_file(&map);
     return st;
 }
