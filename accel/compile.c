@@ -4,6 +4,7 @@
 
 #include <float.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <time.h>
@@ -129,9 +130,16 @@ typedef struct keyframe {
 /* Refits through every decoded frame (what the player sees) and stores a
  * rebuilt hierarchy wherever refit cost / fresh cost would exceed K.
  * Appends to *kf (count *n). */
+/* Progress of one attempt's hierarchy stage: frames over all kinds. */
+typedef struct stage_progress {
+    const rtp_progress_cb *cb;
+    const char *stage;
+    uint64_t base, total;
+} stage_progress;
+
 static rtp_status keyframes_for(rtp_hier_kind kind, const rtp_pack *view, const uint32_t *tris, double K,
                                 int animated, const rtp_build_options *bo, keyframe **kf, uint32_t *n, double *build_ms,
-                                rtp_error *err)
+                                const stage_progress *sp, rtp_error *err)
 {
     const rtp_meta *m = rtp_pack_meta(view);
     const uint32_t nv = m->vertex_count, nt = m->triangle_count, nf = m->frame_count;
@@ -157,7 +165,9 @@ static rtp_status keyframes_for(rtp_hier_kind kind, const rtp_pack *view, const 
     const double checks = nf > 1 ? (double)nt * (nf - 1) / RTP_EXACT_KEYFRAME_BUDGET : 1;
     const uint32_t stride = checks <= 1 ? 1u : (uint32_t)ceil(checks);
     double c_fresh = cur.t.cost;
+    if (!st) rtp_progress(sp->cb, sp->stage, sp->base + 1, sp->total);
     for (uint32_t f = 1; f < nf && !st && animated && nt && cur.t.cost > 0; f++) {
+        if (f > 1) rtp_progress(sp->cb, sp->stage, sp->base + f, sp->total);
         if ((st = rtp_frame_decoder_decode(d, f, pos, err))) break;
         double c_ref = refit_cost(&cur.t, pos, work);
         double ratio = c_ref / c_fresh; /* estimate: fresh cost as last measured */
@@ -195,6 +205,8 @@ static rtp_status keyframes_for(rtp_hier_kind kind, const rtp_pack *view, const 
             cur.worst_cost = c_ref;
         }
     }
+    /* every frame counted, also those a static scene does not refit */
+    if (!st) rtp_progress(sp->cb, sp->stage, sp->base + nf, sp->total);
     if (!st) {
         keyframe *g = realloc(*kf, (*n + 1) * sizeof **kf);
         if (!g) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
@@ -233,22 +245,36 @@ static void attempt_free(attempt *a)
     memset(a, 0, sizeof *a);
 }
 
-static rtp_status run_attempt(const rtp_pack_input *in, const uint32_t *tris, double K, int animated, uint32_t accel,
-                              const rtp_build_options *bo, attempt *a, rtp_error *err)
+/* try: 0 for the grid asked for, N for the N-th finer one (the stage
+ * names say which). */
+static rtp_status run_attempt(rtp_pack_input *in, const uint32_t *tris, double K, int animated, uint32_t accel,
+                              const rtp_build_options *bo, const rtp_progress_cb *cb, int try, attempt *a,
+                              rtp_error *err)
 {
     memset(a, 0, sizeof *a);
+    char enc[64], hier[64];
+    snprintf(enc, sizeof enc, try ? "encode, finer grid %d" : "encode", try);
+    snprintf(hier, sizeof hier, try ? "hierarchies, finer grid %d" : "hierarchies", try);
+    in->progress = *cb;
+    in->progress_stage = enc;
     double t0 = now_ms();
     rtp_status st = rtp_pack_prepare(in, &a->pp, err);
     a->encode_ms = now_ms() - t0;
+    in->progress_stage = NULL;
     if (st) return st;
     const rtp_pack *view = rtp_pack_prepared_view(a->pp);
-    const uint32_t nt = rtp_pack_meta(view)->triangle_count;
+    const uint32_t nt = rtp_pack_meta(view)->triangle_count, nf = rtp_pack_meta(view)->frame_count;
+    int kinds = 0;
+    for (int k = RTP_HIER_BVH2; k <= RTP_HIER_SKD; k++) kinds += (accel & (k == RTP_HIER_BVH2 ? RTP_ACCEL_BVH : RTP_ACCEL_SKD)) != 0;
+    stage_progress sp = {cb, hier, 0, (uint64_t)nf * (uint64_t)kinds};
+    rtp_progress(cb, hier, 0, sp.total);
     t0 = now_ms();
     for (int k = RTP_HIER_BVH2; k <= RTP_HIER_SKD && !st; k++) {
         if (!(accel & (k == RTP_HIER_BVH2 ? RTP_ACCEL_BVH : RTP_ACCEL_SKD))) continue;
         a->first[k] = a->nkf;
-        st = keyframes_for((rtp_hier_kind)k, view, tris, K, animated, bo, &a->kf, &a->nkf, &a->build_ms[k], err);
+        st = keyframes_for((rtp_hier_kind)k, view, tris, K, animated, bo, &a->kf, &a->nkf, &a->build_ms[k], &sp, err);
         a->count[k] = a->nkf - a->first[k];
+        sp.base += nf;
     }
     a->keyframe_ms = now_ms() - t0;
     a->frame_bytes = rtp_pack_frame_data_size(view);
@@ -301,7 +327,9 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     if (K < 0 || !(K >= 1)) K = INFINITY; /* "never" (K < 1 would rebuild every frame: refused by the CLI) */
     stats->rebuild_threshold = K;
 
+    rtp_progress(&opt->progress, "classify", 0, 1);
     if ((st = rtp_scene_classify(scene, tol, err))) return st;
+    rtp_progress(&opt->progress, "classify", 1, 1);
 
     uint32_t nv, nt;
     rtp_scene_flat_counts(scene, &nv, &nt);
@@ -345,7 +373,7 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     for (int tries = 0; !st; tries++) {
         in.grid_tolerance = gtol;
         rtp_error e2 = {0};
-        st = run_attempt(&in, tris, K, animated, accel, &bo, &cur, tries ? &e2 : err);
+        st = run_attempt(&in, tris, K, animated, accel, &bo, &opt->progress, tries, &cur, tries ? &e2 : err);
         stats->encode_ms += cur.encode_ms;
         stats->keyframe_ms += cur.keyframe_ms;
         if (st) {
@@ -406,7 +434,9 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
             h->worst_frame = kf[i].worst_frame;
             h->worst_refit_cost = (float)kf[i].worst_cost;
         }
+        rtp_progress(&opt->progress, "write", 0, 1);
         if (!st) st = rtp_pack_write_prepared(out_path, pp, nkf, hier, &stats->file_bytes, err);
+        if (!st) rtp_progress(&opt->progress, "write", 1, 1);
         free(hier);
     }
     if (view) {

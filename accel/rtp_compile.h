@@ -30,6 +30,12 @@ typedef struct rtp_compile_options {
      * cost. 0 = RTP_DEFAULT_REBUILD_THRESHOLD; INFINITY (or < 0) = never. */
     double rebuild_threshold;
     int store_normals;         /* NORMALS section (rtp_pack_input.store_normals) */
+    /* Progress (rtp_base.h), zeroed for none. Stages in order: "classify"
+     * (0, 1), "encode" (frame passes: coding, then decoding back, 2 per
+     * frame), "hierarchies" (frames refitted, per hierarchy kind), "write"
+     * (0, 1). A retry on a finer grid reports "encode, finer grid N" and
+     * "hierarchies, finer grid N". On the calling thread only. */
+    rtp_progress_cb progress;
 } rtp_compile_options;
 
 /* Default K: see FORMAT.md "Choosing K" for the measurement on the cloth

@@ -38,6 +38,53 @@ double cli_now_ms(void)
     return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
 }
 
+void cli_progress_init(cli_progress *p, const char *tool, int enabled)
+{
+    memset(p, 0, sizeof *p);
+    p->tool = tool;
+    p->enabled = enabled;
+}
+
+void cli_progress_fn(void *user, const char *stage, uint64_t done, uint64_t total)
+{
+    cli_progress *p = user;
+    if (!p->enabled) return;
+    const double now = cli_now_ms();
+    if (p->first_ms == 0) p->first_ms = now;
+    if (strncmp(p->stage, stage, sizeof p->stage - 1) != 0) {
+        snprintf(p->stage, sizeof p->stage, "%s", stage);
+        p->stage_start_ms = now;
+    }
+    /* At most ten times a second, the first time 0.1 s after the first
+     * report: a command done sooner shows nothing. */
+    if (now - p->first_ms < 100 || (p->last_ms != 0 && now - p->last_ms < 100)) return;
+    p->last_ms = now;
+    char line[192];
+    size_t n = (size_t)snprintf(line, sizeof line, "\r%s: %s", p->tool, stage);
+    const double secs = (now - p->stage_start_ms) * 1e-3;
+    if (total > 1 && n < sizeof line) {
+        n += (size_t)snprintf(line + n, sizeof line - n, " %llu/%llu", (unsigned long long)done,
+                              (unsigned long long)total);
+        if (done > 0 && done <= total && secs > 0 && n < sizeof line) {
+            const double rate = (double)done / secs;
+            n += (size_t)snprintf(line + n, sizeof line - n, ", %.3g/s, %.1f s left", rate,
+                                  (double)(total - done) / rate);
+        }
+    }
+    if (n < sizeof line) snprintf(line + n, sizeof line - n, "\033[K"); /* erase what a longer line left */
+    fputs(line, stderr);
+    fflush(stderr);
+    p->shown = 1;
+}
+
+void cli_progress_clear(cli_progress *p)
+{
+    if (!p->shown) return;
+    fputs("\r\033[K", stderr);
+    fflush(stderr);
+    p->shown = 0;
+}
+
 double cli_since_start_ms(void)
 {
     /* Process start, so the figure includes exec and dynamic loading. The

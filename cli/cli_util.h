@@ -31,9 +31,10 @@ int cli_check_threads(const char *tool);
 /* Starts OpenMP's thread pool now (before a dlopen on another thread holds
  * the loader lock that thread creation needs). */
 void cli_start_threads(void);
-/* The reader maps .rtpack files (MAP_PRIVATE): a file truncated while
- * mapped raises SIGBUS on the next access to a lost page. After
- * cli_on_sigbus, that prints one line naming path and exits 3. */
+/* The reader maps .rtpack files, the importers large sources (MAP_PRIVATE):
+ * a file truncated while mapped raises SIGBUS on the next access to a lost
+ * page. After cli_on_sigbus, that prints one line naming path (the inputs)
+ * and exits 3. */
 void cli_on_sigbus(const char *tool, const char *path);
 /* A library that aborts (OpenImageIO's static constructors and thread pool
  * throw std::system_error under a memory limit, and terminate) prints one
@@ -50,6 +51,22 @@ int cli_make_parent_dirs(const char *path);
  * options_string, e.g. "--frames 8 --accel bvh,skd"), so a source is
  * re-sampled as it was compiled. anim_buf keeps the animation name. */
 void cli_recorded_import_options(const char *recorded, rtp_import_options *io, char *anim_buf, size_t anim_size);
+
+/* The progress line of a long command: one line on stderr, rewritten in
+ * place ("rtpack: hierarchies 37/60, 41.2/s, 0.6 s left"), at most ten
+ * times a second, and only when `enabled` (the caller's rule: stderr is a
+ * terminal, no --json, no --quiet). cli_progress_fn is an rtp_progress_fn
+ * (user: the cli_progress). cli_progress_clear erases the line; call it
+ * before anything else is printed to stderr, and at the end. */
+typedef struct cli_progress {
+    const char *tool;
+    int enabled, shown;
+    char stage[64];
+    double first_ms, stage_start_ms, last_ms; /* 0: not yet */
+} cli_progress;
+void cli_progress_init(cli_progress *p, const char *tool, int enabled);
+void cli_progress_fn(void *user, const char *stage, uint64_t done, uint64_t total);
+void cli_progress_clear(cli_progress *p);
 
 /* Tiny JSON emitter: objects and arrays nest; commas handled. */
 typedef struct cli_json {

@@ -15,6 +15,7 @@
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 static const char *TOOL = "rtpack";
 
@@ -54,8 +55,10 @@ static void print_help(void)
            "  --allow-outside-uris    follow glTF buffer URIs that lead outside the glTF's folder\n"
            "                          (refused by default, as browsers do; absolute URIs never)\n"
            "  --threads T             worker threads (default: all cores)\n"
-           "  --json                  machine-readable statistics on stdout\n"
-           "  -q, --quiet             no warnings on stderr\n\n"
+           "  --json                  machine-readable statistics on stdout (no progress line)\n"
+           "  -q, --quiet             no warnings, summary or progress line on stderr\n\n"
+           "On a terminal, compile shows its progress on stderr in one line that it rewrites\n"
+           "(stage, done of total, rate, time left) and erases at the end.\n\n"
            "Exit codes: 0 ok, 1 usage, 2 I/O, 3 invalid input, 4 runtime error, 5 unsupported.\n",
            RTPACK_VERSION_STRING);
 }
@@ -270,16 +273,24 @@ static int cmd_compile(args *a)
     co.frame_mode = a->frame_mode;
     co.no_zstd = a->no_zstd;
     co.store_normals = a->store_normals;
+    /* The progress line: a terminal only, and never beside --json or
+     * --quiet. It is erased before anything else reaches stderr. */
+    cli_progress prog;
+    cli_progress_init(&prog, TOOL, isatty(STDERR_FILENO) && !a->json && !a->quiet);
+    a->imp.progress = (rtp_progress_cb){cli_progress_fn, &prog};
+    co.progress = a->imp.progress;
     double t0 = cli_now_ms();
     rtp_scene scene;
     rtp_scene_init(&scene);
     rtp_status st = rtp_import_files((const char *const *)a->inputs, (uint32_t)a->input_count, &a->imp, &scene, &err);
     double t_import = cli_now_ms() - t0;
+    if (scene.warning_count) cli_progress_clear(&prog);
     print_warnings(&scene, 0, a->quiet);
     const uint32_t import_warnings = scene.warning_count;
     rtp_compile_stats cs;
     memset(&cs, 0, sizeof cs);
     if (!st) st = rtp_compile(&scene, &co, a->output, &cs, &err);
+    cli_progress_clear(&prog);
     print_warnings(&scene, import_warnings, a->quiet);
     double t_total = cli_now_ms() - t0;
     rtp_scene_free(&scene);
@@ -821,7 +832,16 @@ int main(int argc, char **argv)
             return 0;
         }
     cli_set_threads(a.threads);
-    if (a.input_count > 0 && ends_with(a.inputs[0], ".rtpack")) cli_on_sigbus(TOOL, a.inputs[0]);
+    /* .rtpack files and large sources are mapped (rtp_map_file): one that
+     * another process truncates meanwhile is reported by name, not a crash. */
+    if (a.input_count > 0) {
+        char names[1024];
+        size_t n = 0;
+        names[0] = 0;
+        for (int i = 0; i < a.input_count && n < sizeof names; i++)
+            n += (size_t)snprintf(names + n, sizeof names - n, "%s%s", i ? " " : "", a.inputs[i]);
+        cli_on_sigbus(TOOL, names);
+    }
     if (strcmp(cmd, "info") != 0) {
         rc = cli_check_threads(TOOL);
         if (rc >= 0) return rc;

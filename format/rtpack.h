@@ -261,6 +261,11 @@ typedef struct rtp_pack_input {
                                  area-weighted ones where the source has none) */
     double grid_tolerance;    /* QUANTIZED grid chosen for this finer bound (0 or
                                  >= tolerance: for tolerance); META keeps tolerance */
+    /* rtp_pack_prepare reports stage progress_stage (NULL: "encode") in
+     * frame passes, 2 per frame: coding each frame, then decoding it back
+     * to measure the error. Zeroed: none. */
+    rtp_progress_cb progress;
+    const char *progress_stage;
 } rtp_pack_input;
 
 /* Writes the file atomically (temporary file, then rename). The global vertex

@@ -102,10 +102,21 @@ struct rtp_pack_prepared {
     const rtp_scene *scene;
 };
 
+/* What the frame coder's callback needs: the scene, and the progress to
+ * report as it asks for each frame (in order, on the calling thread). */
+typedef struct deform_ctx {
+    const rtp_scene *s;
+    const rtp_pack_input *in;
+} deform_ctx;
+
+static const char *stage_of(const rtp_pack_input *in) { return in->progress_stage ? in->progress_stage : "encode"; }
+
 /* Deforming vertices of frame f, in slot order (FRAME_DATA order). */
 static void get_deforming(void *ctx, uint32_t f, float *out)
 {
-    const rtp_scene *s = ctx;
+    const deform_ctx *dc = ctx;
+    const rtp_scene *s = dc->s;
+    rtp_progress(&dc->in->progress, stage_of(dc->in), f, 2 * (uint64_t)s->frame_count);
     for (uint32_t i = 0; i < s->object_count; i++) {
         const rtp_object *o = &s->objects[i];
         if (o->cls != RTP_CLASS_DEFORMING) continue;
@@ -343,8 +354,12 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
         uint64_t fsize = 0;
         if (!table) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
         if (!st)
-            st = rtp_frames_encode(&prm, nf, deform_verts, get_deforming, (void *)s, table, &fdata, &fsize, &max_usize,
+        {
+            deform_ctx dc = {s, in};
+            rtp_progress(&in->progress, stage_of(in), 0, 2 * (uint64_t)nf);
+            st = rtp_frames_encode(&prm, nf, deform_verts, get_deforming, &dc, table, &fdata, &fsize, &max_usize,
                                    err);
+        }
         if (!st) {
             secs[S_FDATA].b.data = fdata;
             secs[S_FDATA].b.size = secs[S_FDATA].b.cap = (size_t)fsize;
@@ -455,6 +470,7 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
                 all_dec[k + 3] = fmaxf(all_dec[k + 3], b[k + 3]);
             }
         if (fb) memcpy(fb + (size_t)f * 6, b, sizeof b);
+        rtp_progress(&in->progress, stage_of(in), (uint64_t)nf + f + 1, 2 * (uint64_t)nf);
         rtp_scene_flatten(s, f, ref, NULL);
         for (size_t k = 0; k < (size_t)nv * 3; k++) {
             double e = fabs((double)dec[k] - ref[k]);

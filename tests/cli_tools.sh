@@ -55,6 +55,28 @@ check 'python3 -c "import json,sys; d=json.load(open(\"$T/out\")); assert d[\"cl
 expect 0 "compile rigid on 1 thread" "$RTPACK" compile "$input" -o "$T/rigid-t1.rtpack" --threads 1 --json
 expect 0 "compile rigid on 2 threads" "$RTPACK" compile "$input" -o "$T/rigid-t2.rtpack" --threads 2 -q
 check 'cmp -s "$T/rigid-t1.rtpack" "$T/rigid-t2.rtpack" && cmp -s "$T/rigid.rtpack" "$T/rigid-t2.rtpack"' "byte-identical files whatever the thread count (--threads, --json, -q not recorded)"
+# Progress: only on a terminal. Here stderr is a file: compile writes its
+# one summary line and nothing else (no carriage return, no escape), with
+# --json or -q nothing at all.
+expect 0 "compile, stderr not a terminal" "$RTPACK" compile "$input" -o "$T/rigid-p.rtpack"
+check '[ $(wc -l < "$T/err") = 1 ] && ! grep -q $'"'"'[\r\033]'"'"' "$T/err" && grep -q "^rtpack: .*rigid-p.rtpack: " "$T/err"' "no progress line when stderr is not a terminal"
+expect 0 "compile --json, stderr not a terminal" "$RTPACK" compile "$input" -o "$T/rigid-p.rtpack" --json
+check '[ ! -s "$T/err" ]' "compile --json: stderr empty"
+expect 0 "compile -q" "$RTPACK" compile "$input" -o "$T/rigid-p.rtpack" -q
+check '[ ! -s "$T/err" ]' "compile -q: stderr empty"
+# On a pseudo-terminal (script(1), where installed): the line appears,
+# rewritten with \r, erased before the summary; -q and --json silence it.
+if command -v script >/dev/null 2>&1 && script -q -c true /dev/null >/dev/null 2>&1; then
+  "$RTPACK" sample cloth -o "$T/cloth" --frames 48 >/dev/null  # long enough (~1 s) for the line to appear
+  script -q -c "'$RTPACK' compile '$T/cloth/cloth_%04d.obj' -o '$T/cloth.rtpack'" "$T/tty" >/dev/null 2>&1
+  check 'grep -q $'"'"'\rrtpack: \(import\|classify\|encode\|hierarchies\|write\)'"'"' "$T/tty" && grep -q $'"'"'\r\033\[Krtpack: .*cloth.rtpack: '"'"' "$T/tty"' "progress line on a terminal, erased before the summary"
+  script -q -c "'$RTPACK' compile '$T/cloth/cloth_%04d.obj' -o '$T/cloth.rtpack' -q" "$T/tty" >/dev/null 2>&1
+  check '! grep -q "rtpack:" "$T/tty"' "compile -q on a terminal: no progress"
+  script -q -c "'$RTPACK' compile '$T/cloth/cloth_%04d.obj' -o '$T/cloth.rtpack' --json 2>&1 >/dev/null" "$T/tty" >/dev/null 2>&1
+  check '! grep -q "rtpack:" "$T/tty"' "compile --json on a terminal: no progress"
+else
+  echo "skipped: no script(1) for the terminal check"
+fi
 # A checksum-valid file whose last rigid transform is NaN (re-sealed by the
 # fuzz tools' fuzz_reseal, built beside rtpack): refused by info, verify and
 # rtplay with exit 3 naming the section (it used to verify "ok" and render blank).

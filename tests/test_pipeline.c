@@ -17,6 +17,7 @@
 #include "rtpack.h"
 
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -204,6 +205,94 @@ static void test_cloth_renders_like_golden(void **state)
     rtp_pack_close(p);
 }
 
+/* Progress: the importer and the compiler report stages in order, each
+ * stage's counts never decrease and end at its total, and every call comes
+ * from the calling thread (the CLI's progress line relies on all three). */
+typedef struct progress_event {
+    char stage[64];
+    uint64_t done, total;
+} progress_event;
+
+typedef struct progress_log {
+    progress_event ev[4096];
+    size_t n;
+    pthread_t thread;
+    int other_thread;
+} progress_log;
+
+static void log_progress(void *user, const char *stage, uint64_t done, uint64_t total)
+{
+    progress_log *l = user;
+    if (!pthread_equal(pthread_self(), l->thread)) l->other_thread = 1;
+    if (l->n < sizeof l->ev / sizeof l->ev[0]) {
+        progress_event *e = &l->ev[l->n++];
+        snprintf(e->stage, sizeof e->stage, "%s", stage);
+        e->done = done;
+        e->total = total;
+    }
+}
+
+static void test_compile_progress(void **state)
+{
+    (void)state;
+    const char *dir = rtp_test_tmpdir("pipeline_progress");
+    char input[4200], out[4200];
+    rtp_error err = {0};
+    assert_int_equal(rtp_sample_write("cloth", 12, dir, input, sizeof input, &err), RTP_OK);
+    static progress_log l;
+    memset(&l, 0, sizeof l);
+    l.thread = pthread_self();
+    rtp_import_options io;
+    memset(&io, 0, sizeof io);
+    io.scene_index = -1;
+    io.progress = (rtp_progress_cb){log_progress, &l};
+    rtp_scene s;
+    rtp_scene_init(&s);
+    const char *in = input;
+    assert_int_equal(rtp_import_files(&in, 1, &io, &s, &err), RTP_OK);
+    snprintf(out, sizeof out, "%s/cloth.rtpack", dir);
+    rtp_compile_options co = {.tolerance = -1, .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD};
+    co.progress = io.progress;
+    rtp_compile_stats cs;
+    assert_int_equal(rtp_compile(&s, &co, out, &cs, &err), RTP_OK);
+    rtp_scene_free(&s);
+    assert_false(l.other_thread);
+    assert_true(l.n < sizeof l.ev / sizeof l.ev[0]);
+    /* Stages in runs: each one contiguous, monotone, ending at its total. */
+    static const char *const want[] = {"import", "classify", "encode", "hierarchies"};
+    size_t next = 0, runs = 0;
+    const char *last_stage = NULL;
+    for (size_t i = 0; i < l.n; i++) {
+        const progress_event *e = &l.ev[i];
+        const int starts = i == 0 || strcmp(e->stage, l.ev[i - 1].stage) != 0;
+        if (starts) {
+            if (i) { /* the previous stage ended at its total */
+                assert_int_equal(l.ev[i - 1].done, l.ev[i - 1].total);
+            }
+            for (size_t k = 0; k < i; k++) assert_string_not_equal(l.ev[k].stage, e->stage); /* never again */
+            if (next < 4) assert_string_equal(e->stage, want[next++]);
+            runs++;
+            last_stage = e->stage;
+        } else {
+            assert_true(e->done >= l.ev[i - 1].done);
+            assert_int_equal(e->total, l.ev[i - 1].total);
+        }
+        assert_true(e->done <= e->total);
+    }
+    assert_int_equal(next, 4);
+    assert_string_equal(last_stage, "write");
+    assert_int_equal(l.ev[l.n - 1].done, 1);
+    assert_int_equal(l.ev[l.n - 1].total, 1);
+    /* the counts: frames of the import, 2 passes a frame to encode, a
+     * frame per hierarchy kind */
+    for (size_t i = 0; i < l.n; i++) {
+        if (!strcmp(l.ev[i].stage, "import")) assert_int_equal(l.ev[i].total, 12);
+        if (!strcmp(l.ev[i].stage, "encode")) assert_int_equal(l.ev[i].total, 24);
+        if (!strcmp(l.ev[i].stage, "hierarchies")) assert_int_equal(l.ev[i].total, 24);
+    }
+    print_message("%zu progress calls in %zu stages\n", l.n, runs);
+}
+
 int main(void)
 {
     const struct CMUnitTest tests[] = {
@@ -211,6 +300,7 @@ int main(void)
         cmocka_unit_test(test_deforming_is_exact_at_tolerance_zero),
         cmocka_unit_test(test_compile_is_deterministic),
         cmocka_unit_test(test_cloth_renders_like_golden),
+        cmocka_unit_test(test_compile_progress),
     };
     return cmocka_run_group_tests(tests, NULL, NULL);
 }
