@@ -729,6 +729,9 @@ static rtp_status join_chunks(obj_file *f, const char *default_name)
     f->nnrm = nb;
     /* Chunk-relative indices move by the count before their chunk (modulo
      * 2^32, as they were stored). */
+    int any_rel = 0;
+    for (uint32_t k = 0; k < nc; k++) any_rel |= f->chunks[k].relwords[0] || f->chunks[k].relwords[1];
+    if (!any_rel) return RTP_OK;
 #pragma omp parallel for schedule(dynamic, 1) if (nc > 1 && f->parallel)
     for (uint32_t k = 0; k < nc; k++) {
         obj_chunk *c = &f->chunks[k];
@@ -935,6 +938,60 @@ static rtp_status read_frames(const char *const *paths, uint32_t n, const char *
     free(files);
     return st;
 }
+/* One file on the calling thread alone: map, cut, parse, join, compact. */
+static rtp_status read_alone(const char *path, const char *default_name, size_t chunk_bytes, obj_frame *out,
+                             rtp_error *err)
+{
+    obj_file f;
+    memset(&f, 0, sizeof f);
+    f.path = path;
+    f.st = rtp_map_file(path, &f.map, &f.err);
+    if (!f.st && !cut_chunks(&f, chunk_bytes, 1)) f.st = rtp_fail(&f.err, RTP_ERR_NOMEM, "%s: out of memory", path);
+    for (uint32_t k = 0; !f.st && k < f.nchunks; k++) parse_chunk(&f.chunks[k], default_name);
+    if (!f.st) f.st = join_chunks(&f, default_name);
+    if (!f.st) f.st = build_meshes(&f);
+    *out = f.out;
+    file_release(&f);
+    if (f.st) *err = f.err;
+    return f.st;
+}
+
+/* A sequence of frames that each fit one chunk: one parallel loop over the
+ * frames, each read alone, with no wait between stages (on a loaded
+ * machine every wait is for a thread to be scheduled), and at most one file
+ * per thread mapped at a time. Frames after one known to fail are skipped;
+ * the error reported is the first frame's that fails, as in order. Progress
+ * comes from the calling thread (the team's first) as it finishes its
+ * frames. */
+static rtp_status read_sequence(const char *const *paths, uint32_t count, const char *default_name, size_t chunk_bytes,
+                                int parallel, const rtp_progress_cb *progress, obj_frame *out, rtp_error *err)
+{
+    uint32_t done = 0, failed = UINT32_MAX;
+    rtp_error first = {0};
+#pragma omp parallel for schedule(dynamic, 1) if (parallel)
+    for (uint32_t f = 0; f < count; f++) {
+        uint32_t known;
+#pragma omp atomic read
+        known = failed;
+        if (f > known) continue;
+        rtp_error e = {0};
+        if (read_alone(paths[f], default_name, chunk_bytes, &out[f], &e) != RTP_OK) {
+#pragma omp critical(obj_sequence_error)
+            if (f < failed) {
+                failed = f;
+                first = e;
+            }
+        }
+        uint32_t d;
+#pragma omp atomic capture
+        d = ++done;
+        if (omp_get_thread_num() == 0) rtp_progress(progress, "import", d, count);
+    }
+    if (failed != UINT32_MAX) return rtp_fail(err, first.code, "%s", first.message);
+    rtp_progress(progress, "import", count, count);
+    return RTP_OK;
+}
+
 /* ---- sequence assembly -------------------------------------------------- */
 
 /* The file stem with a trailing frame number (and the separator before it)
@@ -1109,24 +1166,37 @@ rtp_status rtp_import_obj_chunked_(const char *const *paths, uint32_t count, con
         free(frames);
         return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     }
-    /* Frames in batches (a bounded number of files mapped at once), in
-     * order: the first frame that fails is the one reported, as when they
-     * were read one by one. */
     rtp_status st = RTP_OK;
-    const uint32_t per_batch = 4 * (uint32_t)omp_get_max_threads();
-    rtp_progress(opt ? &opt->progress : NULL, "import", 0, count);
-    for (uint32_t f = 0; f < count && st == RTP_OK;) {
-        uint32_t n = 0;
-        uint64_t bytes = 0;
-        while (f + n < count && n < per_batch && (n == 0 || bytes < OBJ_BATCH_BYTES)) {
-            bytes += file_size_hint(paths[f + n]);
-            n++;
+    const rtp_progress_cb *progress = opt ? &opt->progress : NULL;
+    rtp_progress(progress, "import", 0, count);
+    /* tests cut tiny files into tiny chunks: those go parallel too */
+    const uint64_t par_min = 2 * (uint64_t)chunk_bytes < OBJ_PARALLEL_BYTES ? 2 * (uint64_t)chunk_bytes : OBJ_PARALLEL_BYTES;
+    uint64_t total = 0;
+    int small = 1;
+    for (uint32_t f = 0; f < count; f++) {
+        const uint64_t b = file_size_hint(paths[f]);
+        total += b;
+        small &= b <= chunk_bytes;
+    }
+    if (count > 1 && small) {
+        st = read_sequence(paths, count, name, chunk_bytes, total >= par_min, progress, frames, err);
+    } else {
+        /* Large files: in batches (a bounded number mapped at once) whose
+         * chunks are parsed on every thread, in order: the first frame
+         * that fails is the one reported, as when they were read one by
+         * one. */
+        const uint32_t per_batch = 4 * (uint32_t)omp_get_max_threads();
+        for (uint32_t f = 0; f < count && st == RTP_OK;) {
+            uint32_t n = 0;
+            uint64_t bytes = 0;
+            while (f + n < count && n < per_batch && (n == 0 || bytes < OBJ_BATCH_BYTES)) {
+                bytes += file_size_hint(paths[f + n]);
+                n++;
+            }
+            st = read_frames(paths + f, n, name, chunk_bytes, bytes >= par_min, frames + f, err);
+            f += n;
+            if (st == RTP_OK) rtp_progress(progress, "import", f, count);
         }
-        /* tests cut tiny files into tiny chunks: those go parallel too */
-        const uint64_t par_min = 2 * (uint64_t)chunk_bytes < OBJ_PARALLEL_BYTES ? 2 * (uint64_t)chunk_bytes : OBJ_PARALLEL_BYTES;
-        st = read_frames(paths + f, n, name, chunk_bytes, bytes >= par_min, frames + f, err);
-        f += n;
-        if (st == RTP_OK) rtp_progress(opt ? &opt->progress : NULL, "import", f, count);
     }
 
     if (st == RTP_OK) {
