@@ -62,3 +62,18 @@ target_link_libraries(bench_image PRIVATE rtpack_render rtpack_format PkgConfig:
 add_executable(bench_wide bench_wide.c)
 target_link_libraries(bench_wide PRIVATE rtpack_accel rtpack_samples rtpack_import rtpack_format OpenMP::OpenMP_C m)
 target_compile_definitions(bench_wide PRIVATE RTPACK_SHARED_DATA_DEFAULT="${RTPACK_SHARED_DATA}")
+
+# bench_import: OBJ import MB/s against tinyobjloader (when its header is
+# installed: Debian's libtinyobjloader-dev; a peer only, never linked into the
+# tools) on the 1M grid as OBJ (v/f and v/vt/vn/f v/t/n) and a cloth OBJ
+# sequence, alternating the loaders; binary PLY and a PC2 cache against a
+# memcpy of the same bytes. Run by hand:
+#   ./build/tests/bench/bench_import [--reps 7] [--threads 2] [--quick]
+add_executable(bench_import bench_import.c)
+target_link_libraries(bench_import PRIVATE rtpack_samples rtpack_import rtpack_format OpenMP::OpenMP_C m)
+find_path(TINYOBJLOADER_INCLUDE tiny_obj_loader.h)
+if(TINYOBJLOADER_INCLUDE)
+  target_sources(bench_import PRIVATE bench_tinyobj.cc)
+  target_include_directories(bench_import SYSTEM PRIVATE ${TINYOBJLOADER_INCLUDE})
+  target_compile_definitions(bench_import PRIVATE RTPACK_WITH_TINYOBJ=1)
+endif()
