@@ -107,14 +107,37 @@ void rtp_scene_warn(rtp_scene *s, const char *fmt, ...)
     if (w) s->warnings[s->warning_count++] = w;
 }
 
+/* Whether every float is finite, and whether every index is below nv: one
+ * pass without early exit each (the compiler vectorizes them), so a valid
+ * mesh, the common case, costs a stream over its arrays; the scalar scans
+ * below then find the first offender for the message. */
+static int all_finite(const float *p, uint64_t n)
+{
+    uint32_t bad = 0;
+    for (uint64_t i = 0; i < n; i++) {
+        uint32_t u;
+        memcpy(&u, p + i, 4);
+        bad |= (uint32_t)((u & 0x7f800000u) == 0x7f800000u);
+    }
+    return !bad;
+}
+
+static int all_below(const uint32_t *idx, uint64_t n, uint32_t nv)
+{
+    uint32_t mx = 0;
+    for (uint64_t i = 0; i < n; i++) mx = idx[i] > mx ? idx[i] : mx;
+    return n == 0 || mx < nv;
+}
+
 static rtp_status check_mesh(const char *obj, uint32_t frame, const float *pos, uint32_t nv,
                              const uint32_t *idx, uint32_t nt, rtp_error *err)
 {
-    for (uint64_t i = 0; i < (uint64_t)nv * 3; i++)
-        if (!isfinite(pos[i]))
-            return rtp_fail(err, RTP_ERR_INVALID, "object '%s': frame %u: vertex %llu has a non-finite coordinate",
-                            obj, frame, (unsigned long long)(i / 3));
-    if (idx)
+    if (!all_finite(pos, (uint64_t)nv * 3))
+        for (uint64_t i = 0; i < (uint64_t)nv * 3; i++)
+            if (!isfinite(pos[i]))
+                return rtp_fail(err, RTP_ERR_INVALID, "object '%s': frame %u: vertex %llu has a non-finite coordinate",
+                                obj, frame, (unsigned long long)(i / 3));
+    if (idx && !all_below(idx, (uint64_t)nt * 3, nv))
         for (uint64_t i = 0; i < (uint64_t)nt * 3; i++)
             if (idx[i] >= nv)
                 return rtp_fail(err, RTP_ERR_INVALID, "object '%s': triangle %llu: index %u out of range (%u vertices)",
@@ -145,7 +168,7 @@ rtp_status rtp_scene_validate(const rtp_scene *s, rtp_error *err)
                                            f == 0 ? o->indices : NULL, o->triangle_count, err);
                 if (st) return st;
                 if (o->single_frame && f > 0) break; /* one stored frame: checked */
-                if (o->normals)
+                if (o->normals && !all_finite(o->normals + (size_t)f * o->vertex_count * 3, (uint64_t)o->vertex_count * 3))
                     for (uint64_t k = 0; k < (uint64_t)o->vertex_count * 3; k++)
                         if (!isfinite(o->normals[(size_t)f * o->vertex_count * 3 + k]))
                             return rtp_fail(err, RTP_ERR_INVALID,

@@ -29,14 +29,16 @@
  * Positive indices may refer forward (checked at the end of the file, the
  * message names the line of the first offending reference).
  *
- * Speed (the 1M grid's 42 MB OBJ: README.md, tests/bench/bench_import.c).
- * Files of RTP_MAP_MIN bytes or more are mapped, not copied. Numbers go
- * through rtp_decimal_to_float, exact, with strtof behind it for what it
- * declines. Large files are cut at line ends into chunks that are parsed on
- * every thread, each into its own arrays, and joined in file order; the
- * frames of a sequence are parsed on every thread too, several at once. The
- * result, errors included, is what one pass from the top gives, whatever
- * the chunks and the thread count (tests/test_obj.c compares the two):
+ * Speed (README.md, tests/bench/bench_import.c). Files of RTP_MAP_MIN bytes
+ * or more are mapped, not copied. Numbers go through rtp_decimal_to_float,
+ * exact, with strtof behind it for what it declines; indices below ten
+ * million are read from one 8-byte load. A sequence of frames of at most
+ * one chunk each is one parallel loop over the frames; larger files are cut
+ * at line ends into chunks of about 4 MB that are parsed on every thread,
+ * each into its own arrays, and joined in file order. Below 1 MB in all,
+ * everything stays on the calling thread. The result, errors included, is
+ * what one pass from the top gives, whatever the chunks and the thread
+ * count (tests/test_obj.c compares the two):
  *  - a chunk starts after a '\n' that does not end a continuation line, so
  *    it starts a statement, on a line known once the chunks before it have
  *    counted theirs;
@@ -78,12 +80,12 @@
  * bytes, so fewer than 2^31 vertices precede any chunk and a
  * chunk-relative index fits in 32 bits. Larger files parse as one chunk. */
 #define OBJ_SPLIT_LIMIT ((uint64_t)16 << 30)
-/* Below this many bytes (in one batch of frames) the parse stays on the
- * calling thread: waking the other threads costs more than it saves, and
+/* Below this many bytes (a sequence, or a batch of frames) the parse stays
+ * on the calling thread: waking the other threads costs more than it saves, and
  * far more on a loaded machine, where each parallel region waits for a
  * second thread to be scheduled. */
 #define OBJ_PARALLEL_BYTES ((uint64_t)1 << 20)
-/* The frames of a sequence are parsed in batches of at most this many
+/* Frames larger than a chunk are parsed in batches of at most this many
  * bytes (all mapped at once) and 4 frames per thread. */
 #define OBJ_BATCH_BYTES ((uint64_t)256 << 20)
 
