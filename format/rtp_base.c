@@ -4,6 +4,7 @@
 #include <stdlib.h>
 #if defined(__linux__)
 #include <sys/mman.h>
+#include <unistd.h>
 #endif
 
 const char *rtp_status_name(rtp_status s)
@@ -130,3 +131,23 @@ void rtp_big_free(void *p)
     free(h->base);
 }
 #endif
+
+/* MADV_POPULATE_WRITE is Linux 5.14; older kernels refuse it (EINVAL), and
+ * the pages then fault one by one as before. */
+#if defined(__linux__) && !defined(MADV_POPULATE_WRITE)
+#define MADV_POPULATE_WRITE 23
+#endif
+
+void rtp_prefault(void *p, size_t n)
+{
+#if defined(__linux__)
+    if (!p || n < RTP_PREFAULT_MIN) return;
+    const long ps = sysconf(_SC_PAGESIZE);
+    if (ps <= 0) return;
+    const uintptr_t page = (uintptr_t)ps;
+    const uintptr_t lo = ((uintptr_t)p + page - 1) & ~(page - 1), hi = ((uintptr_t)p + n) & ~(page - 1);
+    if (hi > lo) (void)madvise((void *)lo, hi - lo, MADV_POPULATE_WRITE);
+#else
+    (void)p, (void)n;
+#endif
+}

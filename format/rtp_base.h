@@ -103,6 +103,15 @@ int rtp_grow(void **p, size_t *cap, size_t need, size_t elem, size_t first);
 void *rtp_big_alloc(size_t n);
 void rtp_big_free(void *p);
 
+/* Fresh memory that is about to be written whole (an importer's output
+ * arrays): its pages are mapped in one call (MADV_POPULATE_WRITE) instead of
+ * one fault each as the writes reach them, 4.2 -> 1.9 ms for 18 MB in this
+ * VM, where every fault traps. Only for buffers of at least
+ * RTP_PREFAULT_MIN bytes that will be written entirely; a no-op elsewhere
+ * and on kernels before 5.14. */
+#define RTP_PREFAULT_MIN ((size_t)1 << 20)
+void rtp_prefault(void *p, size_t n);
+
 #ifdef __cplusplus
 }
 #endif

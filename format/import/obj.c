@@ -807,6 +807,10 @@ static rtp_status build_meshes(obj_file *f)
         const size_t maxv = nc < f->npos ? nc : f->npos;
         const int more = g < last_live;
         m->pos = malloc((maxv * 3 + 1) * sizeof(float));
+        /* written whole (positions: up to the vertices used, all of them in
+         * any file whose faces use its vertices) */
+        rtp_prefault(m->idx, nc * sizeof *m->idx);
+        rtp_prefault(m->pos, maxv * 3 * sizeof(float));
         if (!used && more) used = malloc((f->npos ? f->npos : 1) * sizeof *used);
         if (!nof && any_cn) nof = malloc((f->npos ? f->npos : 1) * sizeof *nof);
         if (!m->idx || !m->pos || (more && !used) || (any_cn && !nof)) {

@@ -502,8 +502,14 @@ static rtp_status check_count(ply_file *pf, const ply_elem *el)
  * triangle, an index out of range, a non-finite coordinate): the general
  * loop reads on from there, so warnings and error messages are its own. */
 
-#define PLY_BLOCK 65536 /* elements per task */
-#define PLY_PARALLEL_MIN 262144 /* fewer elements stay on the calling thread */
+/* Elements per block: a block is copied and checked in one pass, and
+ * scanned again only to find the first element it cannot take. One thread:
+ * with the output prefaulted (rtp_prefault) the copies are bound by memory,
+ * a few ms for the 1M grid; a second thread saved about half of that on an
+ * idle machine and cost a scheduler time slice (3x slower, measured) when
+ * another process held its core, as it often does on these shared
+ * machines. */
+#define PLY_BLOCK 65536
 
 static inline uint32_t load32(const uint8_t *b, int be)
 {
@@ -533,15 +539,19 @@ static uint64_t fast_vertices(ply_file *pf, const ply_elem *el, ply_out *out)
     const uint8_t *base = pf->data + pf->pos;
     uint64_t first_bad = n;
     const size_t blocks = (n + PLY_BLOCK - 1) / PLY_BLOCK;
-#pragma omp parallel for schedule(static) reduction(min : first_bad) if (n >= PLY_PARALLEL_MIN)
-    for (size_t b = 0; b < blocks; b++) {
+    for (size_t b = 0; b < blocks && first_bad == n; b++) {
         const size_t lo = b * PLY_BLOCK, hi = lo + PLY_BLOCK < n ? lo + PLY_BLOCK : n;
         uint32_t *dp = (uint32_t *)out->pos + lo * 3, *dn = has_n ? (uint32_t *)out->nrm + lo * 3 : NULL;
         if (!be && stride == 12 && off[0] == 0 && off[1] == 4 && off[2] == 8) {
-            /* xyz and nothing else: a copy, then the check */
-            memcpy(dp, base + lo * 12, (hi - lo) * 12);
+            /* xyz and nothing else: copied and checked in one pass */
+            const uint8_t *src = base + lo * 12;
             uint32_t all = 0;
-            for (size_t k = 0; k < (hi - lo) * 3; k++) all |= (uint32_t)!finite_bits(dp[k]);
+            for (size_t k = 0; k < (hi - lo) * 3; k++) {
+                uint32_t u;
+                memcpy(&u, src + 4 * k, 4);
+                dp[k] = u;
+                all |= (uint32_t)!finite_bits(u);
+            }
             if (all)
                 for (size_t k = 0; k < (hi - lo) * 3; k++)
                     if (!finite_bits(dp[k])) {
@@ -577,8 +587,7 @@ static uint64_t fast_faces(ply_file *pf, const ply_elem *el, ply_out *out)
     const ply_prop *pr = &el->props[0];
     if (el->nprops != 1 || pr->role != R_INDICES || pr->count_type != T_U8 || (pr->type != T_I32 && pr->type != T_U32))
         return 0;
-    /* Triangles only: 13 bytes each, so face i starts at 13 i and the faces
-     * can be read on every thread, each checking its own. */
+    /* Triangles only: 13 bytes each, so face i starts at 13 i. */
     const uint64_t n = el->count, left = pf->size - pf->pos;
     if (n == 0 || n > left / 13 || n > (uint64_t)UINT32_MAX - out->nidx / 3) return 0;
     const size_t need = out->nidx + (size_t)n * 3;
@@ -588,6 +597,7 @@ static uint64_t fast_faces(ply_file *pf, const ply_elem *el, ply_out *out)
         out->idx = g;
         out->cap_idx = need;
     }
+    rtp_prefault(out->idx + out->nidx, (size_t)n * 3 * sizeof *out->idx);
     const int be = pf->format == FMT_BE;
     /* int32 indices: a negative one reads as 2^31 or more */
     uint64_t vmax = out->vcount_header;
@@ -596,8 +606,7 @@ static uint64_t fast_faces(ply_file *pf, const ply_elem *el, ply_out *out)
     uint32_t *idx = out->idx + out->nidx;
     uint64_t first_bad = n;
     const size_t blocks = ((size_t)n + PLY_BLOCK - 1) / PLY_BLOCK;
-#pragma omp parallel for schedule(static) reduction(min : first_bad) if (n >= PLY_PARALLEL_MIN)
-    for (size_t b = 0; b < blocks; b++) {
+    for (size_t b = 0; b < blocks && first_bad == n; b++) {
         const size_t lo = b * PLY_BLOCK, hi = lo + PLY_BLOCK < (size_t)n ? lo + PLY_BLOCK : (size_t)n;
         for (size_t i = lo; i < hi; i++) {
             const uint8_t *r = base + i * 13;
@@ -640,6 +649,9 @@ static rtp_status read_element(ply_file *pf, ply_elem *el, ply_out *out)
         int has_n = 0;
         for (uint32_t k = 0; k < el->nprops; k++) has_n |= el->props[k].role == R_NX;
         if (has_n && !(out->nrm = malloc(n * sizeof(float)))) return nomem(pf);
+        /* every vertex is written (or the file refused) */
+        rtp_prefault(out->pos, n * sizeof(float));
+        if (has_n) rtp_prefault(out->nrm, n * sizeof(float));
     }
     uint64_t done = 0;
     if (pf->format != FMT_ASCII && is_vertex) done = fast_vertices(pf, el, out);

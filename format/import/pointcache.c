@@ -153,12 +153,12 @@ static rtp_status parse_mdd(const char *path, const uint8_t *d, size_t size, dou
 
 /* Copies every object's stretch of every frame into fresh (object-major,
  * as in the file within a frame) at memory-copy speed: stretches of up to
- * 1M floats on every thread, each a copy (a byte swap for MDD) and a check
- * that all are finite. The error named is the first non-finite value in
- * file order within object order, as a loop over objects, frames and values
- * would find it. */
+ * 1M floats, each copied (byte-swapped for MDD) and checked finite in one
+ * pass, on the calling thread (the output is prefaulted, so the copy is
+ * bound by memory; ply.c says why not on more threads). The error named is
+ * the first non-finite value in object, frame, value order, as a loop over
+ * them would find it. */
 #define CACHE_TASK_FLOATS ((size_t)1 << 20)
-#define CACHE_PARALLEL_BYTES ((uint64_t)1 << 20)
 
 typedef struct cache_task {
     const uint8_t *src;
@@ -177,17 +177,24 @@ static void copy_floats(cache_task *t, int big_endian)
     const int swap = !big_endian;
 #endif
     uint32_t *dst = (uint32_t *)t->dst;
+    /* Copy and check in one vectorizable pass (a second pass would read the
+     * output back from memory); the position only when something is wrong. */
+    uint32_t bad = 0;
     if (swap)
         for (size_t k = 0; k < t->n; k++) {
             uint32_t u;
             memcpy(&u, t->src + 4 * k, 4);
-            dst[k] = __builtin_bswap32(u);
+            u = __builtin_bswap32(u);
+            dst[k] = u;
+            bad |= (uint32_t)((u & 0x7f800000u) == 0x7f800000u);
         }
     else
-        memcpy(dst, t->src, t->n * 4);
-    /* One vectorizable pass; the position only when something is wrong. */
-    uint32_t bad = 0;
-    for (size_t k = 0; k < t->n; k++) bad |= (uint32_t)((dst[k] & 0x7f800000u) == 0x7f800000u);
+        for (size_t k = 0; k < t->n; k++) {
+            uint32_t u;
+            memcpy(&u, t->src + 4 * k, 4);
+            dst[k] = u;
+            bad |= (uint32_t)((u & 0x7f800000u) == 0x7f800000u);
+        }
     t->bad = t->n;
     if (bad)
         for (size_t k = 0; k < t->n; k++)
@@ -223,13 +230,18 @@ static rtp_status decode_frames(const char *path, const uint8_t *d, const cache_
             }
         base += scene->objects[i].vertex_count;
     }
-    const uint64_t bytes = (uint64_t)c->frames * c->points * 12;
-#pragma omp parallel for schedule(dynamic, 1) if (ntasks > 1 && bytes >= CACHE_PARALLEL_BYTES)
-    for (size_t k = 0; k < ntasks; k++) copy_floats(&tasks[k], c->big_endian);
     rtp_status st = RTP_OK;
+    size_t copied = 0;
+    for (; copied < ntasks; copied++) { /* stop at the first stretch with a non-finite value */
+        copy_floats(&tasks[copied], c->big_endian);
+        if (tasks[copied].bad != tasks[copied].n) {
+            copied++;
+            break;
+        }
+    }
     base = 0;
     uint32_t obj = 0;
-    for (size_t k = 0; k < ntasks; k++) {
+    for (size_t k = 0; k < copied; k++) {
         const cache_task *q = &tasks[k];
         while (obj < q->object) base += scene->objects[obj++].vertex_count;
         if (q->bad == q->n) continue;
@@ -289,8 +301,10 @@ rtp_status rtp_import_pointcache(const char *path, const rtp_import_options *opt
     }
     for (uint32_t i = 0; i < scene->object_count && st == RTP_OK; i++) {
         const rtp_object *o = &scene->objects[i];
-        fresh[i] = malloc(((size_t)c.frames * o->vertex_count * 3 + 1) * sizeof(float));
+        const size_t bytes = ((size_t)c.frames * o->vertex_count * 3 + 1) * sizeof(float);
+        fresh[i] = malloc(bytes);
         if (!fresh[i]) st = rtp_fail(err, RTP_ERR_NOMEM, "%s: out of memory for object '%s'", path, o->name);
+        else rtp_prefault(fresh[i], bytes); /* written whole below */
     }
     if (st == RTP_OK) st = decode_frames(path, d, &c, scene, fresh, err);
     if (st == RTP_OK) {

@@ -252,7 +252,7 @@ static void row(const char *label, job *j, const contender *c, int nc, int reps)
         }
         char who[64];
         snprintf(who, sizeof who, c[k].name, c[k].threads ? c[k].threads : threads);
-        printf("%-22s %8.1f  %-26s %8.1f %10.1f-%-8.1f %8.1f", k ? "" : label, mb, who, median(mbs, reps),
+        printf("%-26s %8.1f  %-26s %8.1f %10.1f-%-8.1f %8.1f", k ? "" : label, mb, who, median(mbs, reps),
                vmin(mbs, reps), vmax(mbs, reps), median(ms[k], reps));
         if (k) printf("   rtpack/this %.2fx", median(ratio, reps));
         printf("\n");
@@ -261,7 +261,7 @@ static void row(const char *label, job *j, const contender *c, int nc, int reps)
 
 static void header(void)
 {
-    printf("%-22s %8s  %-26s %8s %19s %8s\n", "file", "MB", "loader", "MB/s", "(min-max)", "ms");
+    printf("%-26s %8s  %-26s %8s %19s %8s\n", "file", "MB", "loader", "MB/s", "(min-max)", "ms");
 }
 
 /* ---- test files --------------------------------------------------------- */
@@ -466,7 +466,7 @@ int main(int argc, char **argv)
                 o->indices = grid.objects[0].indices;
                 j.base = &base;
             }
-            contender c[3] = {{k ? "rtpack PC2 (%d threads)" : "rtpack PLY (%d threads)", k ? run_pc2 : run_ply, 0},
+            contender c[3] = {{k ? "rtpack PC2" : "rtpack PLY", k ? run_pc2 : run_ply, 0},
                               {"memcpy to fresh memory", run_memcpy_fresh, 1},
                               {"memcpy to warm memory", run_memcpy_warm, 1}};
             char label[64];
