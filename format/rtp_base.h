@@ -50,6 +50,23 @@ rtp_status rtp_fail(rtp_error *err, rtp_status code, const char *fmt, ...)
     ;
 rtp_status rtp_failv(rtp_error *err, rtp_status code, const char *fmt, va_list ap);
 
+/* Progress of a long operation, for a caller that shows it (the CLI's
+ * progress line: the library never prints). fn is called with a stage name
+ * ("import", "classify", "encode", "hierarchies", "write"), the units done
+ * and the total, only on the thread that called into the library, never
+ * from worker threads; within a stage done never decreases and the stage's
+ * last call has done == total. A zeroed rtp_progress_cb reports nothing. */
+typedef void (*rtp_progress_fn)(void *user, const char *stage, uint64_t done, uint64_t total);
+typedef struct rtp_progress_cb {
+    rtp_progress_fn fn;
+    void *user;
+} rtp_progress_cb;
+
+static inline void rtp_progress(const rtp_progress_cb *cb, const char *stage, uint64_t done, uint64_t total)
+{
+    if (cb && cb->fn) cb->fn(cb->user, stage, done, total);
+}
+
 /* Checked arithmetic on counts that come from files. Return 0 on overflow. */
 static inline int rtp_mul_ok(uint64_t a, uint64_t b, uint64_t *out)
 {
@@ -95,6 +112,15 @@ int rtp_grow(void **p, size_t *cap, size_t need, size_t elem, size_t first);
 #define RTP_BIG_MIN ((size_t)256 << 10)
 void *rtp_big_alloc(size_t n);
 void rtp_big_free(void *p);
+
+/* Fresh memory that is about to be written whole (an importer's output
+ * arrays): its pages are mapped in one call (MADV_POPULATE_WRITE) instead of
+ * one fault each as the writes reach them, 4.2 -> 1.9 ms for 18 MB in this
+ * VM, where every fault traps. Only for buffers of at least
+ * RTP_PREFAULT_MIN bytes that will be written entirely; a no-op elsewhere
+ * and on kernels before 5.14. */
+#define RTP_PREFAULT_MIN ((size_t)1 << 20)
+void rtp_prefault(void *p, size_t n);
 
 #ifdef __cplusplus
 }

@@ -91,6 +91,7 @@ typedef struct rtp_import_options {
      * imported on its own and added with rtp_scene_append. */
     const char *const *layers;
     uint32_t layer_count;
+    rtp_progress_cb progress; /* "import": frames read of the sequence (OBJ); zeroed = none */
 } rtp_import_options;
 
 void rtp_scene_init(rtp_scene *s);
