@@ -111,7 +111,9 @@ typedef struct obj_mesh {
     uint32_t nv, nt;
     float *pos;    /* nv * 3 */
     float *nrm;    /* nv * 3 or NULL */
-    uint32_t *idx; /* nt * 3 */
+    uint32_t *idx; /* nt * 3; NULL when shared_idx */
+    int shared_idx;  /* the indices equal frame 0's same object's, freed on reading
+                        (see share_indices) */
 } obj_mesh;
 
 typedef struct obj_frame {
@@ -962,6 +964,25 @@ static rtp_status read_alone(const char *path, const char *default_name, size_t 
     return f.st;
 }
 
+/* Frees frame f's indices of every object whose topology equals frame 0's
+ * object at the same place (same name, counts and indices): a sequence of
+ * a fixed mesh then holds one index array, not one a frame (the cloth at
+ * 100 frames: 61 of a 122 MB import peak were per-frame copies of the same
+ * indices). Called as each frame is read; frame 0 is read first. */
+static void share_indices(const obj_frame *f0, obj_frame *f)
+{
+    for (uint32_t i = 0; i < f->n && i < f0->n; i++) {
+        obj_mesh *m = &f->m[i];
+        const obj_mesh *m0 = &f0->m[i];
+        if (!m->idx || !m0->idx || m->nv != m0->nv || m->nt != m0->nt || strcmp(m->name, m0->name) != 0 ||
+            memcmp(m->idx, m0->idx, (size_t)m->nt * 3 * sizeof(uint32_t)) != 0)
+            continue;
+        free(m->idx);
+        m->idx = NULL;
+        m->shared_idx = 1;
+    }
+}
+
 /* A sequence of frames that each fit one chunk: one parallel loop over the
  * frames, each read alone, with no wait between stages (on a loaded
  * machine every wait is for a thread to be scheduled), and at most one file
@@ -972,16 +993,21 @@ static rtp_status read_alone(const char *path, const char *default_name, size_t 
 static rtp_status read_sequence(const char *const *paths, uint32_t count, const char *default_name, size_t chunk_bytes,
                                 int parallel, const rtp_progress_cb *progress, obj_frame *out, rtp_error *err)
 {
-    uint32_t done = 0, failed = UINT32_MAX;
+    uint32_t done = 1, failed = UINT32_MAX;
     rtp_error first = {0};
+    /* Frame 0 first: the others share its indices as they are read. */
+    if (read_alone(paths[0], default_name, chunk_bytes, &out[0], err) != RTP_OK) return err->code;
+    rtp_progress(progress, "import", 1, count);
 #pragma omp parallel for schedule(dynamic, 1) if (parallel)
-    for (uint32_t f = 0; f < count; f++) {
+    for (uint32_t f = 1; f < count; f++) {
         uint32_t known;
 #pragma omp atomic read
         known = failed;
         if (f > known) continue;
         rtp_error e = {0};
-        if (read_alone(paths[f], default_name, chunk_bytes, &out[f], &e) != RTP_OK) {
+        if (read_alone(paths[f], default_name, chunk_bytes, &out[f], &e) == RTP_OK) {
+            share_indices(&out[0], &out[f]);
+        } else {
 #pragma omp critical(obj_sequence_error)
             if (f < failed) {
                 failed = f;
@@ -1034,7 +1060,8 @@ static int same_list(const obj_frame *a, const obj_frame *b)
 
 static int same_topology(const obj_mesh *a, const obj_mesh *b)
 {
-    return a->nv == b->nv && a->nt == b->nt && memcmp(a->idx, b->idx, (size_t)a->nt * 3 * sizeof(uint32_t)) == 0;
+    return b->shared_idx ||
+           (a->nv == b->nv && a->nt == b->nt && memcmp(a->idx, b->idx, (size_t)a->nt * 3 * sizeof(uint32_t)) == 0);
 }
 
 /* Moves mesh data into a per-frame mesh. */
@@ -1098,12 +1125,19 @@ static rtp_status add_changing(rtp_scene *scene, obj_frame *frames, uint32_t cou
         free(fm);
         return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     }
+    rtp_status st = RTP_OK;
     for (uint32_t f = 0; f < count; f++) {
+        const int shared = frames[f].m[oi].shared_idx;
         move_to_frame_mesh(&frames[f].m[oi], &fm[f]);
         free_mesh(&frames[f].m[oi]);
+        if (shared) { /* frame 0's indices (moved to fm[0] already), copied back */
+            const size_t bytes = (size_t)fm[f].triangle_count * 3 * sizeof(uint32_t);
+            if ((fm[f].indices = malloc(bytes + 1))) memcpy(fm[f].indices, fm[0].indices, bytes);
+            else st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+        }
     }
-    o->frames = fm;
-    return RTP_OK;
+    o->frames = fm; /* freed with the scene, complete or not */
+    return st;
 }
 
 /* Concatenates all objects of every frame into one topology-changing
@@ -1136,11 +1170,13 @@ static rtp_status add_merged(rtp_scene *scene, obj_frame *frames, uint32_t count
         for (uint32_t i = 0; i < frames[f].n; i++) {
             obj_mesh *m = &frames[f].m[i];
             memcpy(fm[f].positions + (size_t)vbase * 3, m->pos, (size_t)m->nv * 3 * sizeof(float));
-            for (size_t k = 0; k < (size_t)m->nt * 3; k++) fm[f].indices[tpos++] = m->idx[k] + vbase;
+            const uint32_t *idx = m->shared_idx ? frames[0].m[i].idx : m->idx;
+            for (size_t k = 0; k < (size_t)m->nt * 3; k++) fm[f].indices[tpos++] = idx[k] + vbase;
             vbase += m->nv;
         }
-        free_frame(&frames[f]);
+        if (f) free_frame(&frames[f]); /* frame 0 last: later frames may share its indices */
     }
+    free_frame(&frames[0]);
     rtp_object *o = st == RTP_OK ? rtp_scene_add_object(scene, name) : NULL;
     if (st == RTP_OK && !o) st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     if (st != RTP_OK) {
@@ -1200,6 +1236,7 @@ rtp_status rtp_import_obj_chunked_(const char *const *paths, uint32_t count, con
                 n++;
             }
             st = read_frames(paths + f, n, name, chunk_bytes, bytes >= par_min, frames + f, err);
+            for (uint32_t g = f == 0 ? 1 : f; g < f + n && st == RTP_OK; g++) share_indices(&frames[0], &frames[g]);
             f += n;
             if (st == RTP_OK) rtp_progress(progress, "import", f, count);
         }
