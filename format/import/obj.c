@@ -113,7 +113,10 @@ typedef struct obj_mesh {
     float *nrm;    /* nv * 3 or NULL */
     uint32_t *idx; /* nt * 3; NULL when shared_idx */
     int shared_idx;  /* the indices equal frame 0's same object's, freed on reading
-                        (see share_indices) */
+                        (see fold_frame) */
+    int folded;      /* pos (and nrm when folded_nrm) moved into the sequence's
+                        frame-major arrays (obj_fold) */
+    int folded_nrm;
 } obj_mesh;
 
 typedef struct obj_frame {
@@ -964,15 +967,57 @@ static rtp_status read_alone(const char *path, const char *default_name, size_t 
     return f.st;
 }
 
-/* Frees frame f's indices of every object whose topology equals frame 0's
- * object at the same place (same name, counts and indices): a sequence of
- * a fixed mesh then holds one index array, not one a frame (the cloth at
- * 100 frames: 61 of a 122 MB import peak were per-frame copies of the same
- * indices). Called as each frame is read; frame 0 is read first. */
-static void share_indices(const obj_frame *f0, obj_frame *f)
+/* A sequence of a fixed mesh is folded as it is read: frame f's indices,
+ * when they equal frame 0's same object's (same name, counts and indices),
+ * are freed (shared_idx), and its positions (and normals) are copied into
+ * the object's frame-major array, which becomes rtp_object.positions, and
+ * freed. The cloth at 100 frames: a 122 MB heap peak, 61 MB of it per-frame
+ * copies of the same indices and 31 MB a second copy of the positions,
+ * becomes the positions once. Frame 0 is read first and stays as read. */
+typedef struct obj_fold {
+    uint32_t count, n;  /* frames; objects of frame 0 */
+    float **pos, **nrm; /* per object: count * nv * 3 floats, or NULL (not folded) */
+} obj_fold;
+
+static void fold_free(obj_fold *a)
 {
-    for (uint32_t i = 0; i < f->n && i < f0->n; i++) {
-        obj_mesh *m = &f->m[i];
+    for (uint32_t i = 0; i < a->n; i++) {
+        if (a->pos) free(a->pos[i]);
+        if (a->nrm) free(a->nrm[i]);
+    }
+    free(a->pos);
+    free(a->nrm);
+    memset(a, 0, sizeof *a);
+}
+
+/* The arrays for frame 0's objects; without memory nothing is folded (the
+ * frames are then assembled after reading, as before). */
+static void fold_begin(obj_fold *a, const obj_frame *f0, uint32_t count)
+{
+    memset(a, 0, sizeof *a);
+    if (count < 2 || f0->n == 0) return;
+    a->count = count;
+    a->n = f0->n;
+    a->pos = calloc(f0->n, sizeof *a->pos);
+    a->nrm = calloc(f0->n, sizeof *a->nrm);
+    if (!a->pos || !a->nrm) {
+        fold_free(a);
+        return;
+    }
+    for (uint32_t i = 0; i < f0->n; i++) {
+        const obj_mesh *m0 = &f0->m[i];
+        uint64_t floats;
+        if (!rtp_mul_ok((uint64_t)m0->nv * 3, count, &floats) || floats > SIZE_MAX / sizeof(float) - 1) continue;
+        a->pos[i] = malloc((size_t)(floats + 1) * sizeof(float));
+        if (m0->nrm && a->pos[i]) a->nrm[i] = malloc((size_t)(floats + 1) * sizeof(float));
+    }
+}
+
+/* Folds frame f (>= 1) into a; thread-safe for distinct f. */
+static void fold_frame(obj_fold *a, const obj_frame *f0, obj_frame *fr, uint32_t f)
+{
+    for (uint32_t i = 0; i < fr->n && i < f0->n; i++) {
+        obj_mesh *m = &fr->m[i];
         const obj_mesh *m0 = &f0->m[i];
         if (!m->idx || !m0->idx || m->nv != m0->nv || m->nt != m0->nt || strcmp(m->name, m0->name) != 0 ||
             memcmp(m->idx, m0->idx, (size_t)m->nt * 3 * sizeof(uint32_t)) != 0)
@@ -980,7 +1025,26 @@ static void share_indices(const obj_frame *f0, obj_frame *f)
         free(m->idx);
         m->idx = NULL;
         m->shared_idx = 1;
+        if (!a->n || !a->pos[i]) continue;
+        const size_t per = (size_t)m->nv * 3;
+        memcpy(a->pos[i] + per * f, m->pos, per * sizeof(float));
+        free(m->pos);
+        m->pos = NULL;
+        m->folded = 1;
+        if (a->nrm[i] && m->nrm) {
+            memcpy(a->nrm[i] + per * f, m->nrm, per * sizeof(float));
+            free(m->nrm);
+            m->nrm = NULL;
+            m->folded_nrm = 1;
+        }
     }
+}
+
+/* Frame f's positions of object i, folded or not. */
+static const float *frame_pos(const obj_fold *a, const obj_frame *frames, uint32_t f, uint32_t i)
+{
+    const obj_mesh *m = &frames[f].m[i];
+    return m->folded ? a->pos[i] + (size_t)m->nv * 3 * f : m->pos;
 }
 
 /* A sequence of frames that each fit one chunk: one parallel loop over the
@@ -991,12 +1055,14 @@ static void share_indices(const obj_frame *f0, obj_frame *f)
  * comes from the calling thread (the team's first) as it finishes its
  * frames. */
 static rtp_status read_sequence(const char *const *paths, uint32_t count, const char *default_name, size_t chunk_bytes,
-                                int parallel, const rtp_progress_cb *progress, obj_frame *out, rtp_error *err)
+                                int parallel, const rtp_progress_cb *progress, obj_frame *out, obj_fold *fold,
+                                rtp_error *err)
 {
     uint32_t done = 1, failed = UINT32_MAX;
     rtp_error first = {0};
-    /* Frame 0 first: the others share its indices as they are read. */
+    /* Frame 0 first: the others are folded into its layout as they are read. */
     if (read_alone(paths[0], default_name, chunk_bytes, &out[0], err) != RTP_OK) return err->code;
+    fold_begin(fold, &out[0], count);
     rtp_progress(progress, "import", 1, count);
 #pragma omp parallel for schedule(dynamic, 1) if (parallel)
     for (uint32_t f = 1; f < count; f++) {
@@ -1006,7 +1072,7 @@ static rtp_status read_sequence(const char *const *paths, uint32_t count, const 
         if (f > known) continue;
         rtp_error e = {0};
         if (read_alone(paths[f], default_name, chunk_bytes, &out[f], &e) == RTP_OK) {
-            share_indices(&out[0], &out[f]);
+            fold_frame(fold, &out[0], &out[f], f);
         } else {
 #pragma omp critical(obj_sequence_error)
             if (f < failed) {
@@ -1075,7 +1141,8 @@ static void move_to_frame_mesh(obj_mesh *m, rtp_frame_mesh *fm)
     m->idx = NULL;
 }
 
-static rtp_status add_fixed(rtp_scene *scene, obj_frame *frames, uint32_t count, uint32_t oi, rtp_error *err)
+static rtp_status add_fixed(rtp_scene *scene, obj_frame *frames, uint32_t count, uint32_t oi, obj_fold *fold,
+                            rtp_error *err)
 {
     obj_mesh *m0 = &frames[0].m[oi];
     uint64_t floats;
@@ -1083,11 +1150,20 @@ static rtp_status add_fixed(rtp_scene *scene, obj_frame *frames, uint32_t count,
         return rtp_fail(err, RTP_ERR_NOMEM, "object '%s': %u frames of %u vertices do not fit in memory", m0->name,
                         count, m0->nv);
     int normals = 1;
-    for (uint32_t f = 0; f < count; f++) normals &= frames[f].m[oi].nrm != NULL;
-    /* One frame: its arrays are the object's (nv * 3 + 1 floats each). */
-    float *pos = count == 1 ? m0->pos : malloc((size_t)(floats + 1) * sizeof(float));
-    float *nrm = !normals ? NULL : count == 1 ? m0->nrm : malloc((size_t)(floats + 1) * sizeof(float));
+    for (uint32_t f = 0; f < count; f++) normals &= frames[f].m[oi].nrm != NULL || frames[f].m[oi].folded_nrm;
+    /* One frame: its arrays are the object's (nv * 3 + 1 floats each). A
+     * folded sequence's arrays are taken over (frame 0 copied in). */
+    const int folded = count > 1 && fold->n && fold->pos[oi];
+    float *pos = count == 1 ? m0->pos : folded ? fold->pos[oi] : malloc((size_t)(floats + 1) * sizeof(float));
+    float *nrm = !normals ? NULL
+                 : count == 1 ? m0->nrm
+                 : folded && fold->nrm[oi] ? fold->nrm[oi]
+                              : malloc((size_t)(floats + 1) * sizeof(float));
     if (count == 1) m0->pos = m0->nrm = NULL;
+    if (folded) {
+        fold->pos[oi] = NULL;
+        if (nrm == fold->nrm[oi]) fold->nrm[oi] = NULL;
+    }
     if (!pos || (normals && !nrm)) {
         free(pos);
         free(nrm);
@@ -1096,8 +1172,8 @@ static rtp_status add_fixed(rtp_scene *scene, obj_frame *frames, uint32_t count,
     size_t per = (size_t)m0->nv * 3;
     for (uint32_t f = 0; f < count && count > 1; f++) {
         obj_mesh *m = &frames[f].m[oi];
-        memcpy(pos + per * f, m->pos, per * sizeof(float));
-        if (nrm) memcpy(nrm + per * f, m->nrm, per * sizeof(float));
+        if (!m->folded) memcpy(pos + per * f, m->pos, per * sizeof(float));
+        if (nrm && !m->folded_nrm) memcpy(nrm + per * f, m->nrm, per * sizeof(float));
         if (f) free_mesh(m);
     }
     rtp_object *o = rtp_scene_add_object(scene, m0->name);
@@ -1116,7 +1192,8 @@ static rtp_status add_fixed(rtp_scene *scene, obj_frame *frames, uint32_t count,
     return RTP_OK;
 }
 
-static rtp_status add_changing(rtp_scene *scene, obj_frame *frames, uint32_t count, uint32_t oi, rtp_error *err)
+static rtp_status add_changing(rtp_scene *scene, obj_frame *frames, uint32_t count, uint32_t oi, const obj_fold *fold,
+                               rtp_error *err)
 {
     rtp_frame_mesh *fm = calloc(count, sizeof *fm);
     if (!fm) return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
@@ -1127,12 +1204,18 @@ static rtp_status add_changing(rtp_scene *scene, obj_frame *frames, uint32_t cou
     }
     rtp_status st = RTP_OK;
     for (uint32_t f = 0; f < count; f++) {
-        const int shared = frames[f].m[oi].shared_idx;
+        const int shared = frames[f].m[oi].shared_idx, folded = frames[f].m[oi].folded;
         move_to_frame_mesh(&frames[f].m[oi], &fm[f]);
         free_mesh(&frames[f].m[oi]);
         if (shared) { /* frame 0's indices (moved to fm[0] already), copied back */
             const size_t bytes = (size_t)fm[f].triangle_count * 3 * sizeof(uint32_t);
             if ((fm[f].indices = malloc(bytes + 1))) memcpy(fm[f].indices, fm[0].indices, bytes);
+            else st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
+        }
+        if (folded) { /* and its positions out of the folded array */
+            const size_t per = (size_t)fm[f].vertex_count * 3;
+            if ((fm[f].positions = malloc((per + 1) * sizeof(float))))
+                memcpy(fm[f].positions, fold->pos[oi] + per * f, per * sizeof(float));
             else st = rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
         }
     }
@@ -1142,7 +1225,8 @@ static rtp_status add_changing(rtp_scene *scene, obj_frame *frames, uint32_t cou
 
 /* Concatenates all objects of every frame into one topology-changing
  * object. */
-static rtp_status add_merged(rtp_scene *scene, obj_frame *frames, uint32_t count, const char *name, rtp_error *err)
+static rtp_status add_merged(rtp_scene *scene, obj_frame *frames, uint32_t count, const char *name,
+                             const obj_fold *fold, rtp_error *err)
 {
     rtp_frame_mesh *fm = calloc(count, sizeof *fm);
     if (!fm) return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
@@ -1169,7 +1253,7 @@ static rtp_status add_merged(rtp_scene *scene, obj_frame *frames, uint32_t count
         size_t tpos = 0;
         for (uint32_t i = 0; i < frames[f].n; i++) {
             obj_mesh *m = &frames[f].m[i];
-            memcpy(fm[f].positions + (size_t)vbase * 3, m->pos, (size_t)m->nv * 3 * sizeof(float));
+            memcpy(fm[f].positions + (size_t)vbase * 3, frame_pos(fold, frames, f, i), (size_t)m->nv * 3 * sizeof(float));
             const uint32_t *idx = m->shared_idx ? frames[0].m[i].idx : m->idx;
             for (size_t k = 0; k < (size_t)m->nt * 3; k++) fm[f].indices[tpos++] = idx[k] + vbase;
             vbase += m->nv;
@@ -1209,6 +1293,8 @@ rtp_status rtp_import_obj_chunked_(const char *const *paths, uint32_t count, con
         return rtp_fail(err, RTP_ERR_NOMEM, "out of memory");
     }
     rtp_status st = RTP_OK;
+    obj_fold fold;
+    memset(&fold, 0, sizeof fold);
     const rtp_progress_cb *progress = opt ? &opt->progress : NULL;
     rtp_progress(progress, "import", 0, count);
     /* tests cut tiny files into tiny chunks: those go parallel too */
@@ -1221,7 +1307,7 @@ rtp_status rtp_import_obj_chunked_(const char *const *paths, uint32_t count, con
         small &= b <= chunk_bytes;
     }
     if (count > 1 && small) {
-        st = read_sequence(paths, count, name, chunk_bytes, total >= par_min, progress, frames, err);
+        st = read_sequence(paths, count, name, chunk_bytes, total >= par_min, progress, frames, &fold, err);
     } else {
         /* Large files: in batches (a bounded number mapped at once) whose
          * chunks are parsed on every thread, in order: the first frame
@@ -1236,7 +1322,8 @@ rtp_status rtp_import_obj_chunked_(const char *const *paths, uint32_t count, con
                 n++;
             }
             st = read_frames(paths + f, n, name, chunk_bytes, bytes >= par_min, frames + f, err);
-            for (uint32_t g = f == 0 ? 1 : f; g < f + n && st == RTP_OK; g++) share_indices(&frames[0], &frames[g]);
+            if (f == 0 && st == RTP_OK) fold_begin(&fold, &frames[0], count);
+            for (uint32_t g = f == 0 ? 1 : f; g < f + n && st == RTP_OK; g++) fold_frame(&fold, &frames[0], &frames[g], g);
             f += n;
             if (st == RTP_OK) rtp_progress(progress, "import", f, count);
         }
@@ -1252,17 +1339,19 @@ rtp_status rtp_import_obj_chunked_(const char *const *paths, uint32_t count, con
         if (!lists_match) {
             rtp_scene_warn(scene, "%s: the object list changes across the %u frames: merged into one topology-changing object '%s'",
                            paths[0], count, name);
-            st = add_merged(scene, frames, count, name, err);
+            st = add_merged(scene, frames, count, name, &fold, err);
         } else {
             for (uint32_t i = 0; i < frames[0].n && st == RTP_OK; i++) {
                 int fixed = 1;
                 for (uint32_t f = 1; f < count && fixed; f++) fixed = same_topology(&frames[0].m[i], &frames[f].m[i]);
-                st = fixed ? add_fixed(scene, frames, count, i, err) : add_changing(scene, frames, count, i, err);
+                st = fixed ? add_fixed(scene, frames, count, i, &fold, err)
+                           : add_changing(scene, frames, count, i, &fold, err);
             }
         }
         if (st == RTP_OK && scene->object_count == 0) rtp_scene_warn(scene, "%s: no faces", paths[0]);
     }
     for (uint32_t f = 0; f < count; f++) free_frame(&frames[f]);
+    fold_free(&fold);
     free(frames);
     free(name);
     return st;
