@@ -115,7 +115,8 @@ static inline unsigned rtp_wide_used(const rtp_wide_fnode *n) { return (1u << n-
 typedef struct rtp_wide {
     rtp_wide_node *nodes; /* 64-byte aligned; free with rtp_wide_free */
     uint32_t node_count;
-    float *tris;          /* triangle blocks (above), 9 * tri_count floats */
+    float *tris;          /* triangle blocks (above), 9 * tri_count floats and 8 zero floats
+                             after them (the block test reads whole 8-float rows) */
     uint32_t tri_count;
     rtp_wide_fnode *fnodes; /* the nodes with decoded boxes (above), node_count of them */
 } rtp_wide;
