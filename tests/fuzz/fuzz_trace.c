@@ -17,7 +17,8 @@
  * four times (make_rays: rays from a common origin, the same with invalid
  * and inactive rays mixed in, parallel rays without a common origin, and
  * rays aimed at triangles): single rays (closest and any hit) and packets
- * of 2x2, 8x8 and 16x16.
+ * of 2x2, 8x8 and 16x16 (closest hit; any hit on the BVH2 and the BVH8;
+ * the BVH8's secondary kernel too).
  *
  * RTPACK_FUZZ_STRICT=1 in the environment also aborts when a traversal
  * disagrees with the single-ray closest hit of its structure (rtp_accel.h
@@ -116,6 +117,27 @@ static void packets(const target *g, int wide, uint32_t w)
                     if (hits.prim[k] != want || (want != RTP_NO_HIT && fuzz_fbits(hits.t[k]) != fuzz_fbits(ref[i].t)))
                         mismatch(wide ? "BVH8 packet" : g->kind == RTP_HIER_SKD ? "skd packet" : "BVH2 packet", i,
                                  ref[i].t, want, hits.t[k], hits.prim[k]);
+                }
+            if (g->kind == RTP_HIER_SKD && !wide) continue; /* no any-hit or secondary packets on the skd */
+            /* Any hit of the same packet (occluded iff the closest hit hits),
+             * and on the BVH8 the secondary closest-hit kernel. */
+            uint32_t occ[RTP_PACKET_MAX / 32];
+            n = wide ? rtp_wide_occluded_packet(g->wide, &pk, occ, NULL)
+                     : rtp_bvh_occluded_packet(g->nodes, g->pos, g->tris, &pk, occ, NULL);
+            fuzz_sink(n);
+            if (wide) fuzz_sink(rtp_wide_intersect_secondary(g->wide, &pk, &hits, NULL));
+            for (uint32_t y = 0; y < w; y++)
+                for (uint32_t x = 0; x < w; x++) {
+                    uint32_t i = (py + y) * IMG + px + x, k = y * w + x;
+                    const uint32_t o = (occ[k >> 5] >> (k & 31)) & 1u;
+                    fuzz_sink(o);
+                    if (wide) fuzz_sink(hits.prim[k]);
+                    if (!strict) continue;
+                    uint32_t want = active[i] ? ref[i].prim : RTP_NO_HIT;
+                    if (o != (want != RTP_NO_HIT))
+                        mismatch(wide ? "BVH8 occluded packet" : "BVH2 occluded packet", i, ref[i].t, want, (float)o, o);
+                    if (wide && (hits.prim[k] != want || (want != RTP_NO_HIT && fuzz_fbits(hits.t[k]) != fuzz_fbits(ref[i].t))))
+                        mismatch("BVH8 secondary packet", i, ref[i].t, want, hits.t[k], hits.prim[k]);
                 }
         }
 }
