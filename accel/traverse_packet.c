@@ -46,8 +46,9 @@
  *    RTPACK_SIMD=avx2 in the environment keeps the AVX2 kernel).
  *  - secondary (incoherent) packets on the BVH8, closest and any hit
  *    (wide_multi_closest / wide_multi_any, rtp_wide_intersect_secondary
- *    and rtp_wide_occluded_packet): runs of up to 16 rays, each node tested
- *    ray by ray with the single-ray node test, so a ray pays only for the
+ *    and rtp_wide_occluded_packet): runs of up to 16 rays, each prepared
+ *    as a single ray (not through the set-up below), each node tested ray
+ *    by ray with the single-ray node test, so a ray pays only for the
  *    nodes it reaches (comment at the kernels).
  *  - any hit on the BVH2 (rtp_bvh_occluded_packet): the 2x2, group and
  *    AVX-512 kernels above with c->any set: a lane whose hit mask gets a
@@ -1349,23 +1350,37 @@ uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, co
  * (leaf_test), so every ray gets rtp_wide_intersect1's or
  * rtp_wide_occluded1's answer bit for bit. */
 
-/* A ray's single-ray constants, made from the packet's working set (the
- * same bits as rtp_ray_prepare). */
+/* A ray's single-ray constants: made as rtp_wide_intersect1 makes them
+ * (rtp_ray_valid_i, rtp_ray_prepare_i, wray_init), not from the packet
+ * working set, whose eight-lane set-up cost a run of four rays more than
+ * it saved. */
 typedef struct mray {
     wray wr;
     rtp_ray_pre p;
-    float tmin, tbox, tcull;
+    float tmin, tbox, tmax, tcull;
 } mray;
 
-static void multi_rays(const pctx *c, uint32_t b0, uint32_t act, mray *R)
+/* The run's active, valid rays (packet lanes b0 + i, i in the returned
+ * mask; refused ones counted in stats) prepared into R. */
+static uint32_t multi_rays(const rtp_ray_packet *pk, uint32_t b0, rtp_packet_stats *st, mray *R)
 {
-    for (uint32_t a = act; a; a &= a - 1) {
-        const uint32_t l = (uint32_t)__builtin_ctz(a);
-        lane_pre(c, b0 + l, &R[l].p);
+    const uint32_t n = pk->size - b0 < RTP_SECONDARY_MAX ? pk->size - b0 : RTP_SECONDARY_MAX;
+    uint32_t act = 0;
+    for (uint32_t l = 0; l < n; l++) {
+        if (!is_active(pk, b0 + l)) continue;
+        rtp_ray r;
+        get_ray(pk, b0 + l, &r);
+        if (!rtp_ray_valid_i(&r)) {
+            if (st) st->invalid_rays++;
+            continue;
+        }
+        rtp_ray_prepare_i(&r, &R[l].p);
         wray_init(&R[l].p, &R[l].wr);
-        R[l].tmin = c->tmin[b0 + l], R[l].tbox = c->tbox[b0 + l];
-        R[l].tcull = c->h->t[b0 + l] * RTP_CULL_SCALE; /* any hit: the ray's tmax, never lowered */
+        R[l].tmin = r.tmin, R[l].tbox = r.tmin * RTP_TMIN_SCALE;
+        R[l].tmax = r.tmax, R[l].tcull = r.tmax * RTP_CULL_SCALE; /* any hit: never lowered */
+        act |= 1u << l;
     }
+    return act;
 }
 
 /* The rays that reached child j (cm0, cm1: the per-child masks above). */
@@ -1412,10 +1427,8 @@ typedef struct maentry {
     uint32_t ref, m;
 } maentry;
 
-static uint32_t wide_multi_any(const pctx *c, const rtp_wide *w, uint32_t b0, uint32_t act)
+static uint32_t wide_multi_any(const rtp_wide *w, const mray *R, uint32_t act)
 {
-    mray R[RTP_SECONDARY_MAX];
-    multi_rays(c, b0, act, R);
     const rtp_wide_fnode *nodes = w->fnodes;
     const float *tris = w->tris;
     maentry stack[RTP_WIDE_STACK_SIZE];
@@ -1431,7 +1444,7 @@ static uint32_t wide_multi_any(const pctx *c, const rtp_wide *w, uint32_t b0, ui
             const unsigned j = (unsigned)__builtin_ctz(b);
             for (uint32_t r = child_rays(cm0, cm1, j) & ~done; r; r &= r - 1) {
                 const unsigned l = (unsigned)__builtin_ctz(r);
-                rtp_hit h = {c->h->t[b0 + l], 0, 0, RTP_NO_HIT};
+                rtp_hit h = {R[l].tmax, 0, 0, RTP_NO_HIT};
                 if (leaf_test(tris, nd->child[j], nd->count[j], &R[l].p, &R[l].wr, R[l].tmin, &h, 1)) done |= 1u << l;
             }
             if (done == act) return done;
@@ -1452,8 +1465,8 @@ static uint32_t wide_multi_any(const pctx *c, const rtp_wide *w, uint32_t b0, ui
     }
 }
 
-/* Closest hits for the lanes act (bit i: lane b0 + i) into the working
- * set's hits. Children go on the stack sorted by the least entry distance
+/* Closest hits of the rays act of R (bit i: packet lane b0 + i) into the
+ * caller's hits (H, already set to RTP_NO_HIT at each ray's tmax). Children go on the stack sorted by the least entry distance
  * of their rays (nearest on top), with each ray's own entry distance; a pop
  * keeps the rays that still enter before their closest hit, ray by ray
  * what rtp_wide_intersect1 does. */
@@ -1463,11 +1476,8 @@ typedef struct mcentry {
     float tn[RTP_SECONDARY_MAX];
 } mcentry;
 
-static void wide_multi_closest(pctx *c, const rtp_wide *w, uint32_t b0, uint32_t act)
+static void wide_multi_closest(const rtp_wide *w, const mray *R, uint32_t act, rtp_packet_hits *H, uint32_t b0)
 {
-    mray R[RTP_SECONDARY_MAX];
-    multi_rays(c, b0, act, R);
-    rtp_packet_hits *H = c->h;
     const rtp_wide_fnode *nodes = w->fnodes;
     const float *tris = w->tris;
     mcentry stack[RTP_WIDE_STACK_SIZE];
@@ -1522,30 +1532,22 @@ static void wide_multi_closest(pctx *c, const rtp_wide *w, uint32_t b0, uint32_t
     }
 }
 
-/* Lanes [b0, b0 + 16) of the working set as a mask. */
-static inline uint32_t lanes16(const pctx *c, uint32_t b0)
-{
-    const uint32_t g = b0 / 8;
-    return c->act[g] | (g + 1 < c->G ? (uint32_t)c->act[g + 1] << 8 : 0);
-}
-
 uint32_t rtp_wide_intersect_secondary(const rtp_wide *w, const rtp_ray_packet *pk, rtp_packet_hits *hits,
                                       rtp_packet_stats *stats)
 {
     stats_add_packet(stats);
     if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
-    pctx c;
-    rtp_packet_hits pad;
-    rtp_packet_hits *h = pk->size % 8 ? &pad : hits;
-    if (!setup(&c, pk, pk->active, h, stats) || !w || !w->fnodes || !w->tris) {
-        for (uint32_t i = 0; i < pk->size; i++) hits->prim[i] = RTP_NO_HIT, hits->t[i] = pk->tmax[i], hits->u[i] = hits->v[i] = 0;
-        return 0;
-    }
+    for (uint32_t i = 0; i < pk->size; i++) hits->prim[i] = RTP_NO_HIT, hits->t[i] = pk->tmax[i], hits->u[i] = hits->v[i] = 0;
+    if (!w || !w->fnodes || !w->tris) return 0;
+    uint32_t n = 0;
     for (uint32_t b0 = 0; b0 < pk->size; b0 += RTP_SECONDARY_MAX) {
-        const uint32_t act = lanes16(&c, b0);
-        if (act) wide_multi_closest(&c, w, b0, act);
+        mray R[RTP_SECONDARY_MAX];
+        const uint32_t act = multi_rays(pk, b0, stats, R);
+        if (!act) continue;
+        wide_multi_closest(w, R, act, hits, b0);
+        for (uint32_t a = act; a; a &= a - 1) n += hits->prim[b0 + (uint32_t)__builtin_ctz(a)] != RTP_NO_HIT;
     }
-    return packet_end(&c, pk, hits);
+    return n;
 }
 
 /* Occlusion bits out of a working set's hits (any-hit group kernels). */
@@ -1563,14 +1565,13 @@ uint32_t rtp_wide_occluded_packet(const rtp_wide *w, const rtp_ray_packet *pk, u
     stats_add_packet(stats);
     memset(occluded, 0, RTP_PACKET_MAX / 8);
     if (pk->size == 0 || pk->size > RTP_PACKET_MAX) return 0;
-    pctx c;
-    rtp_packet_hits h;
-    if (!setup(&c, pk, pk->active, &h, stats) || !w || !w->fnodes || !w->tris) return 0;
+    if (!w || !w->fnodes || !w->tris) return 0;
     uint32_t n = 0;
     for (uint32_t b0 = 0; b0 < pk->size; b0 += RTP_SECONDARY_MAX) {
-        const uint32_t act = lanes16(&c, b0);
+        mray R[RTP_SECONDARY_MAX];
+        const uint32_t act = multi_rays(pk, b0, stats, R);
         if (!act) continue;
-        const uint32_t occ = wide_multi_any(&c, w, b0, act);
+        const uint32_t occ = wide_multi_any(w, R, act);
         occluded[b0 >> 5] |= occ << (b0 & 31);
         n += (uint32_t)__builtin_popcount(occ);
     }
