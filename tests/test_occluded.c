@@ -22,6 +22,7 @@
 #include <cmocka.h>
 
 #include "testmesh.h"
+#include "testaccel.h"
 #include "testutil.h"
 
 #include "rtp_accel.h"
@@ -39,49 +40,6 @@ static double rnd(void)
 {
     rng = rng * 6364136223846793005ull + 1442695040888963407ull;
     return (double)(rng >> 11) * (1.0 / 9007199254740992.0);
-}
-
-/* The three structures over one mesh (BVH2 leaves of up to max_leaf
- * triangles: 16 gives BVH8 leaves of several blocks). */
-typedef struct accel {
-    const tm_mesh *m;
-    rtp_bvh bvh;
-    uint32_t *bidx;
-    rtp_wide wide;
-    rtp_skd skd;
-    uint32_t *sidx;
-} accel;
-
-static uint32_t *permute(const tm_mesh *m, const uint32_t *order)
-{
-    uint32_t *out = malloc((size_t)m->nt * 12 + 12);
-    assert_non_null(out);
-    for (uint32_t k = 0; k < m->nt; k++)
-        for (int v = 0; v < 3; v++) out[3 * (size_t)k + v] = m->idx[3 * (size_t)order[k] + v];
-    return out;
-}
-
-static void accel_build(accel *a, const tm_mesh *m, rtp_builder builder, uint32_t max_leaf)
-{
-    memset(a, 0, sizeof *a);
-    a->m = m;
-    rtp_error err = {0};
-    const rtp_build_options opt = {builder, max_leaf, 0};
-    assert_int_equal(rtp_bvh_build(m->pos, m->nv, m->idx, m->nt, &opt, &a->bvh, &err), RTP_OK);
-    a->bidx = permute(m, a->bvh.prim_order);
-    assert_int_equal(rtp_wide_build(a->bvh.nodes, a->bvh.node_count, m->pos, a->bidx, &a->wide, &err), RTP_OK);
-    assert_int_equal(rtp_wide_check(&a->wide, m->pos, m->nv, a->bidx, m->nt, &err), RTP_OK);
-    assert_int_equal(rtp_skd_build(m->pos, m->nv, m->idx, m->nt, NULL, &a->skd, &err), RTP_OK);
-    a->sidx = permute(m, a->skd.prim_order);
-}
-
-static void accel_free(accel *a)
-{
-    rtp_bvh_free(&a->bvh);
-    rtp_wide_free(&a->wide);
-    rtp_skd_free(&a->skd);
-    free(a->bidx);
-    free(a->sidx);
 }
 
 /* ------------------------------------------------------------ reference */
@@ -411,7 +369,8 @@ static void check_mesh(const tm_mesh *m, const char *what, uint32_t nrand, uint3
     const struct { rtp_builder b; uint32_t leaf; } builds[] = {{RTP_BUILDER_SAH, 0}, {RTP_BUILDER_LBVH, 0}, {RTP_BUILDER_SAH, 16}};
     for (size_t k = 0; k < sizeof builds / sizeof builds[0]; k++) {
         accel a;
-        accel_build(&a, m, builds[k].b, builds[k].leaf);
+        const rtp_build_options opt = {builds[k].b, builds[k].leaf, 0};
+        accel_build(&a, m, &opt);
         char name[96];
         snprintf(name, sizeof name, "%s (%s, leaves %u)", what, builds[k].b == RTP_BUILDER_SAH ? "sah" : "lbvh", builds[k].leaf);
         check_single(&a, s.r, ref, s.n, name);

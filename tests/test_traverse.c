@@ -8,6 +8,7 @@
 #include <cmocka.h>
 
 #include "testmesh.h"
+#include "testaccel.h"
 #include "testutil.h"
 
 #include "rtp_accel.h"
@@ -63,49 +64,6 @@ static mesh soup(uint32_t nt, double org, double size, double tri, uint64_t seed
         }
     }
     return m;
-}
-
-/* Everything a test traces: the three structures over one mesh. */
-typedef struct accel {
-    const mesh *m;
-    rtp_bvh bvh;
-    uint32_t *bidx;
-    rtp_wide wide;
-    rtp_skd skd;
-    uint32_t *sidx;
-} accel;
-
-static uint32_t *permute(const mesh *m, const uint32_t *order)
-{
-    uint32_t *out = malloc((size_t)m->nt * 12 + 12);
-    assert_non_null(out);
-    for (uint32_t k = 0; k < m->nt; k++)
-        for (int v = 0; v < 3; v++) out[3 * (size_t)k + v] = m->idx[3 * (size_t)order[k] + v];
-    return out;
-}
-
-static void accel_build(accel *a, const mesh *m)
-{
-    memset(a, 0, sizeof *a);
-    a->m = m;
-    rtp_error err = {0};
-    assert_int_equal(rtp_bvh_build(m->pos, m->nv, m->idx, m->nt, NULL, &a->bvh, &err), RTP_OK);
-    a->bidx = permute(m, a->bvh.prim_order);
-    assert_int_equal(rtp_wide_build(a->bvh.nodes, a->bvh.node_count, m->pos, a->bidx, &a->wide, &err), RTP_OK);
-    rtp_status st = rtp_wide_check(&a->wide, m->pos, m->nv, a->bidx, m->nt, &err);
-    if (st) fprintf(stderr, "%s\n", err.message);
-    assert_int_equal(st, RTP_OK);
-    assert_int_equal(rtp_skd_build(m->pos, m->nv, m->idx, m->nt, NULL, &a->skd, &err), RTP_OK);
-    a->sidx = permute(m, a->skd.prim_order);
-}
-
-static void accel_free(accel *a)
-{
-    rtp_bvh_free(&a->bvh);
-    rtp_wide_free(&a->wide);
-    rtp_skd_free(&a->skd);
-    free(a->bidx);
-    free(a->sidx);
 }
 
 static uint32_t in_bvh(const accel *a, uint32_t p) { return p == RTP_NO_HIT ? p : a->bvh.prim_order[p]; }
@@ -277,7 +235,7 @@ static void test_equal_modes(void **state)
      * (the inside view spans all eight octants, so skd packets split). */
     mesh sp, so, m = sphere_and_soup(48, 96, 20000, 7, &sp, &so);
     accel a;
-    accel_build(&a, &m);
+    accel_build(&a, &m, NULL);
     rtp_packet_stats st = {0};
     const float eyes[3][3] = {{3.5f, 2.0f, 4.0f}, {0.1f, 0.2f, 0.05f}, {0.0f, 0.0f, 5.0f}};
     for (int e = 0; e < 3; e++) {
@@ -310,7 +268,7 @@ static void test_equal_modes(void **state)
                 *t++ = q, *t++ = q + g, *t++ = q + 1, *t++ = q + 1, *t++ = q + g, *t++ = q + g + 1;
             }
         accel ha;
-        accel_build(&ha, &hf);
+        accel_build(&ha, &hf, NULL);
         rtp_ray *r = camera_rays((float[3]){18.0f, 14.0f, 40.0f}, (float[3]){0.1f, -0.05f, 0}, 4.0f, 128, 128);
         compare_modes(&ha, r, 128 * 128, &st);
         free(r);
@@ -337,7 +295,7 @@ static uint64_t crack_misses(const mesh *m, const float c[3], float R, uint32_t 
 
 {
     accel a;
-    accel_build(&a, m);
+    accel_build(&a, m, NULL);
     rng_state = seed;
     uint64_t miss = 0;
     for (uint32_t i = 0; i < nrays; i++) {
@@ -380,7 +338,7 @@ static void test_no_cracks(void **state)
     /* Axis-parallel rays exactly along lattice lines of the cube's faces:
      * through shared edges and vertices, with +0.0 and -0.0 components. */
     accel a;
-    accel_build(&a, &cu);
+    accel_build(&a, &cu, NULL);
     uint64_t miss = 0;
     for (uint32_t i = 0; i <= 32; i++)
         for (uint32_t j = 0; j <= 32; j++)
@@ -416,7 +374,7 @@ static void test_axis_parallel(void **state)
     memcpy(m.pos, v, sizeof v);
     for (uint32_t i = 0; i < 6; i++) m.idx[i] = i;
     accel a;
-    accel_build(&a, &m);
+    accel_build(&a, &m, NULL);
     const struct {
         rtp_ray r;
         uint32_t prim;
@@ -475,7 +433,7 @@ static void test_refused(void **state)
     (void)state;
     mesh m = tm_closed_sphere(8, 16, 1.0, (double[3]){0, 0, 0});
     accel a;
-    accel_build(&a, &m);
+    accel_build(&a, &m, NULL);
     const rtp_ray bad[] = {
         {{0, 0, 5}, 0, {0, 0, 0}, INFINITY},        {{0, 0, 5}, 0, {-0.0f, 0, -0.0f}, INFINITY},
         {{0, 0, 5}, 0, {NAN, 0, -1}, INFINITY},     {{0, 0, 5}, 0, {0, INFINITY, -1}, INFINITY},
@@ -546,7 +504,7 @@ static void test_refused(void **state)
 static uint64_t self_hits(const mesh *m, const float eye[3], const float target[3], float fov, uint64_t *secondary)
 {
     accel a;
-    accel_build(&a, m);
+    accel_build(&a, m, NULL);
     rtp_ray *r = camera_rays(eye, target, fov, 128, 128);
     uint64_t self = 0, n2 = 0;
     rng_state = 5;
@@ -771,7 +729,7 @@ static void test_packet_sizes(void **state)
     (void)state;
     mesh sp, so, m = sphere_and_soup(32, 64, 8000, 11, &sp, &so);
     accel a;
-    accel_build(&a, &m);
+    accel_build(&a, &m, NULL);
     const float eyes[2][3] = {{3.5f, 2.0f, 4.0f}, {0.1f, 0.2f, 0.05f}};
     for (int e = 0; e < 2; e++) {
         rtp_ray *r = camera_rays(eyes[e], (float[3]){0, 0, 0}, e == 1 ? 120.0f : 50.0f, 64, 64);
@@ -867,7 +825,7 @@ static void test_wide_packets(void **state)
     (void)state;
     mesh sp, so, m = sphere_and_soup(32, 64, 8000, 23, &sp, &so);
     accel a;
-    accel_build(&a, &m);
+    accel_build(&a, &m, NULL);
     rtp_packet_stats fr = {0}, nf = {0};
     /* pinhole views (16x16 tiles: a packet is a tile or a run of rows of
      * one) from outside, close up, and from inside over all octants */
@@ -905,7 +863,7 @@ static void test_wide_packets(void **state)
                 const uint32_t q = j * (G + 1) + i, q6[6] = {q, q + 1, q + G + 2, q, q + G + 2, q + G + 1};
                 memcpy(lat.idx + 3 * (size_t)t, q6, sizeof q6);
             }
-    accel_build(&a, &lat);
+    accel_build(&a, &lat, NULL);
     const uint32_t nr = 16 * 16 * 4;
     rtp_ray *r = malloc(nr * sizeof *r);
     assert_non_null(r);
@@ -1021,7 +979,7 @@ static void test_wide_blocks(void **state)
         rtp_bvh bvh;
         rtp_error err = {0};
         assert_int_equal(rtp_bvh_build(m.pos, m.nv, m.idx, m.nt, &opt, &bvh, &err), RTP_OK);
-        uint32_t *bidx = permute(&m, bvh.prim_order);
+        uint32_t *bidx = accel_permute(&m, bvh.prim_order);
         rtp_wide w;
         assert_int_equal(rtp_wide_build(bvh.nodes, bvh.node_count, m.pos, bidx, &w, &err), RTP_OK);
         rtp_status st = rtp_wide_check(&w, m.pos, m.nv, bidx, m.nt, &err);
@@ -1221,7 +1179,7 @@ static void test_wide_threads(void **state)
     rtp_bvh bvh;
     assert_int_equal(rtp_bvh_build(m.pos, m.nv, m.idx, m.nt, NULL, &bvh, &err), RTP_OK);
     assert_true(bvh.node_count >= 1u << 18);
-    uint32_t *bidx = permute(&m, bvh.prim_order);
+    uint32_t *bidx = accel_permute(&m, bvh.prim_order);
     const int saved = omp_get_max_threads();
     rtp_wide ref = {0};
     for (int t = 1; t <= 4; t++) {
