@@ -57,6 +57,25 @@ static inline int rtp_decimal_eight_digits(const char *p, uint64_t *v)
     return 1;
 }
 
+/* A run of digits appended to the significand w (sig counts them): eight
+ * at a time, then one by one. Returns the first non-digit. */
+static inline const char *rtp_decimal_digit_run(const char *p, uint64_t *w, size_t *sig)
+{
+    uint64_t v;
+    unsigned d;
+    while (rtp_decimal_eight_digits(p, &v)) {
+        *w = *w * 100000000u + v;
+        *sig += 8;
+        p += 8;
+    }
+    while ((d = (unsigned)(unsigned char)*p - '0') < 10) {
+        *w = *w * 10 + d;
+        ++*sig;
+        p++;
+    }
+    return p;
+}
+
 static inline const char *rtp_decimal_to_float(const char *p, float *out)
 {
     /* 10^k for k in [-44, 44]: exact up to 10^22, correctly rounded beyond */
@@ -69,22 +88,13 @@ static inline const char *rtp_decimal_to_float(const char *p, float *out)
         1e31,  1e32,  1e33,  1e34,  1e35,  1e36,  1e37,  1e38,  1e39,  1e40,  1e41,  1e42,  1e43,  1e44};
     const int neg = *p == '-';
     if (*p == '-' || *p == '+') p++;
-    uint64_t w = 0, v;
+    uint64_t w = 0;
     size_t sig = 0;      /* digits in w after its leading zeros; beyond 19, w has wrapped */
     ptrdiff_t scale = 0; /* decimal exponent: minus the digits after the point, plus the exponent */
     unsigned d;
     const char *digits = p;
     while (*p == '0') p++; /* leading zeros */
-    while (rtp_decimal_eight_digits(p, &v)) {
-        w = w * 100000000u + v;
-        sig += 8;
-        p += 8;
-    }
-    while ((d = (unsigned)(unsigned char)*p - '0') < 10) {
-        w = w * 10 + d;
-        sig++;
-        p++;
-    }
+    p = rtp_decimal_digit_run(p, &w, &sig);
     int any = p > digits; /* digits seen in the significand */
     /* "0x...": strtof would read a hex float */
     if ((*p == 'x' || *p == 'X') && p == digits + 1 && *digits == '0') return NULL;
@@ -93,16 +103,7 @@ static inline const char *rtp_decimal_to_float(const char *p, float *out)
         const char *f = p;
         if (sig == 0) /* "0.000123": zeros before the first significant digit */
             while (*p == '0') p++;
-        while (rtp_decimal_eight_digits(p, &v)) {
-            w = w * 100000000u + v;
-            sig += 8;
-            p += 8;
-        }
-        while ((d = (unsigned)(unsigned char)*p - '0') < 10) {
-            w = w * 10 + d;
-            sig++;
-            p++;
-        }
+        p = rtp_decimal_digit_run(p, &w, &sig);
         scale -= p - f;
         any |= p > f;
     }
