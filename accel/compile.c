@@ -331,10 +331,7 @@ rtp_status rtp_compile(rtp_scene *scene, const rtp_compile_options *opt, const c
     in.scene = scene;
     in.tolerance = tol;
     in.options = opt->options_string ? opt->options_string : "";
-    in.frame_mode = opt->frame_mode;
-    in.gop = opt->gop;
-    in.no_zstd = opt->no_zstd;
-    in.store_normals = opt->store_normals;
+    in.frames = opt->frames;
     in.rebuild_threshold = isfinite(K) ? (float)K : 0;
 
     int animated = 0;

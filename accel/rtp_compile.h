@@ -23,16 +23,12 @@ typedef struct rtp_compile_options {
     uint32_t accel;            /* RTP_ACCEL_* bits; 0 = BVH */
     int threads;               /* 0 = all */
     const char *options_string;/* provenance, stored verbatim */
-    /* Per-frame data (rtpack.h rtp_pack_input). Zero = defaults. */
-    rtp_frame_mode frame_mode;
-    uint32_t gop;              /* 0 = RTP_DEFAULT_GOP */
-    int no_zstd;
+    rtp_frame_options frames;  /* frame coding (rtpack.h), handed to the writer as it is */
     /* Keyframe hierarchies: a rebuilt hierarchy is stored wherever the
      * refitted SAH cost would exceed rebuild_threshold x the freshly built
      * cost. 0 = RTP_DEFAULT_REBUILD_THRESHOLD; RTP_REBUILD_THRESHOLD_NEVER = only the
      * first; otherwise >= 1 (anything else is RTP_ERR_USAGE). */
     double rebuild_threshold;
-    int store_normals;         /* NORMALS section (rtp_pack_input.store_normals) */
     /* Progress (rtp_base.h), zeroed for none. Stages in order: "classify"
      * (0, 1), "encode" (frame passes: coding, then decoding back, 2 per
      * frame), "hierarchies" (frames refitted, per hierarchy kind), "write"

@@ -87,19 +87,12 @@ static const struct option long_opts[] = {
 
 typedef struct args {
     const char *output;
-    const char *tolerance;
-    rtp_builder builder;
-    uint32_t accel;
+    rtp_compile_options co; /* what compile takes, parsed into place */
     rtp_import_options imp;
     int threads;
     int json, quiet, source;
     int have_frame;
     uint32_t frame;
-    uint32_t gop;
-    double rebuild_threshold;
-    rtp_frame_mode frame_mode;
-    int no_zstd;
-    int store_normals;
     char **inputs;
     int input_count;
     const char *layers[RTP_MAX_LAYERS];
@@ -109,6 +102,7 @@ typedef struct args {
 static int parse_args(int argc, char **argv, args *a)
 {
     memset(a, 0, sizeof *a);
+    a->co.tolerance = -1; /* the default bound (RTP_DEFAULT_TOLERANCE_REL) */
     a->imp.scene_index = -1;
     /* Provenance: the options exactly as given, minus the output path (which
      * would make identical compiles to different paths differ), the inputs,
@@ -145,19 +139,24 @@ static int parse_args(int argc, char **argv, args *a)
             if (!*optarg) return cli_usage_error(TOOL, "-o: empty output path");
             a->output = optarg;
             break;
-        case OPT_TOL: a->tolerance = optarg; break;
+        case OPT_TOL: {
+            rtp_error e = {0};
+            if (cli_parse_tolerance(optarg, &a->co.tolerance, &a->co.tolerance_relative, &e))
+                return cli_usage_error(TOOL, "%s", e.message);
+            break;
+        }
         case OPT_BUILDER:
-            if (strcmp(optarg, "sah") == 0) a->builder = RTP_BUILDER_SAH;
-            else if (strcmp(optarg, "lbvh") == 0) a->builder = RTP_BUILDER_LBVH;
+            if (strcmp(optarg, "sah") == 0) a->co.builder = RTP_BUILDER_SAH;
+            else if (strcmp(optarg, "lbvh") == 0) a->co.builder = RTP_BUILDER_LBVH;
             else return cli_usage_error(TOOL, "--builder: '%s' is not sah or lbvh", optarg);
             break;
         case OPT_ACCEL: {
             char buf[256];
             snprintf(buf, sizeof buf, "%s", optarg);
-            a->accel = 0;
+            a->co.accel = 0;
             for (char *tok = strtok(buf, ","); tok; tok = strtok(NULL, ",")) {
-                if (strcmp(tok, "bvh") == 0) a->accel |= RTP_ACCEL_BVH;
-                else if (strcmp(tok, "skd") == 0) a->accel |= RTP_ACCEL_SKD;
+                if (strcmp(tok, "bvh") == 0) a->co.accel |= RTP_ACCEL_BVH;
+                else if (strcmp(tok, "skd") == 0) a->co.accel |= RTP_ACCEL_SKD;
                 else return cli_usage_error(TOOL, "--accel: '%s' is not bvh or skd", tok);
             }
             break;
@@ -191,25 +190,25 @@ static int parse_args(int argc, char **argv, args *a)
             break;
         case OPT_SOURCE: a->source = 1; break;
         case OPT_GOP:
-            if (!cli_parse_u32(optarg, &a->gop) || a->gop == 0)
+            if (!cli_parse_u32(optarg, &a->co.frames.gop) || a->co.frames.gop == 0)
                 return cli_usage_error(TOOL, "--gop: '%s' is not a positive integer", optarg);
             break;
         case OPT_REBUILD:
-            if (strcmp(optarg, "never") == 0 || strcmp(optarg, "off") == 0) a->rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER;
-            else if (!cli_parse_double(optarg, &a->rebuild_threshold) || !(a->rebuild_threshold >= 1))
+            if (strcmp(optarg, "never") == 0 || strcmp(optarg, "off") == 0) a->co.rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER;
+            else if (!cli_parse_double(optarg, &a->co.rebuild_threshold) || !(a->co.rebuild_threshold >= 1))
                 return cli_usage_error(TOOL, "--rebuild-threshold: '%s' is not a number >= 1 or 'never'", optarg);
             break;
         case OPT_ENCODING:
-            if (strcmp(optarg, "auto") == 0) a->frame_mode = RTP_FRAMES_AUTO;
-            else if (strcmp(optarg, "quantized") == 0) a->frame_mode = RTP_FRAMES_QUANTIZED;
-            else if (strcmp(optarg, "lossless") == 0) a->frame_mode = RTP_FRAMES_LOSSLESS;
-            else if (strcmp(optarg, "raw") == 0) a->frame_mode = RTP_FRAMES_RAW;
+            if (strcmp(optarg, "auto") == 0) a->co.frames.mode = RTP_FRAMES_AUTO;
+            else if (strcmp(optarg, "quantized") == 0) a->co.frames.mode = RTP_FRAMES_QUANTIZED;
+            else if (strcmp(optarg, "lossless") == 0) a->co.frames.mode = RTP_FRAMES_LOSSLESS;
+            else if (strcmp(optarg, "raw") == 0) a->co.frames.mode = RTP_FRAMES_RAW;
             else return cli_usage_error(TOOL, "--encoding: '%s' is not auto, quantized, lossless or raw", optarg);
             break;
-        case OPT_NO_ZSTD: a->no_zstd = 1; break;
+        case OPT_NO_ZSTD: a->co.frames.no_zstd = 1; break;
         case OPT_NORMALS:
-            if (strcmp(optarg, "store") == 0) a->store_normals = 1;
-            else if (strcmp(optarg, "recompute") == 0) a->store_normals = 0;
+            if (strcmp(optarg, "store") == 0) a->co.frames.store_normals = 1;
+            else if (strcmp(optarg, "recompute") == 0) a->co.frames.store_normals = 0;
             else return cli_usage_error(TOOL, "--normals: '%s' is not recompute or store", optarg);
             break;
         case OPT_ALLOW_OUTSIDE: a->imp.allow_outside_uris = 1; break;
@@ -291,20 +290,9 @@ static int cmd_compile(args *a)
     int rc = refuse_output_is_source(a, 0);
     if (rc >= 0) return rc;
     rtp_error err = {0};
-    rtp_compile_options co;
-    memset(&co, 0, sizeof co);
-    co.tolerance = -1;
-    if (a->tolerance && cli_parse_tolerance(a->tolerance, &co.tolerance, &co.tolerance_relative, &err))
-        return cli_report(TOOL, &err);
-    co.builder = a->builder;
-    co.accel = a->accel;
+    rtp_compile_options co = a->co;
     co.threads = a->threads;
     co.options_string = a->options;
-    co.gop = a->gop;
-    co.rebuild_threshold = a->rebuild_threshold;
-    co.frame_mode = a->frame_mode;
-    co.no_zstd = a->no_zstd;
-    co.store_normals = a->store_normals;
     /* The progress line: a terminal only, and never beside --json or
      * --quiet. It is erased before anything else reaches stderr. */
     cli_progress prog;

@@ -234,7 +234,7 @@ typedef struct rtp_pack_hierarchy {
     float worst_refit_cost;
 } rtp_pack_hier_in;
 
-/* How per-frame vertex data is stored (rtp_pack_input.frame_mode). */
+/* How per-frame vertex data is stored (rtp_frame_options.mode). */
 typedef enum rtp_frame_mode {
     RTP_FRAMES_AUTO = 0,      /* QUANTIZED when tolerance > 0, else LOSSLESS */
     RTP_FRAMES_RAW = 1,       /* float32, uncompressed (benchmarks, debugging) */
@@ -246,19 +246,25 @@ typedef enum rtp_frame_mode {
  * FORMAT.md "Choosing G" for the measurement behind it. */
 #define RTP_DEFAULT_GOP 32u
 
+/* How the frames are coded: the compile options' part the writer takes, as
+ * one value (rtp_compile_options.frames is passed on as it is). Zero means
+ * defaults. */
+typedef struct rtp_frame_options {
+    rtp_frame_mode mode;
+    uint32_t gop;             /* 0 = RTP_DEFAULT_GOP */
+    int no_zstd;              /* never wrap blocks in zstd */
+    int store_normals;        /* write a NORMALS section (source normals, or
+                                 area-weighted ones where the source has none) */
+} rtp_frame_options;
+
 typedef struct rtp_pack_input {
     const rtp_scene *scene;   /* classified (rtp_scene_classify) */
     double tolerance;         /* absolute, per coordinate; 0 = lossless */
     const char *options;      /* provenance: the options as given */
     uint32_t hierarchy_count;
     const rtp_pack_hier_in *hierarchies;
-    /* Frame coding; zero means defaults. */
-    rtp_frame_mode frame_mode;
-    uint32_t gop;             /* 0 = RTP_DEFAULT_GOP */
-    int no_zstd;              /* never wrap blocks in zstd */
+    rtp_frame_options frames; /* frame coding */
     float rebuild_threshold;  /* recorded in META (0: none) */
-    int store_normals;        /* write a NORMALS section (source normals, or
-                                 area-weighted ones where the source has none) */
     double grid_tolerance;    /* QUANTIZED grid chosen for this finer bound (0 or
                                  >= tolerance: for tolerance); META keeps tolerance */
     /* rtp_pack_prepare reports stage progress_stage (NULL: "encode") in

@@ -159,8 +159,8 @@ static void choose_encoding(const rtp_pack_input *in, const float bounds[6], rtp
 {
     memset(prm, 0, sizeof *prm);
     uint32_t enc = RTP_FRAME_LOSSLESS;
-    if (in->frame_mode == RTP_FRAMES_RAW) enc = RTP_FRAME_RAW;
-    else if (in->frame_mode != RTP_FRAMES_LOSSLESS && in->tolerance > 0) enc = RTP_FRAME_QUANTIZED;
+    if (in->frames.mode == RTP_FRAMES_RAW) enc = RTP_FRAME_RAW;
+    else if (in->frames.mode != RTP_FRAMES_LOSSLESS && in->tolerance > 0) enc = RTP_FRAME_QUANTIZED;
     if (enc == RTP_FRAME_QUANTIZED) {
         const double gt = in->grid_tolerance > 0 && in->grid_tolerance < in->tolerance ? in->grid_tolerance : in->tolerance;
         if (!grid_choose(bounds, gt, &prm->grid)) {
@@ -172,8 +172,8 @@ static void choose_encoding(const rtp_pack_input *in, const float bounds[6], rtp
     }
     meta->frame_encoding = enc;
     prm->encoding = enc;
-    prm->gop = in->gop ? in->gop : RTP_DEFAULT_GOP;
-    prm->no_zstd = in->no_zstd;
+    prm->gop = in->frames.gop ? in->frames.gop : RTP_DEFAULT_GOP;
+    prm->no_zstd = in->frames.no_zstd;
     meta->gop = enc == RTP_FRAME_RAW ? 1 : prm->gop;
 }
 
@@ -273,7 +273,7 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
                  * uses it (below). */
                 spans[nspan].first = r.slot;
                 spans[nspan].count = o->vertex_count;
-                spans[nspan].row = o->single_frame || in->frame_mode == RTP_FRAMES_RAW
+                spans[nspan].row = o->single_frame || in->frames.mode == RTP_FRAMES_RAW
                                        ? 0
                                        : rtp_row_length_choose(o->indices, o->triangle_count, o->positions,
                                                                o->vertex_count, nf);
@@ -418,10 +418,10 @@ rtp_status rtp_pack_prepare(const rtp_pack_input *in, rtp_pack_prepared **out, r
             k++;
         }
     }
-    if (!st && in->store_normals) {
+    if (!st && in->frames.store_normals) {
         uint8_t *nd = NULL;
         uint64_t ns = 0;
-        st = rtp_normals_encode(s, nv, deform_verts, in->no_zstd, &nd, &ns, err);
+        st = rtp_normals_encode(s, nv, deform_verts, in->frames.no_zstd, &nd, &ns, err);
         if (!st) {
             secs[S_NORMALS].b.data = nd;
             secs[S_NORMALS].b.size = secs[S_NORMALS].b.cap = (size_t)ns;

@@ -237,7 +237,7 @@ static blob small_file(void)
         snprintf(small_path, sizeof small_path, "%s/small.rtpack", dir_);
         rtp_scene s;
         small_scene(&s, 8);
-        rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1, .gop = 4, .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD,
+        rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1, .frames.gop = 4, .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD,
                                   .rebuild_threshold = 1.0001};
         compile_ok(&s, &co, small_path, NULL);
         rtp_scene_free(&s);
@@ -303,7 +303,7 @@ static void test_small_scene_round_trip(void **state)
     for (int i = 0; i < 3; i++) {
         rtp_scene s;
         small_scene(&s, 12);
-        rtp_compile_options co = {.tolerance = tols[i], .tolerance_relative = 1, .gop = 4};
+        rtp_compile_options co = {.tolerance = tols[i], .tolerance_relative = 1, .frames.gop = 4};
         rtp_compile_stats cs;
         compile_ok(&s, &co, path, &cs);
         assert_int_equal(cs.class_count[RTP_CLASS_STATIC], 1);
@@ -388,7 +388,7 @@ static void test_delta_widths(void **state)
     rtp_scene s;
     widths_scene(&s);
     const uint32_t nf = s.frame_count;
-    rtp_compile_options co = {.tolerance = 1e-3, .gop = 16};
+    rtp_compile_options co = {.tolerance = 1e-3, .frames.gop = 16};
     rtp_compile_stats cs;
     compile_ok(&s, &co, path, &cs);
     assert_int_equal(cs.class_count[RTP_CLASS_DEFORMING], 1);
@@ -567,7 +567,7 @@ static void test_rows_objects(void **state)
     for (int lossless = 0; lossless < 2; lossless++) {
         char path[4300];
         snprintf(path, sizeof path, "%s/o%d.rtpack", d, lossless);
-        rtp_compile_options co = {.tolerance = lossless ? 0 : 1e-3, .gop = 16};
+        rtp_compile_options co = {.tolerance = lossless ? 0 : 1e-3, .frames.gop = 16};
         rtp_compile_stats cs;
         compile_ok(&s, &co, path, &cs);
         assert_int_equal(cs.class_count[RTP_CLASS_DEFORMING], 2);
@@ -615,7 +615,7 @@ static void test_samples_round_trip(void **state)
             rtp_test_import_sample(names[i], frames[i], sd, &s);
             char path[4400];
             snprintf(path, sizeof path, "%s/%s_%d.rtpack", d, names[i], t);
-            rtp_compile_options co = {.tolerance = tols[t], .tolerance_relative = 1, .gop = 5};
+            rtp_compile_options co = {.tolerance = tols[t], .tolerance_relative = 1, .frames.gop = 5};
             rtp_compile_stats cs;
             compile_ok(&s, &co, path, &cs);
             double w = check_round_trip(&src, path, cs.tolerance);
@@ -749,7 +749,7 @@ static void test_gop_variants(void **state)
         rtp_test_import_sample("twist", 20, sd, &s);
         char path[4400];
         snprintf(path, sizeof path, "%s/g%u.rtpack", d, gops[i]);
-        rtp_compile_options co = {.tolerance = -1, .gop = gops[i]};
+        rtp_compile_options co = {.tolerance = -1, .frames.gop = gops[i]};
         rtp_compile_stats cs;
         compile_ok(&s, &co, path, &cs);
         sizes[i] = cs.frame_data_bytes;
@@ -907,7 +907,7 @@ static void test_held_pose_stored_once(void **state)
     char pa[4300], pb[4300];
     snprintf(pa, sizeof pa, "%s/a.rtpack", d);
     snprintf(pb, sizeof pb, "%s/b.rtpack", d);
-    rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1, .gop = 32};
+    rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1, .frames.gop = 32};
     rtp_compile_stats ca, cb;
     compile_ok(&a, &co, pa, &ca);
     compile_ok(&b, &co, pb, &cb);
@@ -1346,7 +1346,7 @@ static blob twist_file(void)
         rtp_scene s;
         rtp_test_import_sample("twist", 2, sd, &s);
         snprintf(path, sizeof path, "%s/twist.rtpack", d);
-        rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .gop = 4,
+        rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .frames.gop = 4,
                                   .accel = RTP_ACCEL_BVH | RTP_ACCEL_SKD, .rebuild_threshold = 0};
         compile_ok(&s, &co, path, NULL);
         rtp_scene_free(&s);
@@ -1768,7 +1768,7 @@ static void test_hostile_values(void **state)
         snprintf(path, sizeof path, "%s/raw.rtpack", d);
         rtp_scene s;
         small_scene(&s, 8);
-        rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1, .frame_mode = RTP_FRAMES_RAW};
+        rtp_compile_options co = {.tolerance = 1e-3, .tolerance_relative = 1, .frames.mode = RTP_FRAMES_RAW};
         compile_ok(&s, &co, path, NULL);
         rtp_scene_free(&s);
         blob r = read_blob(path);
@@ -2026,9 +2026,9 @@ static void test_stored_normals(void **state)
     char path[4300], plain[4300];
     snprintf(path, sizeof path, "%s/normals.rtpack", d);
     snprintf(plain, sizeof plain, "%s/plain.rtpack", d);
-    rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .store_normals = 1};
+    rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .frames.store_normals = 1};
     compile_ok(&s, &co, path, NULL);
-    co.store_normals = 0;
+    co.frames.store_normals = 0;
     compile_ok(&s, &co, plain, NULL);
     uint32_t classes[5] = {0};
     for (uint32_t i = 0; i < s.object_count; i++) classes[s.objects[i].cls]++;
@@ -2197,10 +2197,10 @@ static void test_fuzz_corpus(void **state)
         else small_scene(&s, seeds[i].frames);
         char path[4600];
         snprintf(path, sizeof path, "%s/%s.rtpack", dir_, seeds[i].name);
-        rtp_compile_options co = {.tolerance = seeds[i].tol, .tolerance_relative = !widths, .frame_mode = seeds[i].mode,
-                                  .accel = seeds[i].accel, .gop = seeds[i].gop,
+        rtp_compile_options co = {.tolerance = seeds[i].tol, .tolerance_relative = !widths, .frames.mode = seeds[i].mode,
+                                  .accel = seeds[i].accel, .frames.gop = seeds[i].gop,
                                   .rebuild_threshold = seeds[i].sample ? RTP_REBUILD_THRESHOLD_NEVER : 1.0001,
-                                  .options_string = "seed", .store_normals = normals};
+                                  .options_string = "seed", .frames.store_normals = normals};
         compile_ok(&s, &co, path, NULL);
         rtp_scene_free(&s);
     }

@@ -124,8 +124,8 @@ static void codec_table(const char *name, uint32_t frames, int quick)
            "refit ms", "dec/ref", "max err", "Draco per frame, same max error");
     for (size_t c = 0; c < sizeof cfg / sizeof cfg[0]; c++) {
         if (quick && c == 2) continue;
-        rtp_compile_options co = {.tolerance = cfg[c].tol, .tolerance_relative = 1, .frame_mode = cfg[c].mode,
-                                  .no_zstd = cfg[c].no_zstd, .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
+        rtp_compile_options co = {.tolerance = cfg[c].tol, .tolerance_relative = 1, .frames.mode = cfg[c].mode,
+                                  .frames.no_zstd = cfg[c].no_zstd, .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
         rtp_compile_stats cs;
         compile(name, frames, &co, &cs);
         rtp_pack *p = open_tmp();
@@ -176,7 +176,7 @@ static void gop_table(const char *name, uint32_t frames)
     printf("\n== %s, %u frames, default tolerance: size against seek time ==\n", name, frames);
     printf("%6s %10s %12s %14s %14s %12s\n", "G", "B/v/frame", "play ms/f", "seek mean ms", "seek max ms", "blocks/seek");
     for (int g = 0; g < 4; g++) {
-        rtp_compile_options co = {.tolerance = -1, .gop = gops[g], .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
+        rtp_compile_options co = {.tolerance = -1, .frames.gop = gops[g], .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
         rtp_compile_stats cs;
         compile(name, frames, &co, &cs);
         rtp_pack *p = open_tmp();
@@ -319,8 +319,8 @@ static void data_table(const char *dir)
             const char *in[1] = {path};
             rtp_import_options io = {.scene_index = -1};
             if (rtp_import_files(in, 1, &io, &s, &err)) die(&err);
-            rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .frame_mode = cfg[c].mode,
-                                      .no_zstd = cfg[c].no_zstd, .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
+            rtp_compile_options co = {.tolerance = 1e-4, .tolerance_relative = 1, .frames.mode = cfg[c].mode,
+                                      .frames.no_zstd = cfg[c].no_zstd, .rebuild_threshold = RTP_REBUILD_THRESHOLD_NEVER};
             rtp_compile_stats cs;
             if (rtp_compile(&s, &co, tmp_path, &cs, &err)) die(&err);
             rtp_scene_free(&s);
