@@ -43,6 +43,8 @@ static void print_help(void)
            "                         frames / when SAH cost exceeds K times the last rebuild's\n"
            "  --reference SOURCE...  also render the frames from the exact source geometry (fresh\n"
            "                         build, double precision) and report PSNR and max pixel error\n"
+           "  --layer INPUTS         one more layer of a source FILE or of the --reference source, as\n"
+           "                         rtpack compile --layer takes it (repeatable)\n"
            "  --threads T            worker threads (default: all cores)\n"
            "  --stats                per-frame timings on stderr\n"
            "  --cost-vs-fresh        report each frame's SAH cost against a fresh build of that frame\n"
@@ -53,7 +55,7 @@ static void print_help(void)
 }
 
 enum { OPT_FRAMES = 256, OPT_SIZE, OPT_CAMERA, OPT_SHADE, OPT_THREADS, OPT_STATS, OPT_JSON, OPT_REBUILD, OPT_REFERENCE,
-       OPT_ACCEL, OPT_PACKET, OPT_FRESH };
+       OPT_ACCEL, OPT_PACKET, OPT_FRESH, OPT_LAYER };
 static const struct option long_opts[] = {
     {"output", required_argument, 0, 'o'},      {"frames", required_argument, 0, OPT_FRAMES},
     {"size", required_argument, 0, OPT_SIZE},   {"camera", required_argument, 0, OPT_CAMERA},
@@ -61,7 +63,7 @@ static const struct option long_opts[] = {
     {"stats", no_argument, 0, OPT_STATS},       {"json", no_argument, 0, OPT_JSON},
     {"rebuild", required_argument, 0, OPT_REBUILD}, {"reference", no_argument, 0, OPT_REFERENCE},
     {"accel", required_argument, 0, OPT_ACCEL}, {"packet", required_argument, 0, OPT_PACKET},
-    {"cost-vs-fresh", no_argument, 0, OPT_FRESH},
+    {"cost-vs-fresh", no_argument, 0, OPT_FRESH}, {"layer", required_argument, 0, OPT_LAYER},
     {"help", no_argument, 0, 'h'},              {"version", no_argument, 0, 'V'},
     {0, 0, 0, 0}};
 
@@ -144,6 +146,8 @@ int main(int argc, char **argv)
     rtp_hier_kind accel = RTP_HIER_BVH2;
     uint32_t packet = 1;
     int cost_vs_fresh = 0, wide = 0;
+    const char *layers[256];
+    uint32_t layer_count = 0;
     while ((c = getopt_long(argc, argv, "o:hV", long_opts, NULL)) != -1) {
         switch (c) {
         case 'o': output = optarg; break;
@@ -174,6 +178,11 @@ int main(int argc, char **argv)
             break;
         case OPT_REFERENCE: reference = 1; break;
         case OPT_FRESH: cost_vs_fresh = 1; break;
+        case OPT_LAYER:
+            if (!*optarg) return cli_usage_error(TOOL, "--layer: empty input");
+            if (layer_count == 256) return cli_usage_error(TOOL, "--layer: more than 256 layers");
+            layers[layer_count++] = optarg;
+            break;
         case OPT_ACCEL:
             if (strcmp(optarg, "bvh") == 0) accel = RTP_HIER_BVH2;
             else if (strcmp(optarg, "skd") == 0) accel = RTP_HIER_SKD;
@@ -214,6 +223,11 @@ int main(int argc, char **argv)
         return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
     cli_set_threads(threads);
     const char *path = argv[optind];
+    {
+        const size_t n = strlen(path);
+        if (layer_count && !reference && n >= 7 && strcmp(path + n - 7, ".rtpack") == 0)
+            return cli_usage_error(TOOL, "--layer: %s is compiled already (layers go with a source FILE or --reference)", path);
+    }
     /* Worker threads must be startable (cli_check_threads: a clear exit 4
      * instead of libgomp's exit 1 under an address-space limit). OpenMP's
      * pool starts ahead only when the image module (OpenImageIO, for EXR,
@@ -241,6 +255,8 @@ int main(int argc, char **argv)
         rtp_import_options io;
         memset(&io, 0, sizeof io);
         io.scene_index = -1;
+        io.layers = layers;
+        io.layer_count = layer_count;
         char tmp[4096];
         const char *dir = getenv("TMPDIR");
         snprintf(tmp, sizeof tmp, "%s/rtplay-%ld.rtpack", dir && *dir ? dir : "/tmp", (long)getpid());
@@ -337,6 +353,8 @@ int main(int argc, char **argv)
         rtp_import_options io;
         memset(&io, 0, sizeof io);
         io.scene_index = -1;
+        io.layers = layers;
+        io.layer_count = layer_count;
         char anim[256];
         cli_recorded_import_options(rtp_pack_string(p, m->options_string), &io, anim, sizeof anim);
         /* Sampled exactly as compile did: the recorded --fps/--frames (or

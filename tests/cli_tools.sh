@@ -118,6 +118,12 @@ expect 1 "an empty layer input refused" "$RTPACK" compile "$T/tri.obj" --layer "
 grep_err "--layer .*empty input" "empty layer input message"
 expect 1 "-o naming a layer's input refused" "$RTPACK" compile "$input" --layer "$T/tri.obj" -o "$T/tri.obj"
 grep_err "is the input" "output-is-input message for a layer"
+expect 0 "rtplay a source with a layer" "$RTPLAY" "$T/tri.obj" --layer "$input" -o "$T/img/lay_%d.png" --size 16x16 --frames 0-2
+check '[ -s "$T/img/lay_0.png" ] && [ -s "$T/img/lay_2.png" ]' "rtplay renders the layered source's frames"
+expect 0 "rtplay --reference with the layers" "$RTPLAY" "$T/layers.rtpack" -o "$T/img/layref_%d.png" --size 16x16 --frames 0-1 --reference "$T/tri.obj" --layer "$input" --json
+check 'python3 -c "import json; d=json.load(open(\"$T/out\")); assert all(\"psnr_db\" in f for f in d[\"per_frame\"]), d"' "reference against the layered source"
+expect 1 "rtplay --layer beside a compiled file" "$RTPLAY" "$T/layers.rtpack" --layer "$T/tri.obj" -o "$T/img/x.png" --size 8x8
+grep_err "compiled already" "layers only with a source"
 
 # Progress: only on a terminal. Here stderr is a file: compile writes its
 # one summary line and nothing else (no carriage return, no escape), with
