@@ -144,6 +144,14 @@ static void compare_modes(const accel *a, const rtp_ray *rays, uint32_t n, rtp_p
                     snprintf(what, sizeof what, "%s %ux%u", structure == 1 ? "skd" : structure ? "wide8" : "bvh2",
                              ps == 4 ? 2 : ps == 64 ? 8 : 16, ps == 4 ? 2 : ps == 64 ? 8 : 16);
                     expect_same(what, b + i, rp[b + i], rt[b + i], prim, ph->t[i], structure == 1, &ties);
+                    if (structure == 1 && ps == 4) { /* 2x2 skd packets: the single ray's answer, bit for bit */
+                        rtp_hit s1;
+                        rtp_skd_intersect1(a->skd.nodes, a->skd.bmin, a->skd.bmax, a->m->pos, a->sidx, &rays[b + i], &s1);
+                        assert_int_equal(ph->prim[i], s1.prim);
+                        assert_memory_equal(&ph->t[i], &s1.t, sizeof s1.t);
+                        assert_memory_equal(&ph->u[i], &s1.u, sizeof s1.u);
+                        assert_memory_equal(&ph->v[i], &s1.v, sizeof s1.v);
+                    }
                 }
             }
         }
