@@ -221,6 +221,13 @@ static inline void rtp_packet_set(rtp_ray_packet *pk, uint32_t i, const rtp_ray 
     pk->active[i >> 5] |= 1u << (i & 31);
 }
 
+/* Ray i of a packet as a single ray (rtp_packet_set's inverse, activity aside). */
+static inline rtp_ray rtp_packet_get(const rtp_ray_packet *pk, uint32_t i)
+{
+    const rtp_ray r = {{pk->ox[i], pk->oy[i], pk->oz[i]}, pk->tmin[i], {pk->dx[i], pk->dy[i], pk->dz[i]}, pk->tmax[i]};
+    return r;
+}
+
 /* Closest hits of every active ray; returns the number of rays that hit.
  * stats may be NULL. */
 uint32_t rtp_bvh_intersect_packet(const rtp_bvh_node *nodes, const float *positions, const uint32_t *indices,

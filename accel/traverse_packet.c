@@ -132,12 +132,6 @@ const char *rtp_packet_simd(void) { return simd() == 2 ? "avx512" : "avx2"; }
 const char *rtp_packet_simd(void) { return "scalar"; }
 #endif
 
-static void get_ray(const rtp_ray_packet *pk, uint32_t i, rtp_ray *r)
-{
-    r->org[0] = pk->ox[i], r->org[1] = pk->oy[i], r->org[2] = pk->oz[i];
-    r->dir[0] = pk->dx[i], r->dir[1] = pk->dy[i], r->dir[2] = pk->dz[i];
-    r->tmin = pk->tmin[i], r->tmax = pk->tmax[i];
-}
 
 static inline int is_active(const rtp_ray_packet *pk, uint32_t i) { return (pk->active[i >> 5] >> (i & 31)) & 1u; }
 
@@ -159,7 +153,7 @@ static uint32_t single_rays(const rtp_ray_packet *pk, rtp_packet_hits *hits, rtp
         rtp_hit h = {0, 0, 0, RTP_NO_HIT};
         if (is_active(pk, i)) {
             rtp_ray r;
-            get_ray(pk, i, &r);
+            r = rtp_packet_get(pk, i);
             if (!rtp_ray_valid(&r) && stats) stats->invalid_rays++;
             n += (uint32_t)one(x, &r, &h);
         }
@@ -219,7 +213,7 @@ static uint32_t single_occluded(const rtp_ray_packet *pk, uint32_t *occluded, rt
     for (uint32_t i = 0; i < pk->size; i++) {
         if (!is_active(pk, i)) continue;
         rtp_ray r;
-        get_ray(pk, i, &r);
+        r = rtp_packet_get(pk, i);
         if (!rtp_ray_valid(&r) && stats) stats->invalid_rays++;
         if (one(x, &r)) occluded[i >> 5] |= 1u << (i & 31), n++;
     }
@@ -1369,7 +1363,7 @@ static uint32_t multi_rays(const rtp_ray_packet *pk, uint32_t b0, rtp_packet_sta
     for (uint32_t l = 0; l < n; l++) {
         if (!is_active(pk, b0 + l)) continue;
         rtp_ray r;
-        get_ray(pk, b0 + l, &r);
+        r = rtp_packet_get(pk, b0 + l);
         if (!rtp_ray_valid_i(&r)) {
             if (st) st->invalid_rays++;
             continue;
@@ -1631,7 +1625,7 @@ static void skd_part(const rtp_skd_node *nodes, const float bmin[3], const float
                     if ((mask[i >> 5] >> (i & 31)) & 1u) {
                         rtp_ray r;
                         rtp_hit hh;
-                        get_ray(pk, i, &r);
+                        r = rtp_packet_get(pk, i);
                         rtp_skd_intersect1(nodes, bmin, bmax, pos, idx, &r, &hh);
                         out->t[i] = hh.t, out->u[i] = hh.u, out->v[i] = hh.v, out->prim[i] = hh.prim;
                     }
@@ -1647,7 +1641,7 @@ static void skd_part(const rtp_skd_node *nodes, const float bmin[3], const float
                 for (uint32_t i = b, j = 0; j < 4; i++, j++) {
                     rtp_ray r = {{0, 0, 0}, 0, {1, 0, 0}, INFINITY};
                     const int on = i < pk->size && ((c.act[i / 8] >> (i % 8)) & 1u);
-                    if (on) get_ray(pk, i, &r);
+                    if (on) r = rtp_packet_get(pk, i);
                     rtp_packet_set(sub, j, &r);
                     if (!on) sub->active[0] &= ~(1u << j);
                     any |= on;

@@ -341,7 +341,7 @@ static void sec_trace(const frame_ctx *c, sec_batch *b)
         } else {
             for (uint32_t k = 0; k < n; k++) {
                 if (!(pk->active[k >> 5] >> (k & 31) & 1u)) continue;
-                const rtp_ray r = {{pk->ox[k], pk->oy[k], pk->oz[k]}, pk->tmin[k], {pk->dx[k], pk->dy[k], pk->dz[k]}, pk->tmax[k]};
+                const rtp_ray r = rtp_packet_get(pk, k);
                 if (c->tr[i].occluded1(x, &r)) o[k >> 5] |= 1u << (k & 31);
             }
         }
@@ -599,8 +599,7 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                 } else {
                     for (uint32_t i = 0; i < tile * tile; i++) {
                         if (!(pk->active[i / 32] >> (i % 32) & 1)) continue;
-                        const rtp_ray r = {{pk->ox[i], pk->oy[i], pk->oz[i]}, pk->tmin[i],
-                                           {pk->dx[i], pk->dy[i], pk->dz[i]}, pk->tmax[i]};
+                        const rtp_ray r = rtp_packet_get(pk, i);
                         rtp_hit hit;
                         hit.prim = RTP_NO_HIT;
                         const rtp_geometry *hg;
@@ -638,8 +637,7 @@ void rtp_render(const rtp_geometry *g, const rtp_view *v, const rtp_render_optio
                         memcpy(img->rgb + ((size_t)y * w + x) * 3, bg[i / tile], 12);
                         continue;
                     }
-                    const rtp_ray r = {{pk->ox[i], pk->oy[i], pk->oz[i]}, pk->tmin[i],
-                                       {pk->dx[i], pk->dy[i], pk->dz[i]}, pk->tmax[i]};
+                    const rtp_ray r = rtp_packet_get(pk, i);
                     hits += got;
                     secondary += shade(&c, x, y, &r, &th->hit[k], got, th->geom[k], th->base[k], &sbb);
                 }
