@@ -148,6 +148,15 @@ int cli_parse_double(const char *s, double *out)
     return 1;
 }
 
+int cli_add_layer(const char *tool, rtp_import_options *io, const char **layers, const char *arg)
+{
+    if (!*arg) return cli_usage_error(tool, "--layer: empty input");
+    if (io->layer_count == CLI_MAX_LAYERS) return cli_usage_error(tool, "--layer: more than %d layers", CLI_MAX_LAYERS);
+    layers[io->layer_count++] = arg;
+    io->layers = layers;
+    return -1;
+}
+
 rtp_status cli_parse_tolerance(const char *s, double *value, int *relative, rtp_error *err)
 {
     char *end;

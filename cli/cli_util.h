@@ -23,6 +23,10 @@ uint64_t cli_peak_rss_bytes(void);
 
 int cli_parse_u32(const char *s, uint32_t *out);
 int cli_parse_double(const char *s, double *out);
+/* --layer ARG appended to io->layers, which point into the caller's array
+ * of CLI_MAX_LAYERS; returns -1, or the usage error's exit code. */
+#define CLI_MAX_LAYERS 256
+int cli_add_layer(const char *tool, rtp_import_options *io, const char **layers, const char *arg);
 /* --tolerance: "0.001" (absolute), "0.1%" or "1e-4rel" (of the bounding
  * diagonal) into value and relative flag; RTP_ERR_USAGE otherwise. */
 rtp_status cli_parse_tolerance(const char *s, double *value, int *relative, rtp_error *err);

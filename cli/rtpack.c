@@ -18,7 +18,6 @@
 #include <unistd.h>
 
 static const char *TOOL = "rtpack";
-#define RTP_MAX_LAYERS 256
 
 static void print_help(void)
 {
@@ -95,7 +94,7 @@ typedef struct args {
     uint32_t frame;
     char **inputs;
     int input_count;
-    const char *layers[RTP_MAX_LAYERS];
+    const char *layers[CLI_MAX_LAYERS];
     char options[2048];
 } args;
 
@@ -212,12 +211,11 @@ static int parse_args(int argc, char **argv, args *a)
             else return cli_usage_error(TOOL, "--normals: '%s' is not recompute or store", optarg);
             break;
         case OPT_ALLOW_OUTSIDE: a->imp.allow_outside_uris = 1; break;
-        case OPT_LAYER:
-            if (!*optarg) return cli_usage_error(TOOL, "--layer: empty input");
-            if (a->imp.layer_count == RTP_MAX_LAYERS) return cli_usage_error(TOOL, "--layer: more than %d layers", RTP_MAX_LAYERS);
-            a->layers[a->imp.layer_count++] = optarg;
-            a->imp.layers = a->layers;
+        case OPT_LAYER: {
+            const int rc = cli_add_layer(TOOL, &a->imp, a->layers, optarg);
+            if (rc >= 0) return rc;
             break;
+        }
         case 'q': a->quiet = 1; break;
         default: return cli_usage_error(TOOL, "unknown option");
         }
@@ -264,14 +262,15 @@ static int refuse_output_is_source(const args *a, int first)
     int rc = refuse_output_is_input(TOOL, a->output, (const char *const *)a->inputs + first,
                                     (uint32_t)(a->input_count - first));
     for (uint32_t i = 0; i < a->imp.layer_count && rc < 0; i++) {
-        char buf[4096];
-        snprintf(buf, sizeof buf, "%s", a->layers[i]);
-        for (char *p = buf, *q; rc < 0; p = q + 1) {
-            if ((q = strchr(p, ':'))) *q = 0;
-            const char *in = p;
-            rc = refuse_output_is_input(TOOL, a->output, &in, 1);
-            if (!q) break;
-        }
+        char *buf = NULL;
+        const char **parts = NULL;
+        uint32_t n = 0;
+        rtp_error err = {0};
+        /* an empty part is reported by the import, as any bad input */
+        if (rtp_split_layer(a->layers[i], &buf, &parts, &n, &err) == RTP_OK)
+            rc = refuse_output_is_input(TOOL, a->output, parts, n);
+        free(parts);
+        free(buf);
     }
     return rc;
 }

@@ -146,8 +146,8 @@ int main(int argc, char **argv)
     rtp_hier_kind accel = RTP_HIER_BVH2;
     uint32_t packet = 1;
     int cost_vs_fresh = 0, wide = 0;
-    const char *layers[256];
-    uint32_t layer_count = 0;
+    const char *layers[CLI_MAX_LAYERS];
+    rtp_import_options layer_io = {0}; /* only its layers: --layer for the source or --reference */
     while ((c = getopt_long(argc, argv, "o:hV", long_opts, NULL)) != -1) {
         switch (c) {
         case 'o': output = optarg; break;
@@ -178,11 +178,11 @@ int main(int argc, char **argv)
             break;
         case OPT_REFERENCE: reference = 1; break;
         case OPT_FRESH: cost_vs_fresh = 1; break;
-        case OPT_LAYER:
-            if (!*optarg) return cli_usage_error(TOOL, "--layer: empty input");
-            if (layer_count == 256) return cli_usage_error(TOOL, "--layer: more than 256 layers");
-            layers[layer_count++] = optarg;
+        case OPT_LAYER: {
+            const int rc = cli_add_layer(TOOL, &layer_io, layers, optarg);
+            if (rc >= 0) return rc;
             break;
+        }
         case OPT_ACCEL:
             if (strcmp(optarg, "bvh") == 0) accel = RTP_HIER_BVH2;
             else if (strcmp(optarg, "skd") == 0) accel = RTP_HIER_SKD;
@@ -223,11 +223,10 @@ int main(int argc, char **argv)
         return cli_usage_error(TOOL, "-o: '%s' needs exactly one integer conversion such as %%04d", output);
     cli_set_threads(threads);
     const char *path = argv[optind];
-    {
-        const size_t n = strlen(path);
-        if (layer_count && !reference && n >= 7 && strcmp(path + n - 7, ".rtpack") == 0)
-            return cli_usage_error(TOOL, "--layer: %s is compiled already (layers go with a source FILE or --reference)", path);
-    }
+    const size_t plen = strlen(path);
+    const int compiled = plen >= 7 && strcmp(path + plen - 7, ".rtpack") == 0;
+    if (layer_io.layer_count && !reference && compiled)
+        return cli_usage_error(TOOL, "--layer: %s is compiled already (layers go with a source FILE or --reference)", path);
     /* Worker threads must be startable (cli_check_threads: a clear exit 4
      * instead of libgomp's exit 1 under an address-space limit). OpenMP's
      * pool starts ahead only when the image module (OpenImageIO, for EXR,
@@ -245,8 +244,7 @@ int main(int argc, char **argv)
 
     rtp_error err = {0};
     rtp_pack *p;
-    size_t plen = strlen(path);
-    if (plen < 7 || strcmp(path + plen - 7, ".rtpack") != 0) {
+    if (!compiled) {
         /* A source file: parse, classify and build in this process (what
          * the .rtpack saves), through a temporary file that is unlinked as
          * soon as it is mapped. */
@@ -255,8 +253,8 @@ int main(int argc, char **argv)
         rtp_import_options io;
         memset(&io, 0, sizeof io);
         io.scene_index = -1;
-        io.layers = layers;
-        io.layer_count = layer_count;
+        io.layers = layer_io.layers;
+        io.layer_count = layer_io.layer_count;
         char tmp[4096];
         const char *dir = getenv("TMPDIR");
         snprintf(tmp, sizeof tmp, "%s/rtplay-%ld.rtpack", dir && *dir ? dir : "/tmp", (long)getpid());
@@ -353,8 +351,8 @@ int main(int argc, char **argv)
         rtp_import_options io;
         memset(&io, 0, sizeof io);
         io.scene_index = -1;
-        io.layers = layers;
-        io.layer_count = layer_count;
+        io.layers = layer_io.layers;
+        io.layer_count = layer_io.layer_count;
         char anim[256];
         cli_recorded_import_options(rtp_pack_string(p, m->options_string), &io, anim, sizeof anim);
         /* Sampled exactly as compile did: the recorded --fps/--frames (or

@@ -98,8 +98,7 @@ static rtp_status import_layer(const char *const *inputs, uint32_t input_count, 
     return st;
 }
 
-/* Splits one --layer argument at ':' into its inputs (a copy in *buf). */
-static rtp_status split_layer(const char *spec, char **buf, const char ***parts, uint32_t *n, rtp_error *err)
+rtp_status rtp_split_layer(const char *spec, char **buf, const char ***parts, uint32_t *n, rtp_error *err)
 {
     size_t len = strlen(spec);
     uint32_t count = 1;
@@ -137,7 +136,7 @@ rtp_status rtp_import_files(const char *const *inputs, uint32_t input_count, con
         uint32_t n = 0;
         rtp_scene layer;
         rtp_scene_init(&layer);
-        st = split_layer(opt->layers[i], &buf, &parts, &n, err);
+        st = rtp_split_layer(opt->layers[i], &buf, &parts, &n, err);
         if (!st) st = import_layer(parts, n, &one, &layer, err);
         if (!st) st = rtp_scene_append(scene, &layer, opt->layers[i], err);
         rtp_scene_free(&layer);

@@ -26,6 +26,11 @@ extern "C" {
 rtp_status rtp_import_files(const char *const *inputs, uint32_t input_count,
                             const rtp_import_options *opt, rtp_scene *scene, rtp_error *err);
 
+/* One layer's inputs: spec split at ':' into parts[0..n) (pointers into
+ * the copy *buf); the caller frees *buf and *parts, also on failure. An
+ * empty input is RTP_ERR_USAGE. */
+rtp_status rtp_split_layer(const char *spec, char **buf, const char ***parts, uint32_t *n, rtp_error *err);
+
 /* Expands a printf pattern (%d, %04d, ...) or a glob into a sorted list of
  * existing paths; a plain path expands to itself. *out is malloc'd, each
  * string too; free with rtp_free_paths. */
