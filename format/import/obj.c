@@ -1013,15 +1013,21 @@ static void fold_begin(obj_fold *a, const obj_frame *f0, uint32_t count)
     }
 }
 
+/* Frame b's object has frame 0's object a's counts and indices (shared_idx:
+ * found so when b was read). */
+static int same_topology(const obj_mesh *a, const obj_mesh *b)
+{
+    return b->shared_idx ||
+           (a->nv == b->nv && a->nt == b->nt && memcmp(a->idx, b->idx, (size_t)a->nt * 3 * sizeof(uint32_t)) == 0);
+}
+
 /* Folds frame f (>= 1) into a; thread-safe for distinct f. */
 static void fold_frame(obj_fold *a, const obj_frame *f0, obj_frame *fr, uint32_t f)
 {
     for (uint32_t i = 0; i < fr->n && i < f0->n; i++) {
         obj_mesh *m = &fr->m[i];
         const obj_mesh *m0 = &f0->m[i];
-        if (!m->idx || !m0->idx || m->nv != m0->nv || m->nt != m0->nt || strcmp(m->name, m0->name) != 0 ||
-            memcmp(m->idx, m0->idx, (size_t)m->nt * 3 * sizeof(uint32_t)) != 0)
-            continue;
+        if (!m->idx || !m0->idx || strcmp(m->name, m0->name) != 0 || !same_topology(m0, m)) continue;
         free(m->idx);
         m->idx = NULL;
         m->shared_idx = 1;
@@ -1124,11 +1130,6 @@ static int same_list(const obj_frame *a, const obj_frame *b)
     return 1;
 }
 
-static int same_topology(const obj_mesh *a, const obj_mesh *b)
-{
-    return b->shared_idx ||
-           (a->nv == b->nv && a->nt == b->nt && memcmp(a->idx, b->idx, (size_t)a->nt * 3 * sizeof(uint32_t)) == 0);
-}
 
 /* Moves mesh data into a per-frame mesh. */
 static void move_to_frame_mesh(obj_mesh *m, rtp_frame_mesh *fm)
