@@ -657,8 +657,7 @@ static inline int wtraverse(const rtp_wide *w, const rtp_ray *ray, rtp_hit *hit)
     const float *tris = w->tris;
     wray wr;
     rtp_ray_pre p;
-    rtp_ray_prepare_i(ray, &p);
-    wray_init(&p, &wr);
+    wray_init(ray, &p, &wr);
     const float tmin = ray->tmin, tbox = tmin * RTP_TMIN_SCALE;
     wentry stack[RTP_WIDE_STACK_SIZE];
     int sp = 0;
@@ -733,8 +732,7 @@ static int woccluded(const rtp_wide *w, const rtp_ray *ray)
     const float *tris = w->tris;
     wray wr;
     rtp_ray_pre p;
-    rtp_ray_prepare_i(ray, &p);
-    wray_init(&p, &wr);
+    wray_init(ray, &p, &wr);
     const float tmin = ray->tmin, tbox = tmin * RTP_TMIN_SCALE, tcull = ray->tmax * RTP_CULL_SCALE;
     rtp_hit hit = {ray->tmax, 0, 0, RTP_NO_HIT};
     uint32_t stack[RTP_WIDE_STACK_SIZE];

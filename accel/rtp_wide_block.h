@@ -60,7 +60,8 @@ static inline void wide_prefetch(const rtp_wide *w, uint32_t ref, uint32_t cnt)
         __builtin_prefetch((const char *)a);
 }
 
-/* A ray's constants for the wide tree, set once per ray (wray_init): the
+/* A ray's constants for the wide tree, set once per ray (wray_init, which
+ * also makes its rtp_ray_pre): the
  * rows of a float node that hold its near and far planes (0..2 lower
  * bounds, 3..5 upper, by the direction's signs), and for the block test
  * the origin and shear in kx, ky, kz order, broadcast. */
@@ -73,8 +74,9 @@ typedef struct wray {
     float invf[3]; /* inv * RTP_FAR_SCALE: the far planes' reciprocal (node_test) */
 } wray;
 
-static inline void wray_init(const rtp_ray_pre *p, wray *r)
+static inline void wray_init(const rtp_ray *ray, rtp_ray_pre *p, wray *r)
 {
+    rtp_ray_prepare_i(ray, p);
     r->k[0] = p->kx, r->k[1] = p->ky, r->k[2] = p->kz;
     for (int k = 0; k < 3; k++) {
         r->near[k] = p->neg[k] ? 3 + k : k;

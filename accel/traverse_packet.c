@@ -1345,7 +1345,7 @@ uint32_t rtp_wide_intersect_packet(const rtp_wide *w, const float *positions, co
  * rtp_wide_occluded1's answer bit for bit. */
 
 /* A ray's single-ray constants: made as rtp_wide_intersect1 makes them
- * (rtp_ray_valid_i, rtp_ray_prepare_i, wray_init), not from the packet
+ * (rtp_ray_valid_i, wray_init), not from the packet
  * working set, whose eight-lane set-up cost a run of four rays more than
  * it saved. */
 typedef struct mray {
@@ -1368,8 +1368,7 @@ static uint32_t multi_rays(const rtp_ray_packet *pk, uint32_t b0, rtp_packet_sta
             if (st) st->invalid_rays++;
             continue;
         }
-        rtp_ray_prepare_i(&r, &R[l].p);
-        wray_init(&R[l].p, &R[l].wr);
+        wray_init(&r, &R[l].p, &R[l].wr);
         R[l].tmin = r.tmin, R[l].tbox = r.tmin * RTP_TMIN_SCALE;
         R[l].tmax = r.tmax, R[l].tcull = r.tmax * RTP_CULL_SCALE; /* any hit: never lowered */
         act |= 1u << l;
