@@ -58,6 +58,7 @@ rtp_status rtp_live_update_wide(rtp_live *l, const float *positions, rtp_error *
 void rtp_live_refit(rtp_live *l, const float *positions)
 {
     if (!l->nodes || !l->node_count) return;
+    l->refitted = 1;
     if (l->kind == RTP_HIER_SKD)
         rtp_skd_refit(l->nodes, l->node_count, positions, l->triangles, l->bmin, l->bmax);
     else
@@ -67,6 +68,7 @@ void rtp_live_refit(rtp_live *l, const float *positions)
 double rtp_live_cost(const rtp_live *l)
 {
     if (!l->node_count) return 0;
+    if (!l->refitted) return l->built_cost;
     return l->kind == RTP_HIER_SKD ? rtp_skd_sah_cost(l->view_nodes, l->node_count, l->bmin, l->bmax)
                                    : rtp_bvh_sah_cost(l->view_nodes, l->node_count);
 }
@@ -110,7 +112,9 @@ rtp_status rtp_live_rebuild(rtp_live *l, const float *positions, uint32_t vertex
                 memcpy(l->bmin, k.bmin, 12);
                 memcpy(l->bmax, k.bmax, 12);
             }
+            l->refitted = 1; /* new nodes: walked once */
             l->built_cost = rtp_live_cost(l);
+            l->refitted = 0;
         }
     }
     free(perm);

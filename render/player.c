@@ -279,13 +279,7 @@ static rtp_status stage_maintain(player *pl, uint32_t f, rtp_frame_report *r, rt
     pl->g = rtp_live_geometry(&pl->live, fpos, pl->normals);
     r->refit_ms = now_ms() - t0;
     if (sum->ready_ms < 0) sum->ready_ms = o->since_start_ms ? o->since_start_ms() : 0;
-    if (o->want_cost && !pl->animated) {
-        /* Nothing moves, nothing is refitted: the stored hierarchy is the
-         * built one (a 1M-node walk per frame, 3-5 ms, spared; it came
-         * before the first trace and so delayed the first image). */
-        r->cost_ratio = 1;
-        if (r->cost_ratio > sum->max_cost_ratio) sum->max_cost_ratio = r->cost_ratio;
-    } else if (o->want_cost) { /* outside the timings */
+    if (o->want_cost) { /* outside the timings; no walk while nothing was refitted (rtp_live_cost) */
         double cost = rtp_live_cost(&pl->live), ref_cost = pl->live.built_cost;
         if (o->cost_vs_fresh && pl->animated) {
             rtp_live fresh;

@@ -25,6 +25,7 @@ typedef struct rtp_live {
     uint32_t triangle_count;
     float bmin[3], bmax[3];   /* skd root region */
     double built_cost;        /* SAH cost right after load or rebuild */
+    int refitted;             /* refitted since: rtp_live_cost walks the nodes */
     int want_wide;            /* keep a BVH8 collapsed from the BVH2 current */
     rtp_wide wide;
 } rtp_live;
@@ -37,6 +38,8 @@ void rtp_live_borrow(rtp_live *l, const rtp_hierarchy_view *h);
 void rtp_live_free(rtp_live *l);
 
 void rtp_live_refit(rtp_live *l, const float *positions);
+/* SAH cost of the nodes as they are: built_cost while nothing was refitted
+ * since the load, borrow or rebuild (no walk: a 1M-node tree costs 3-5 ms). */
 double rtp_live_cost(const rtp_live *l);
 /* A fresh build over positions (the kind's SAH builder); keeps the object
  * on failure. */
